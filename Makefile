@@ -1,0 +1,37 @@
+# Every target bootstraps .venv itself, so a fresh clone needs nothing but python3.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PPMP := $(VENV)/bin/ppmp
+STAMP := $(VENV)/.installed
+EXTRAS ?= dev,ray,bench
+
+.PHONY: venv test test-slow run bench-learning clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[$(EXTRAS)]'
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m slow
+
+# One tracked run into the embedded store (./mlflow.db); override with e.g. AGENT=ppmp ENV=MountainCarContinuous-v0.
+AGENT ?= ddpg
+ENV ?= Pendulum-v1
+EPISODES ?= 20
+SEED ?= 0
+run: $(STAMP)
+	$(PPMP) run --agent $(AGENT) --env $(ENV) --episodes $(EPISODES) --seed $(SEED)
+
+bench-learning: $(STAMP)
+	$(PY) -m studies.bench_learning
+
+clean:
+	rm -rf $(VENV) *.egg-info

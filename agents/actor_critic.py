@@ -1,0 +1,168 @@
+"""Off-policy actor-critic core shared by DDPG and PPMP/PMP.
+
+A K-head actor (K = 1 for DDPG), a critic with the action entering at the
+second layer, target networks, a replay buffer of (s, a, r, s', terminal, head)
+and OU exploration. PPMP adds the Selector and the Predictor on top.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from agents.base import Agent, Proposal, Transition
+from agents.networks import Critic, MultiHeadActor, make_generator, soft_update
+from agents.noise import OrnsteinUhlenbeck
+from agents.replay import ReplayBuffer
+
+
+@dataclass(frozen=True)
+class ActorCriticConfig:
+    """Hyperparameters shared by DDPG and PPMP; defaults are the paper's."""
+
+    hidden: tuple[int, ...] = (400, 300)
+    """Hidden layer sizes of actor and critic."""
+    heads: int = 1
+    """Number of actor heads K (DDPG: 1)."""
+    lr_actor: float = 1e-4
+    """Adam learning rate of the actor."""
+    lr_critic: float = 2e-3
+    """Adam learning rate of the critic (the reference code's 0.002)."""
+    tau: float = 0.003
+    """Soft target mixing factor."""
+    gamma: float = 0.99
+    """Discount rate."""
+    batch_size: int = 64
+    """Minibatch size N."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity B."""
+    ou_sigma: float = 0.3
+    """OU volatility (action units)."""
+    ou_theta: float = 0.15
+    """OU damping."""
+    ou_dt: float = 0.01
+    """OU time step."""
+    final_variance: float = 0.001
+    """Variance of the uniform initialisation of the output layers."""
+    learning_starts: int = 64
+    """Updates begin once the buffer holds this many transitions (at least a batch)."""
+
+
+class ActorCriticAgent(Agent):
+    """DDPG generalised to K heads; subclasses override ``propose``/``correct``."""
+
+    config: ActorCriticConfig
+
+    def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
+                 config: ActorCriticConfig, rng: np.random.Generator) -> None:
+        super().__init__(observation_space, action_space, config, rng)
+        g = make_generator(rng)
+        c = config
+        self.actor = MultiHeadActor(self.obs_dim, self.act_dim, self.low, self.high, g,
+                                    c.hidden, c.heads, c.final_variance)
+        self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.final_variance)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.lr_actor)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.lr_critic)
+        self.buffer = ReplayBuffer(c.buffer_size, self.obs_dim, self.act_dim)
+        self.noise = OrnsteinUhlenbeck(self.act_dim, rng, c.ou_sigma, c.ou_theta, c.ou_dt)
+        self.head = 0
+        self.updates = 0
+
+    # -- acting ---------------------------------------------------------------
+    def reset_episode(self) -> None:
+        self.noise.reset()
+        self.head = int(self.rng.integers(self.config.heads))
+
+    def _policy_heads(self, obs: np.ndarray) -> np.ndarray:
+        """All K heads' actions at ``obs``, shape (K, act_dim)."""
+        with torch.inference_mode():
+            return self.actor(torch.as_tensor(obs, dtype=torch.float32).view(1, -1))[0].numpy()
+
+    def propose(self, obs: np.ndarray) -> Proposal:
+        heads = self._policy_heads(obs)
+        action = self.clip(heads[self.head] + self.noise())
+        return Proposal(action=action, obs=obs, info={"heads": heads})
+
+    def act_greedy(self, obs: np.ndarray) -> np.ndarray:
+        """The active head, noise free (for K > 1 the mean of the heads)."""
+        heads = self._policy_heads(obs)
+        return self.clip(heads.mean(axis=0))
+
+    # -- learning -------------------------------------------------------------
+    def observe(self, transition: Transition) -> None:
+        t = transition
+        self.buffer.add(t.obs, t.action, t.reward, t.next_obs, t.terminated, self.head)
+
+    def update(self) -> dict[str, float]:
+        c = self.config
+        if len(self.buffer) < max(c.batch_size, c.learning_starts):
+            return {}
+        batch = self.buffer.sample(c.batch_size, self.rng)
+        critic_loss = self._critic_step(batch)
+        actor_loss = self._actor_step(batch["obs"])
+        soft_update(self.critic_target, self.critic, c.tau)
+        soft_update(self.actor_target, self.actor, c.tau)
+        self.updates += 1
+        return {"loss/critic": critic_loss, "loss/actor": actor_loss}
+
+    def _critic_step(self, batch: dict[str, torch.Tensor]) -> float:
+        c = self.config
+        with torch.no_grad():
+            next_heads = self.actor_target(batch["next_obs"])  # (N, K, act)
+            # The target uses the head that acted when the transition was stored.
+            idx = batch["head"].view(-1, 1, 1).expand(-1, 1, self.act_dim)
+            next_action = next_heads.gather(1, idx).squeeze(1)
+            target_q = self.critic_target(batch["next_obs"], next_action)
+            # Terminal states stop bootstrapping; time-limit truncation does not.
+            y = batch["reward"] + c.gamma * (1.0 - batch["done"]) * target_q
+        loss = F.mse_loss(self.critic(batch["obs"], batch["action"]), y)
+        self.critic_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.critic_opt.step()
+        return float(loss.detach())
+
+    def _actor_step(self, obs: torch.Tensor) -> float:
+        """Multihead sampled policy gradient: every head on every state of the batch."""
+        self.critic.requires_grad_(False)
+        try:
+            heads = self.actor(obs)  # (N, K, act)
+            with torch.no_grad():
+                features = self.critic.state_features(obs)  # shared by the K heads
+            feats = features.unsqueeze(1).expand(-1, heads.shape[1], -1)
+            q = self.critic.q_from_features(feats, heads)  # (N, K, 1)
+            loss = -q.mean(dim=0).sum()
+            self.actor_opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.actor_opt.step()
+        finally:
+            self.critic.requires_grad_(True)
+        return float(loss.detach()) / heads.shape[1]
+
+    # -- checkpoints ----------------------------------------------------------
+    def _modules(self) -> dict[str, Any]:
+        """Named networks and optimisers; subclasses add theirs (e.g. the predictor)."""
+        return {"actor": self.actor, "critic": self.critic, "actor_target": self.actor_target,
+                "critic_target": self.critic_target, "actor_opt": self.actor_opt,
+                "critic_opt": self.critic_opt}
+
+    def state_dict(self, include_optimizers: bool = True) -> dict[str, Any]:
+        state: dict[str, Any] = {
+            name: m.state_dict() for name, m in self._modules().items()
+            if include_optimizers or not name.endswith("_opt")
+        }
+        state["updates"] = self.updates
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        for name, m in self._modules().items():
+            if name in state:
+                m.load_state_dict(state[name])
+        self.updates = int(state.get("updates", 0))

@@ -1,0 +1,113 @@
+"""The paper's networks: (400, 300) ReLU MLPs with tanh outputs scaled to the bounds.
+
+Initialisation follows Lillicrap et al. (hidden layers uniform in +-1/sqrt(fan_in))
+with the paper's final-layer variance (0.001, drawn uniform), always from an
+explicit ``torch.Generator`` so the same seed gives the same networks.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn.utils import skip_init
+
+
+def init_linear(layer: nn.Linear, generator: torch.Generator, final_variance: float | None = None) -> None:
+    """Fan-in uniform init, or uniform with the given variance for output layers."""
+    bound = math.sqrt(3.0 * final_variance) if final_variance is not None else 1.0 / math.sqrt(layer.in_features)
+    with torch.no_grad():
+        layer.weight.uniform_(-bound, bound, generator=generator)
+        layer.bias.uniform_(-bound, bound, generator=generator)
+
+
+def mlp(sizes: Sequence[int], generator: torch.Generator) -> nn.Sequential:
+    """Linear+ReLU layers through ``sizes`` (no activation after the last)."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        lin = skip_init(nn.Linear, a, b)
+        init_linear(lin, generator)
+        layers.append(lin)
+        if i < len(sizes) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class BoundedOutput(nn.Module):
+    """tanh output mapped affinely onto [low, high] per action channel."""
+
+    def __init__(self, low: np.ndarray, high: np.ndarray) -> None:
+        super().__init__()
+        low_t = torch.as_tensor(low, dtype=torch.float32)
+        high_t = torch.as_tensor(high, dtype=torch.float32)
+        self.register_buffer("center", (high_t + low_t) / 2)
+        self.register_buffer("half_range", (high_t - low_t) / 2)
+
+    def forward(self, pre: torch.Tensor) -> torch.Tensor:
+        return self.center + self.half_range * torch.tanh(pre)
+
+
+class MultiHeadActor(nn.Module):
+    """pi_j(s) for j = 1..K: a shared trunk and one output layer of K x act_dim.
+
+    ``forward`` returns all heads, shape (batch, K, act_dim). K = 1 is DDPG's actor.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
+                 generator: torch.Generator, hidden: Sequence[int] = (400, 300), heads: int = 1,
+                 final_variance: float = 0.001) -> None:
+        super().__init__()
+        self.heads, self.act_dim = heads, act_dim
+        self.trunk = nn.Sequential(mlp([obs_dim, *hidden], generator), nn.ReLU())
+        self.out = skip_init(nn.Linear, hidden[-1], heads * act_dim)
+        init_linear(self.out, generator, final_variance)
+        self.bound = BoundedOutput(low, high)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        pre = self.out(self.trunk(obs)).view(*obs.shape[:-1], self.heads, self.act_dim)
+        return self.bound(pre)
+
+
+class Critic(nn.Module):
+    """Q(s, a) with the state in the first layer and the action joining at the second.
+
+    ``state_features`` is exposed so callers that score many actions for the
+    same states (the K-head actor loss, the Q-filter) compute it once.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, generator: torch.Generator,
+                 hidden: Sequence[int] = (400, 300), final_variance: float = 0.001) -> None:
+        super().__init__()
+        self.l1 = skip_init(nn.Linear, obs_dim, hidden[0])
+        init_linear(self.l1, generator)
+        # The action joins the state features at the second layer (Lillicrap et al.).
+        self.rest = mlp([hidden[0] + act_dim, *hidden[1:], 1], generator)
+        init_linear(self.rest[-1], generator, final_variance)
+
+    def state_features(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.relu(self.l1(obs))
+
+    def q_from_features(self, features: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.rest(torch.cat([features, action], dim=-1))
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.q_from_features(self.state_features(obs), action)
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """theta' <- tau theta + (1 - tau) theta' for parameters (buffers are copied)."""
+    with torch.no_grad():
+        tp = list(target.parameters())
+        sp = list(source.parameters())
+        torch._foreach_mul_(tp, 1.0 - tau)
+        torch._foreach_add_(tp, sp, alpha=tau)
+
+
+def make_generator(rng: np.random.Generator) -> torch.Generator:
+    """A torch.Generator seeded from a numpy stream (no global torch RNG)."""
+    g = torch.Generator()
+    g.manual_seed(int(rng.integers(0, 2**63 - 1)))
+    return g

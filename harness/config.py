@@ -1,0 +1,99 @@
+"""Run configuration: what one training run is, resolved to concrete values and hashed."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from agents.registry import get_entry, resolve_config
+from harness.envs import check_env_id
+from harness.teachers.factory import TeacherConfig
+
+
+class ConfigError(ValueError):
+    """A run or grid configuration that cannot run; the message names what and what was expected."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One run: env x agent x teacher x seed x budget."""
+
+    env_id: str
+    """A gymnasium id with a continuous Box action space."""
+    agent: str
+    """A registered agent name (see ``ppmp agents``)."""
+    seed: int = 0
+    """Master seed; env, agent, teacher and evaluation streams are spawned from it."""
+    episodes: int = 100
+    """Number of training episodes."""
+    teacher: TeacherConfig | None = None
+    """The teacher; None = the env's oracle for agents that take feedback, else none."""
+    agent_overrides: dict[str, Any] = field(default_factory=dict)
+    """Agent config fields that differ from the paper's defaults."""
+    eval_every: int = 5
+    """Greedy evaluation after every this many training episodes (0: never)."""
+    eval_episodes: int = 3
+    """Episodes per greedy evaluation (fixed start states, shared by all agents)."""
+    max_episode_steps: int | None = None
+    """Cut episodes shorter than the env's own time limit (tests, quick looks)."""
+    checkpoint: bool = True
+    """Save the final networks as an artifact."""
+
+    def validate(self) -> None:
+        """Raise ConfigError with a one-line reason for any bad value."""
+        try:
+            check_env_id(self.env_id)
+            entry = get_entry(self.agent)
+            resolve_config(self.agent, self.agent_overrides)
+            self.resolved_teacher().validate(self.env_id)
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(str(exc)) from None
+        if not isinstance(self.episodes, int) or self.episodes <= 0:
+            raise ConfigError(f"episodes must be a positive integer, got {self.episodes!r}")
+        if self.eval_every < 0 or self.eval_episodes < 0:
+            raise ConfigError("eval_every and eval_episodes must be >= 0")
+        if self.max_episode_steps is not None and self.max_episode_steps <= 0:
+            raise ConfigError(f"max_episode_steps must be positive, got {self.max_episode_steps}")
+        del entry
+
+    def resolved_teacher(self) -> TeacherConfig:
+        cls = get_entry(self.agent).cls
+        teacher = self.teacher or TeacherConfig(kind="oracle" if cls.takes_feedback else "none")
+        return teacher.resolved(self.env_id, cls.assumes_resolution)
+
+    def resolved(self) -> dict[str, Any]:
+        """The fully resolved configuration (every default filled in) as plain data."""
+        agent_cfg = dataclasses.asdict(resolve_config(self.agent, self.agent_overrides))
+        return {
+            "env": self.env_id,
+            "agent": {"name": self.agent, **agent_cfg},
+            "teacher": dataclasses.asdict(self.resolved_teacher()),
+            "seed": self.seed,
+            "episodes": self.episodes,
+            "eval": {"every": self.eval_every, "episodes": self.eval_episodes},
+            "max_episode_steps": self.max_episode_steps,
+        }
+
+    def cell_key(self) -> str:
+        return cell_key(self.resolved())
+
+
+def cell_key(resolved: dict[str, Any]) -> str:
+    """Stable 16-hex-digit hash of a resolved config (key order and tuple/list do not matter)."""
+    blob = json.dumps(resolved, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{'a': {'b': 1}} -> {'a.b': 1}."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out

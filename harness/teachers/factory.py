@@ -1,0 +1,78 @@
+"""TeacherConfig -> a Teacher instance for an env."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from harness.teachers.base import NoTeacher, Teacher
+from harness.teachers.errors import ERROR_MODELS
+from harness.teachers.experts import EXPERTS, PARTIAL_EXPERTS
+from harness.teachers.oracle import OracleTeacher
+from harness.teachers.schedule import RateSchedule, default_schedule
+
+#: Synthetic teacher kinds that the factory can build.
+TEACHER_KINDS = ("oracle", "partial", "none")
+
+
+@dataclass(frozen=True)
+class TeacherConfig:
+    """Which teacher gives feedback and how; None fields take the env's/agent's default."""
+
+    kind: str = "oracle"
+    """oracle (the env's expert), partial (LunarLander: can fly, cannot land) or none."""
+    error_rate: float = 0.0
+    """Probability that a feedback signal is erroneous, in [0, 1]."""
+    error_model: str = "vector"
+    """vector (negate the whole h, the reference code) or per_dim (flip each component, D-COACH)."""
+    resolution: float | None = None
+    """d as a fraction of the action range; None = 0.125, or 0 for agents that assume no d (D-COACH)."""
+    amount: float | None = None
+    """Flat feedback probability of the schedule; None = the env's default (0.3)."""
+    end: float | None = None
+    """Episode at which feedback stops; None = the env's default."""
+    span: float | None = None
+    """Episodes over which the rate anneals to 0; None = the env's default."""
+
+    def resolved(self, env_id: str, assumes_resolution: bool = True) -> "TeacherConfig":
+        """Every None filled in for ``env_id``."""
+        if self.kind == "none":
+            return TeacherConfig(kind="none", error_rate=0.0, error_model=self.error_model,
+                                 resolution=0.0, amount=0.0, end=0.0, span=1.0)
+        base = default_schedule(env_id)
+        return TeacherConfig(
+            kind=self.kind, error_rate=self.error_rate, error_model=self.error_model,
+            resolution=self.resolution if self.resolution is not None else (0.125 if assumes_resolution else 0.0),
+            amount=self.amount if self.amount is not None else base.amount,
+            end=self.end if self.end is not None else base.end,
+            span=self.span if self.span is not None else base.span,
+        )
+
+    def validate(self, env_id: str) -> None:
+        if self.kind not in TEACHER_KINDS:
+            raise ValueError(f"unknown teacher {self.kind!r}; expected one of: {', '.join(TEACHER_KINDS)}")
+        if not 0.0 <= self.error_rate <= 1.0:
+            raise ValueError(f"error rate {self.error_rate} is outside [0, 1]")
+        if self.error_model not in ERROR_MODELS:
+            raise ValueError(f"unknown error model {self.error_model!r}; expected one of: {', '.join(ERROR_MODELS)}")
+        if self.kind == "oracle" and env_id not in EXPERTS:
+            raise ValueError(f"no synthetic oracle for {env_id!r}; oracles exist for: {', '.join(EXPERTS)} "
+                             "(use --teacher none)")
+        if self.kind == "partial" and env_id not in PARTIAL_EXPERTS:
+            raise ValueError(f"no partial oracle for {env_id!r}; it exists for: {', '.join(PARTIAL_EXPERTS)}")
+
+
+def make_teacher(config: TeacherConfig, env_id: str, action_space: gym.spaces.Box,
+                 rng: np.random.Generator) -> Teacher:
+    """Build the teacher of a *resolved* config."""
+    if config.kind == "none":
+        return NoTeacher()
+    config.validate(env_id)
+    expert = (PARTIAL_EXPERTS if config.kind == "partial" else EXPERTS)[env_id]
+    span = np.asarray(action_space.high, np.float64) - np.asarray(action_space.low, np.float64)
+    assert config.resolution is not None and config.amount is not None
+    schedule = RateSchedule(config.amount, float(config.end or 0.0), float(config.span or 1.0))
+    return OracleTeacher(expert, config.resolution * span, schedule, config.error_rate,
+                         config.error_model, rng, act_dim=span.shape[0], name=config.kind)

@@ -1,0 +1,42 @@
+"""Shared fixtures: one torch thread (determinism, speed) and real stores in tmp_path."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+torch.set_num_threads(1)
+os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Tiny networks keep the fast suite fast; learning quality is measured by benchmark scripts.
+TINY = {"hidden": [16, 16], "batch_size": 8, "learning_starts": 8}
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> str:
+    """A fresh SQLite MLflow store in tmp_path."""
+    return f"sqlite:///{tmp_path / 'mlflow.db'}"
+
+
+def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None,
+            timeout: float = 240) -> subprocess.CompletedProcess:
+    """The real ``ppmp`` console entry point in a subprocess."""
+    full_env = {**os.environ, **(env or {})}
+    return subprocess.run([sys.executable, "-m", "harness.cli", *args], cwd=cwd or ROOT, env=full_env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(autouse=True)
+def _reset_mlflow_uri():
+    """Tests that use mlflow's fluent API set its global URI; reset it after each test."""
+    yield
+    import mlflow
+
+    mlflow.set_tracking_uri(None)

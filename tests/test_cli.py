@@ -1,0 +1,54 @@
+"""The ``ppmp`` CLI end to end: a real run into a real store, and one-line errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from mlflow.tracking import MlflowClient
+
+from tests.conftest import run_cli
+
+
+def test_ppmp_run_tracks_a_run_and_says_how_to_open_it(tmp_path):
+    proc = run_cli("run", "--agent", "ddpg", "--env", "Pendulum-v1", "--episodes", "2", "--eval-every", "1",
+                   "--max-episode-steps", "30", "--set", "hidden=[16,16]", "--set", "batch_size=8",
+                   "--experiment", "cli", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert (tmp_path / "mlflow.db").exists()  # the embedded default: a SQLite file in the project folder
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    run = client.get_run(summary["run_id"])
+    assert run.info.status == "FINISHED" and run.data.tags["teacher"] == "none"
+    assert summary["run_id"] in proc.stderr and "ppmp ui" in proc.stderr
+    assert len(summary["train_return"]) == 2
+
+
+def test_tracking_uri_flag_overrides_the_environment(tmp_path):
+    other = f"sqlite:///{tmp_path / 'other.db'}"
+    proc = run_cli("run", "--agent", "ddpg", "--env", "Pendulum-v1", "--episodes", "1", "--eval-every", "0",
+                   "--max-episode-steps", "10", "--set", "hidden=[8]", "--tracking-uri", other, cwd=tmp_path,
+                   env={"MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path / 'env.db'}"})
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "other.db").exists() and not (tmp_path / "env.db").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--agent", "nope", "--env", "Pendulum-v1"], "unknown agent 'nope'"),
+    (["--agent", "ddpg", "--env", "Nope-v0"], "unknown env 'Nope-v0'"),
+    (["--agent", "ddpg", "--env", "CartPole-v1"], "Discrete action space"),
+    (["--agent", "ddpg", "--env", "Pendulum-v1", "--error-rate", "1.5"], "expected a number in [0, 1]"),
+    (["--agent", "ddpg", "--env", "Pendulum-v1", "--error-rate", "-0.1"], "expected a number in [0, 1]"),
+    (["--agent", "ddpg", "--env", "Pendulum-v1", "--episodes", "0"], "expected a positive integer"),
+    (["--agent", "ddpg", "--env", "Pendulum-v1", "--episodes", "-3"], "expected a positive integer"),
+    (["--agent", "ddpg", "--env", "Pendulum-v1", "--tracking-uri", "http://127.0.0.1:9"],
+     "cannot reach tracking server"),
+    (["--agent", "ddpg", "--env", "Pendulum-v1", "--set", "nonsense=1"], "unknown ddpg config field"),
+])
+def test_bad_input_is_one_line_and_nonzero_and_records_nothing(tmp_path, args, message):
+    proc = run_cli("run", *args, cwd=tmp_path, timeout=60)
+    assert proc.returncode != 0
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert message in lines[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "mlflow.db").exists()

@@ -1,0 +1,28 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.envs import PAPER_ENVS, EnvError, check_env_id, make_env
+
+
+@pytest.mark.parametrize("env_id", PAPER_ENVS)
+def test_paper_envs_have_continuous_box_actions(env_id):
+    env = make_env(env_id)
+    assert np.issubdtype(env.action_space.dtype, np.floating)
+    env.close()
+
+
+def test_any_continuous_gymnasium_id_is_accepted():
+    check_env_id("MountainCarContinuous-v0")
+    check_env_id("BipedalWalker-v3")
+
+
+@pytest.mark.parametrize("env_id, message", [("NoSuchEnv-v9", "unknown env 'NoSuchEnv-v9'"),
+                                             ("CartPole-v1", "Discrete action space"),
+                                             ("LunarLander-v3", "Discrete action space")])
+def test_unknown_or_discrete_env_names_it_and_lists_supported(env_id, message):
+    with pytest.raises(EnvError) as info:
+        make_env(env_id)
+    text = str(info.value)
+    assert message in text and "Pendulum-v1" in text and "\n" not in text

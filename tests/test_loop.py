@@ -1,0 +1,103 @@
+"""The interaction loop: determinism, evaluation cadence, terminal vs truncated, metrics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from agents import make_agent
+from harness.config import RunConfig
+from harness.loop import Streams, train
+from harness.tracking import MemoryTracker
+from tests.conftest import TINY
+
+
+def tiny(agent="ddpg", env="Pendulum-v1", seed=0, episodes=3, **kw):
+    return RunConfig(env_id=env, agent=agent, seed=seed, episodes=episodes, agent_overrides=dict(TINY),
+                     max_episode_steps=kw.pop("max_episode_steps", 60), **kw)
+
+
+def test_same_seed_same_curve_different_seed_different_curve():
+    a = train(tiny(seed=1)).train_returns
+    b = train(tiny(seed=1)).train_returns
+    c = train(tiny(seed=2)).train_returns
+    assert a == b
+    assert a != c
+
+
+def test_streams_are_independent_per_consumer():
+    s = Streams.from_seed(0)
+    draws = [g.random() for g in (s.env, s.agent, s.teacher, s.eval)]
+    assert len(set(draws)) == 4
+
+
+def test_eval_cadence_and_per_episode_metrics():
+    tracker = MemoryTracker()
+    result = train(tiny(episodes=4, eval_every=2), tracker)
+    assert [e for e, _ in result.eval_returns] == [2, 4]
+    assert [s for s, _ in tracker.metrics["train/return"]] == [1, 2, 3, 4]
+    assert [s for s, _ in tracker.metrics["eval/return"]] == [2, 4]
+    steps = tracker.history("env/steps")
+    assert steps == [60, 120, 180, 240]
+    assert {"config.yaml", "episodes.csv", "checkpoint.pt"} <= set(tracker.artifacts)
+    assert tracker.history("feedback/cumulative") == [0, 0, 0, 0]  # DDPG: no teacher
+
+
+def test_time_limit_truncation_is_not_stored_as_terminal():
+    """Pendulum never terminates: every stored transition must keep bootstrapping."""
+    result = train(tiny(episodes=2, max_episode_steps=30))
+    buf = result.agent.buffer
+    assert len(buf) == 60
+    assert buf.done[: len(buf)].sum() == 0
+
+
+def test_real_terminal_state_is_stored_as_terminal():
+    """MountainCar terminates at the flag: with a push that always reaches it, done is set once."""
+    from agents.base import Proposal, Transition
+    from harness.envs import make_env
+
+    env = make_env("MountainCarContinuous-v0")
+    agent = make_agent("ddpg", env.observation_space, env.action_space, rng=np.random.default_rng(0), **TINY)
+    obs, _ = env.reset(seed=0)
+    for _ in range(999):
+        action = np.array([1.0 if obs[1] >= 0 else -1.0], np.float32)
+        nxt, r, term, trunc, _ = env.step(action)
+        agent.observe(Transition(obs, action, float(r), nxt, term, trunc, None, Proposal(action, obs)))
+        obs = nxt
+        if term or trunc:
+            break
+    assert term
+    assert agent.buffer.done[: len(agent.buffer)].sum() == 1 and agent.buffer.done[len(agent.buffer) - 1] == 1
+
+
+def test_updates_begin_once_a_batch_is_stored_and_losses_are_logged():
+    result = train(tiny(episodes=3, max_episode_steps=100))
+    losses = [r.extra["loss/critic"] for r in result.records]
+    assert all(np.isfinite(losses))
+    assert result.agent.updates == 300 - 8 + 1  # one update per step from the 8th transition on
+
+
+def test_agent_draws_nothing_from_the_global_torch_rng():
+    torch.manual_seed(123)
+    before = torch.random.get_rng_state()
+    train(tiny(episodes=1, max_episode_steps=20))
+    assert torch.equal(before, torch.random.get_rng_state())
+
+
+def test_config_validation_messages():
+    from harness.config import ConfigError
+
+    with pytest.raises(ConfigError, match="episodes must be a positive integer"):
+        RunConfig("Pendulum-v1", "ddpg", episodes=0).validate()
+    with pytest.raises(ConfigError, match="unknown agent"):
+        RunConfig("Pendulum-v1", "nope").validate()
+    with pytest.raises(ConfigError, match="unknown ddpg config field"):
+        RunConfig("Pendulum-v1", "ddpg", agent_overrides={"lr": 1}).validate()
+
+
+def test_cell_key_is_stable_and_sensitive():
+    a, b = tiny(seed=1), tiny(seed=1)
+    assert a.cell_key() == b.cell_key()
+    assert tiny(seed=2).cell_key() != a.cell_key()
+    assert RunConfig("Pendulum-v1", "ddpg").cell_key() != RunConfig("Pendulum-v1", "ddpg-authors").cell_key()
