@@ -1,0 +1,183 @@
+"""``ppmp study``: the Optuna sensitivity study (by default PPMP's N_Q x N_P on Pendulum)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from harness.cli.common import CliError, add_store_options, one_torch_thread, positive_int, progress_bar
+
+DEFAULT_OUT = Path("reports/figures/sensitivity")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from studies.sensitivity import DEFAULT_CONFIG, SAMPLERS
+
+    p = sub.add_parser("study", help="Optuna sensitivity study (N_Q x N_P by default), tracked in MLflow",
+                       description="Run (or join) an Optuna study whose trials train an agent over several "
+                       "seeds; several processes on one --storage share the study and its trial cap.")
+    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                   help="study YAML: search space, budget, seeds (default: studies/sensitivity.yaml)")
+    p.add_argument("--trials", type=positive_int, default=None,
+                   help="global trial cap over all processes (default: the config's; grid: at most its size)")
+    p.add_argument("--storage", default=None,
+                   help="Optuna RDB storage URL (default: sqlite:///./optuna.db; any SQLAlchemy URL)")
+    p.add_argument("--study-name", default=None, help="Optuna study name (default: the config's)")
+    p.add_argument("--sampler", choices=SAMPLERS, default=None, help="default: the config's")
+    p.add_argument("--seeds", type=positive_int, default=None, help="seeds per trial: 0..S-1 (default: the config's)")
+    p.add_argument("--budget-steps", type=positive_int, default=None,
+                   help="env steps the objective averages over (default: the config's; the paper: 15000)")
+    p.add_argument("-j", "--jobs", type=positive_int, default=1,
+                   help="worker processes started here (more can join from anywhere with the same --storage)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help=f"folder for trials.csv and the figures (default: {DEFAULT_OUT})")
+    p.add_argument("--report-only", action="store_true", help="run no trial; write the outputs of the stored study")
+    add_store_options(p, "sensitivity")
+    p.set_defaults(handler=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    from studies import sensitivity as S
+
+    config = S.load_config(args.config, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
+                           seeds=args.seeds, budget_steps=args.budget_steps)
+    storage_url = args.storage or S.default_storage_url()
+    S.check_storage_url(storage_url)
+    from harness.tracking import MlflowTracker
+
+    if args.report_only:
+        study = S.load_study(config, storage_url)
+        tracker = MlflowTracker(args.tracking_uri, args.experiment)
+        return _finish(args, config, study, storage_url, tracker, errors=[])
+
+    one_torch_thread()
+    lock = S.StudyLock(storage_url, config.name)
+    with lock():  # processes started together must not both create the stores' tables
+        tracker = MlflowTracker(args.tracking_uri, args.experiment)
+        storage = S.open_storage(storage_url)
+    study = S.open_study(config, storage, storage_url, lock)
+    S.study_run_id(study, tracker, storage_url, lock)
+    errors: list[str] = []
+    if args.jobs == 1:
+        _run_here(config, storage_url, tracker, study)
+    else:
+        errors = _run_spawned(args.jobs, config, storage_url, tracker, study)
+    return _finish(args, config, study, storage_url, tracker, errors)
+
+
+def _done(study) -> int:
+    from optuna.trial import TrialState
+
+    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
+
+
+class _Bars:
+    """Rich progress for an in-process worker: the study's trials, and the episodes of the current seed."""
+
+    def __init__(self, bar, study, config) -> None:
+        self.bar, self.study, self.config = bar, study, config
+        self.trials = bar.add_task("trials", total=config.trial_cap, completed=_done(study), status="")
+        self.seed = bar.add_task("waiting", total=config.episodes, status="")
+        self.number, self.label = -1, ""
+
+    def trial_started(self, number, params) -> None:
+        self.number = number
+        self.label = " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items())
+        self._seed_row(0)
+
+    def _seed_row(self, index: int) -> None:
+        self.bar.reset(self.seed, total=self.config.episodes,
+                       description=f"trial {self.number} seed {index + 1}/{len(self.config.seeds)}")
+        self.bar.update(self.seed, status=self.label)
+
+    def episode(self, record) -> None:
+        self.bar.update(self.seed, advance=1, status=f"{self.label}  return {record.train_return:8.1f}")
+
+    def seed_finished(self, number, index, value) -> None:
+        if index + 1 < len(self.config.seeds):
+            self._seed_row(index + 1)
+
+    def trial_finished(self, number, state, value) -> None:
+        shown = "" if value is None else f" {value:.1f}"
+        self.bar.update(self.trials, completed=_done(self.study), status=f"last: #{number} {state}{shown}")
+
+
+def _run_here(config, storage_url, tracker, study) -> None:
+    from studies.sensitivity import run_worker
+
+    with progress_bar() as bar:
+        run_worker(config, storage_url, tracker, _Bars(bar, study, config))
+
+
+def _run_spawned(jobs: int, config, storage_url, tracker, study) -> list[str]:
+    """``jobs`` worker processes on the shared storage; the bar follows the study's trial count."""
+    import multiprocessing as mp
+
+    from optuna.trial import TrialState
+
+    from studies.sensitivity import worker_process
+
+    ctx = mp.get_context("spawn")  # no forked torch/sqlite state in the workers
+    errors = ctx.Queue()
+    procs = [ctx.Process(target=worker_process, name=f"study-worker-{i}",
+                         args=(config, storage_url, tracker.uri, tracker.experiment, errors)) for i in range(jobs)]
+    for proc in procs:
+        proc.start()
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task(f"trials ({jobs} workers)", total=config.trial_cap, completed=_done(study),
+                                status="")
+            while any(proc.is_alive() for proc in procs):
+                time.sleep(2.0)
+                running = len(study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)))
+                bar.update(task, completed=_done(study), status=f"running {running}")
+            bar.update(task, completed=_done(study), status="")
+    except KeyboardInterrupt:
+        for proc in procs:  # they got the same SIGINT: let them mark their trials and runs first
+            proc.join(timeout=30)
+        raise
+    for proc in procs:
+        proc.join()
+    messages = []
+    while not errors.empty():
+        messages.append(errors.get())
+    return messages
+
+
+def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int:
+    from reports.sensitivity import write_outputs
+    from studies import sensitivity as S
+
+    trials = S.trials_frame(study, config)
+    seeds = S.seed_frame(trials, config)
+    outputs = write_outputs(study, trials, seeds, config.param_names, args.out, agent=config.agent,
+                            env=config.env_id, budget_steps=config.budget_steps,
+                            log_params={p.name for p in config.space if p.log})
+    run_id = study.user_attrs.get(f"mlflow_run_id:{tracker.uri}#{tracker.experiment}")
+    if run_id:
+        from harness.tracking import with_retry
+
+        for out in outputs:
+            if out.path is not None:
+                with_retry(lambda: tracker.client.log_artifact(run_id, str(out.path), "study"), "log output")
+    err = sys.stderr
+    counts = trials["state"].value_counts().to_dict() if len(trials) else {}
+    summary = ", ".join(f"{counts[s]} {s.lower()}" for s in ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")
+                        if counts.get(s))
+    print(f"study {config.name!r} in {S.redact(storage_url)}: {len(trials)} trials ({summary or 'none'})",
+          file=err)
+    complete = trials[trials["state"] == "COMPLETE"]
+    if len(complete):
+        best = complete.loc[complete["value"].idxmax()]
+        label = " ".join(f"{p}={best[p]}" for p in config.param_names)
+        print(f"best objective {best['value']:.1f} at {label} (trial {int(best['number'])})", file=err)
+    for out in outputs:
+        print(f"  {out.name}: {out.path}" if out.path else f"  {out.name}: {out.note}", file=err)
+    print(f"open the study: {S.dashboard_command(storage_url)}   (pip install optuna-dashboard)", file=err)
+    print(f"MLflow: experiment {tracker.experiment!r} in {tracker.uri} (ppmp ui --tracking-uri {tracker.uri})",
+          file=err)
+    if errors:
+        raise CliError(f"{len(errors)} worker(s) failed: {errors[0]}", status=1)
+    return 0

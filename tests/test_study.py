@@ -1,0 +1,240 @@
+"""``ppmp study``: a real Optuna storage (SQLite in tmp_path), real training, a real MLflow store."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import pytest
+import yaml
+from mlflow.tracking import MlflowClient
+from optuna.trial import TrialState
+
+from harness.cli import main as ppmp
+from harness.loop import EpisodeRecord
+from harness.tracking import MlflowTracker
+from studies import sensitivity as S
+from tests.conftest import ROOT, TINY, run_cli
+
+# Until PPMP is on main, the study searches DDPG fields; the machinery is agent-agnostic.
+AGENT, SPACE = "ddpg", {"lr_actor": {"values": [1e-4, 1e-3, 1e-2]}, "tau": {"values": [1e-3, 1e-2, 5e-2]}}
+
+
+def write_config(path: Path, space=None, study=None, run=None) -> Path:
+    body = {
+        "study": {"name": "t", "sampler": "grid", "seeds": 2, "pruner": "none", **(study or {})},
+        "run": {"env": "Pendulum-v1", "agent": AGENT, "budget_steps": 40, "max_episode_steps": 20,
+                "overrides": dict(TINY), **(run or {})},
+        "search_space": SPACE if space is None else space,
+    }
+    path.write_text(yaml.safe_dump(body))
+    return path
+
+
+def store_args(tmp_path: Path) -> list[str]:
+    return ["--storage", f"sqlite:///{tmp_path / 'optuna.db'}", "--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}",
+            "--out", str(tmp_path / "out")]
+
+
+def load(tmp_path: Path, name: str = "t") -> optuna.Study:
+    return optuna.load_study(study_name=name, storage=f"sqlite:///{tmp_path / 'optuna.db'}")
+
+
+def mlflow_runs(tmp_path: Path) -> dict[str, list]:
+    client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    exp = client.get_experiment_by_name("sensitivity")
+    runs = client.search_runs([exp.experiment_id], max_results=1000)
+    out: dict[str, list] = {"study": [], "trial": [], "seed": []}
+    for r in runs:
+        out[r.data.tags["kind"]].append(r)
+    return out
+
+
+def records(lengths: list[int], returns: list[float]) -> list[EpisodeRecord]:
+    out, total = [], 0
+    for i, (n, ret) in enumerate(zip(lengths, returns), 1):
+        total += n
+        out.append(EpisodeRecord(i, ret, n, total, 0, 0, 0))
+    return out
+
+
+def test_budget_return_averages_the_episodes_that_start_within_the_budget():
+    recs = records([200] * 80, list(range(80)))
+    assert S.budget_return(recs, 15_000) == pytest.approx(sum(range(75)) / 75)  # the paper's 75 episodes
+    assert S.budget_return(recs, 401) == pytest.approx((0 + 1 + 2) / 3)  # the third starts at step 400
+    assert S.budget_return(records([50, 100, 30], [-1.0, -2.0, -9.0]), 150) == pytest.approx(-1.5)
+
+
+def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(tmp_path):
+    config = write_config(tmp_path / "s.yaml", space={"lr_actor": [1e-4, 1e-3], "tau": [1e-3, 1e-2]})
+    proc = run_cli("study", "--config", str(config), *store_args(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    assert f"optuna-dashboard sqlite:///{tmp_path / 'optuna.db'}" in proc.stderr
+
+    study = load(tmp_path)
+    trials = study.get_trials()
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
+    grid = {(a, b) for a, b in itertools.product([1e-4, 1e-3], [1e-3, 1e-2])}
+    assert {(t.params["lr_actor"], t.params["tau"]) for t in trials} == grid
+
+    table = pd.read_csv(tmp_path / "out" / "trials.csv")
+    assert sorted(table["number"]) == [0, 1, 2, 3] and set(table["state"]) == {"COMPLETE"}
+    for png in ("sensitivity.png", "importances.png", "slice.png"):
+        assert (tmp_path / "out" / png).stat().st_size > 10_000, png
+    assert (tmp_path / "out" / "sensitivity.pdf").exists()
+
+    runs = mlflow_runs(tmp_path)
+    assert len(runs["study"]) == 1 and len(runs["trial"]) == 4 and len(runs["seed"]) == 8
+    study_run = runs["study"][0]
+    by_id = {r.info.run_id: r for r in runs["trial"]}
+    for t in trials:
+        run = by_id[t.user_attrs["mlflow_run_id"]]
+        assert run.info.status == "FINISHED" and run.data.tags["mlflow.parentRunId"] == study_run.info.run_id
+        assert float(run.data.params["lr_actor"]) == t.params["lr_actor"]
+        assert run.data.metrics["objective"] == pytest.approx(t.value)
+        seeds = t.user_attrs["seed_returns"]
+        assert [run.data.metrics[f"return/seed_{s}"] for s in (0, 1)] == pytest.approx(seeds)
+        assert t.value == pytest.approx(sum(seeds) / 2)
+        row = table[table["number"] == t.number].iloc[0]
+        assert [row["seed_0"], row["seed_1"]] == pytest.approx(seeds)
+    for seed_run in runs["seed"]:  # each seed's training run sits under its trial's run
+        assert seed_run.data.tags["mlflow.parentRunId"] in by_id
+        assert seed_run.info.status == "FINISHED" and "train/return" in seed_run.data.metrics
+    assert {a.path for a in MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").list_artifacts(
+        study_run.info.run_id, "study")} >= {"study/trials.csv", "study/sensitivity.png"}
+
+
+def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplicated(tmp_path):
+    """A 3 x 3 grid capped at 6 trials, run by two `ppmp study` processes started together."""
+    config = write_config(tmp_path / "s.yaml", study={"seeds": 1}, run={"budget_steps": 100, "max_episode_steps": 50})
+    cmd = [sys.executable, "-m", "harness.cli", "study", "--config", str(config), "--trials", "6",
+           *store_args(tmp_path)]
+    procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=240) for p in procs]
+    for p, (_, err) in zip(procs, outs):
+        assert p.returncode == 0, err
+
+    trials = load(tmp_path).get_trials()
+    assert sorted(t.number for t in trials) == list(range(6))
+    assert all(t.state == TrialState.COMPLETE for t in trials)
+    points = [(t.params["lr_actor"], t.params["tau"]) for t in trials]
+    grid = set(itertools.product(*SPACE["lr_actor"].values(), *SPACE["tau"].values()))
+    assert len(set(points)) == 6 and set(points) <= grid  # six different grid points, none twice
+    assert len({t.user_attrs["worker"] for t in trials}) == 2  # both processes ran trials
+    runs = mlflow_runs(tmp_path)
+    assert len(runs["study"]) == 1 and len(runs["trial"]) == 6 and len(runs["seed"]) == 6
+    assert {r.info.run_id for r in runs["trial"]} == {t.user_attrs["mlflow_run_id"] for t in trials}
+
+
+def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
+    """A recorded trial whose running mean is 0 (Pendulum returns are negative): the next one is pruned."""
+    config = S.load_config(write_config(tmp_path / "s.yaml", space={"lr_actor": [1e-4, 1e-3]},
+                                        study={"seeds": 3, "pruner": "median", "pruner_startup_trials": 1}))
+    url = f"sqlite:///{tmp_path / 'optuna.db'}"
+    lock = S.StudyLock(url, config.name)
+    study = S.open_study(config, S.open_storage(url), url, lock)
+    study.add_trial(optuna.trial.create_trial(
+        params={"lr_actor": 1e-4}, distributions={"lr_actor": optuna.distributions.FloatDistribution(1e-4, 1e-3)},
+        value=0.0, intermediate_values={0: 0.0, 1: 0.0, 2: 0.0}))
+    tracker = MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity")
+    report = S.run_worker(config, url, tracker)
+
+    assert report.trials == [(1, "PRUNED", None)]  # the other grid point, pruned after its first seed
+    pruned = load(tmp_path).trials[1]
+    assert pruned.params == {"lr_actor": 1e-3} and list(pruned.intermediate_values) == [0]
+    runs = mlflow_runs(tmp_path)
+    (trial_run,) = runs["trial"]
+    assert trial_run.data.tags["optuna.state"] == "PRUNED" and "objective" not in trial_run.data.metrics
+    assert len(runs["seed"]) == 1
+
+
+def test_a_failed_grid_point_is_run_again_and_not_counted(tmp_path):
+    config = S.load_config(write_config(tmp_path / "s.yaml", space={"tau": [1e-3, 1e-2]}, study={"seeds": 1}))
+    url = f"sqlite:///{tmp_path / 'optuna.db'}"
+    study = S.open_study(config, S.open_storage(url), url, S.StudyLock(url, config.name))
+    study.add_trial(optuna.trial.create_trial(
+        state=TrialState.FAIL, params={"tau": 1e-2},
+        distributions={"tau": optuna.distributions.FloatDistribution(1e-3, 1e-2)}))
+    S.run_worker(config, url, MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"))
+    trials = load(tmp_path).get_trials()
+    assert [t.state for t in trials] == [TrialState.FAIL, TrialState.COMPLETE, TrialState.COMPLETE]
+    assert sorted(t.params["tau"] for t in trials[1:]) == [1e-3, 1e-2]
+
+
+def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_path):
+    config = write_config(tmp_path / "s.yaml", space={"tau": [1e-3, 1e-2]},
+                          study={"seeds": 1}, run={"budget_steps": 600, "max_episode_steps": 100})
+    env = {**os.environ, "PPMP_STUDY_HEARTBEAT_S": "1"}
+    cmd = [sys.executable, "-m", "harness.cli", "study", "--config", str(config), *store_args(tmp_path)]
+    victim = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # wait until it trains its first trial
+            time.sleep(0.1)
+            if (tmp_path / "optuna.db").exists():
+                try:
+                    if load(tmp_path).get_trials(states=(TrialState.RUNNING,)):
+                        break
+                except Exception:  # the study (or its tables) may not exist yet
+                    pass
+        else:
+            pytest.fail("the first worker never started a trial")
+        os.kill(victim.pid, signal.SIGKILL)
+    finally:
+        victim.wait(timeout=30)
+    time.sleep(3.5)  # past the grace period (3 heartbeats)
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    trials = load(tmp_path).get_trials()
+    assert [t.state for t in trials].count(TrialState.FAIL) == 1
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert sorted(t.params["tau"] for t in complete) == [1e-3, 1e-2]
+    runs = mlflow_runs(tmp_path)
+    assert all(r.info.status != "RUNNING" for rs in runs.values() for r in rs if r.data.tags["kind"] != "study")
+
+
+@pytest.mark.parametrize("space, study, message", [
+    ({"nonsense": [1, 2]}, {}, "'nonsense' is not a ddpg config field"),
+    ({"lr_actor": {"low": 0.1, "high": 0.01}}, {"sampler": "tpe"}, "low 0.1 > high 0.01"),
+    (None, {"sampler": "annealing"}, "unknown sampler 'annealing'"),
+    ({"batch_size": {"type": "float", "values": [8, 16]}}, {}, "batch_size is a int field"),
+    ({"batch_size": {"values": [8, "big"]}}, {}, "'big' is not a valid int for batch_size"),
+    ({"lr_actor": {"low": 1e-4, "high": 1e-2}}, {}, "the grid sampler needs values"),
+    ({"lr_actor": {"values": [1e-3], "stride": 2}}, {}, "unknown key(s) stride"),
+    ({"lr_actor": {"low": 0.0, "high": 1e-2, "log": True}}, {"sampler": "tpe"}, "a log scale needs low > 0"),
+    ({"hidden": [[8], [16]]}, {}, "only int, float, bool and str fields can be searched"),
+])
+def test_a_bad_search_space_is_one_line_before_any_trial(tmp_path, monkeypatch, capsys, space, study, message):
+    monkeypatch.chdir(tmp_path)  # the default stores (./optuna.db, ./mlflow.db) must not appear
+    config = write_config(tmp_path / "s.yaml", space=space, study=study)
+    status = ppmp(["study", "--config", str(config)])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert status != 0 and len(lines) == 1, err
+    assert message in lines[0] and "Traceback" not in err
+    assert not (tmp_path / "optuna.db").exists() and not (tmp_path / "mlflow.db").exists()
+
+
+def test_a_study_refuses_another_configuration_and_keeps_its_trials(tmp_path, capsys):
+    config = write_config(tmp_path / "s.yaml", space={"tau": [1e-3]}, study={"seeds": 1})
+    assert ppmp(["study", "--config", str(config), *store_args(tmp_path)]) == 0
+    capsys.readouterr()
+    status = ppmp(["study", "--config", str(config), "--budget-steps", "60", *store_args(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status != 0 and len(err) == 1 and "was created with a different budget_steps" in err[0]
+    assert len(load(tmp_path).get_trials()) == 1
+
+
+def test_report_only_needs_an_existing_study(tmp_path, capsys):
+    config = write_config(tmp_path / "s.yaml")
+    status = ppmp(["study", "--config", str(config), "--report-only", *store_args(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status != 0 and len(err) == 1 and "no study 't'" in err[0]
