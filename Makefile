@@ -30,8 +30,10 @@ SEED ?= 0
 run: $(STAMP)
 	$(PPMP) run --agent $(AGENT) --env $(ENV) --episodes $(EPISODES) --seed $(SEED)
 
+# PPMP, PMP, DDPG (both settings) and D-COACH on Pendulum-v1 with the oracle (error 0): 3 seeds x 60 episodes.
 bench-learning: $(STAMP)
-	$(PY) -m studies.bench_learning
+	$(PY) -m studies.bench_learning --agents ppmp pmp ddpg ddpg-authors dcoach --seeds 0 1 2 --episodes 60 \
+		--at 10 20 30 60
 
 clean:
 	rm -rf $(VENV) *.egg-info

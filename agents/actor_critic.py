@@ -48,8 +48,11 @@ class ActorCriticConfig:
     """OU damping."""
     ou_dt: float = 0.01
     """OU time step."""
-    final_variance: float = 0.001
-    """Variance of the uniform initialisation of the output layers."""
+    actor_init: float = 0.001
+    """Half-width of the uniform init of the actor's output layer (the paper's "initial
+    variance", which the authors' code uses as this bound); sets how far the K heads differ at first."""
+    critic_init: float = 0.003
+    """Half-width of the uniform init of the critic's output layer (Lillicrap et al.)."""
     learning_starts: int = 64
     """Updates begin once the buffer holds this many transitions (at least a batch)."""
 
@@ -65,8 +68,8 @@ class ActorCriticAgent(Agent):
         g = make_generator(rng)
         c = config
         self.actor = MultiHeadActor(self.obs_dim, self.act_dim, self.low, self.high, g,
-                                    c.hidden, c.heads, c.final_variance)
-        self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.final_variance)
+                                    c.hidden, c.heads, c.actor_init)
+        self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.critic_init)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.lr_actor)
@@ -113,17 +116,18 @@ class ActorCriticAgent(Agent):
         self.updates += 1
         return {"loss/critic": critic_loss, "loss/actor": actor_loss}
 
-    def _critic_step(self, batch: dict[str, torch.Tensor]) -> float:
-        c = self.config
+    def td_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """y = r + gamma Q'(s', pi'_j(s')) with j the head stored with each transition."""
         with torch.no_grad():
             next_heads = self.actor_target(batch["next_obs"])  # (N, K, act)
-            # The target uses the head that acted when the transition was stored.
             idx = batch["head"].view(-1, 1, 1).expand(-1, 1, self.act_dim)
             next_action = next_heads.gather(1, idx).squeeze(1)
             target_q = self.critic_target(batch["next_obs"], next_action)
             # Terminal states stop bootstrapping; time-limit truncation does not.
-            y = batch["reward"] + c.gamma * (1.0 - batch["done"]) * target_q
-        loss = F.mse_loss(self.critic(batch["obs"], batch["action"]), y)
+            return batch["reward"] + self.config.gamma * (1.0 - batch["done"]) * target_q
+
+    def _critic_step(self, batch: dict[str, torch.Tensor]) -> float:
+        loss = F.mse_loss(self.critic(batch["obs"], batch["action"]), self.td_target(batch))
         self.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.critic_opt.step()

@@ -1,7 +1,8 @@
 """The paper's networks: (400, 300) ReLU MLPs with tanh outputs scaled to the bounds.
 
-Initialisation follows Lillicrap et al. (hidden layers uniform in +-1/sqrt(fan_in))
-with the paper's final-layer variance (0.001, drawn uniform), always from an
+Initialisation follows Lillicrap et al. (hidden layers uniform in +-1/sqrt(fan_in),
+output layers uniform in +-bound: 0.001 for the actor as in the authors' code, whose
+``initial_variance`` is that bound, 0.003 for critic and predictor), always from an
 explicit ``torch.Generator`` so the same seed gives the same networks.
 """
 
@@ -16,9 +17,9 @@ from torch import nn
 from torch.nn.utils import skip_init
 
 
-def init_linear(layer: nn.Linear, generator: torch.Generator, final_variance: float | None = None) -> None:
-    """Fan-in uniform init, or uniform with the given variance for output layers."""
-    bound = math.sqrt(3.0 * final_variance) if final_variance is not None else 1.0 / math.sqrt(layer.in_features)
+def init_linear(layer: nn.Linear, generator: torch.Generator, bound: float | None = None) -> None:
+    """Uniform in +-bound (output layers), else in +-1/sqrt(fan_in)."""
+    bound = bound if bound is not None else 1.0 / math.sqrt(layer.in_features)
     with torch.no_grad():
         layer.weight.uniform_(-bound, bound, generator=generator)
         layer.bias.uniform_(-bound, bound, generator=generator)
@@ -58,12 +59,12 @@ class MultiHeadActor(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
                  generator: torch.Generator, hidden: Sequence[int] = (400, 300), heads: int = 1,
-                 final_variance: float = 0.001) -> None:
+                 final_init: float = 0.001) -> None:
         super().__init__()
         self.heads, self.act_dim = heads, act_dim
         self.trunk = nn.Sequential(mlp([obs_dim, *hidden], generator), nn.ReLU())
         self.out = skip_init(nn.Linear, hidden[-1], heads * act_dim)
-        init_linear(self.out, generator, final_variance)
+        init_linear(self.out, generator, final_init)
         self.bound = BoundedOutput(low, high)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -79,13 +80,13 @@ class Critic(nn.Module):
     """
 
     def __init__(self, obs_dim: int, act_dim: int, generator: torch.Generator,
-                 hidden: Sequence[int] = (400, 300), final_variance: float = 0.001) -> None:
+                 hidden: Sequence[int] = (400, 300), final_init: float = 0.003) -> None:
         super().__init__()
         self.l1 = skip_init(nn.Linear, obs_dim, hidden[0])
         init_linear(self.l1, generator)
         # The action joins the state features at the second layer (Lillicrap et al.).
         self.rest = mlp([hidden[0] + act_dim, *hidden[1:], 1], generator)
-        init_linear(self.rest[-1], generator, final_variance)
+        init_linear(self.rest[-1], generator, final_init)
 
     def state_features(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.relu(self.l1(obs))
@@ -95,6 +96,17 @@ class Critic(nn.Module):
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.q_from_features(self.state_features(obs), action)
+
+
+class Predictor(MultiHeadActor):
+    """P(s | phi): regresses the corrected actions of B_c (one head, same shape as the actor)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
+                 generator: torch.Generator, hidden: Sequence[int] = (400, 300), final_init: float = 0.003) -> None:
+        super().__init__(obs_dim, act_dim, low, high, generator, hidden, heads=1, final_init=final_init)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return super().forward(obs)[..., 0, :]
 
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:

@@ -10,7 +10,9 @@ import gymnasium as gym
 import numpy as np
 
 from agents.base import Agent
+from agents.dcoach import DCOACH
 from agents.ddpg import DDPG
+from agents.ppmp import PPMP
 
 
 @dataclass(frozen=True)
@@ -23,9 +25,12 @@ class AgentEntry:
 
 
 REGISTRY: dict[str, AgentEntry] = {
+    "ppmp": AgentEntry(PPMP, {}, "PPMP: multihead actor-critic, Selector, Predictor and Q-filter"),
+    "pmp": AgentEntry(PPMP, {"use_predictor": False}, "PMP: PPMP without predictor and Q-filter"),
     "ddpg": AgentEntry(DDPG, {}, "DDPG with PPMP's learning rates, tau and noise (fair baseline)"),
     "ddpg-authors": AgentEntry(DDPG, {"lr_critic": 1e-3, "tau": 1e-3},
                                "DDPG as in the authors' baseline: critic lr 0.001, tau 0.001"),
+    "dcoach": AgentEntry(DCOACH, {}, "D-COACH: policy regressed on corrections only (teacher d = 0)"),
 }
 
 

@@ -52,3 +52,12 @@ def test_bad_input_is_one_line_and_nonzero_and_records_nothing(tmp_path, args, m
     assert len(lines) == 1, proc.stderr
     assert message in lines[0] and "Traceback" not in proc.stderr
     assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_ppmp_agents_lists_every_agent_with_paper_defaults():
+    proc = run_cli("agents", env={"COLUMNS": "200"}, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    for name in ["ppmp:", "pmp:", "ddpg:", "ddpg-authors:", "dcoach:"]:
+        assert name in out
+    assert "n_q" in out and "4000" in out and "default teacher: synthetic oracle, d = 0" in out

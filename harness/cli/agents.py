@@ -19,7 +19,11 @@ def handle(args: argparse.Namespace) -> int:
 
     console = Console()
     for name, entry in REGISTRY.items():
-        table = Table(title=f"{name}: {entry.summary}", title_justify="left", show_header=True)
+        cls = entry.cls
+        teacher = ("synthetic oracle, d = 12.5% of the action range" if cls.assumes_resolution else
+                   "synthetic oracle, d = 0") if cls.takes_feedback else "none (learns from reward only)"
+        table = Table(title=f"{name}: {entry.summary}\ndefault teacher: {teacher}", title_justify="left",
+                      show_header=True)
         table.add_column("field")
         table.add_column("default")
         table.add_column("meaning")

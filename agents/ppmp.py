@@ -1,0 +1,190 @@
+"""PPMP: Predictive Probabilistic Merging of Policies (Algorithm 1), and its ablation PMP.
+
+Per step: a_p = pi_j(s) + OU noise (head j drawn per episode); a_hat_c =
+P(s) + N(0, sigma); a_Q = the Q-filter's choice between them; with feedback
+h the Selector moves a_Q by (G diag(c_s) + 1 c_o^T) h and (s, a) goes into
+B_c. The predictor stays in standby during the first N_P uncorrected
+samples; from then on a_hat_c is used, and from N_Q samples on the Q-filter
+picks whichever of a_p and a_hat_c the critic values more. PMP is the same
+code path with ``use_predictor=False``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from agents.actor_critic import ActorCriticAgent, ActorCriticConfig
+from agents.base import Proposal, Transition
+from agents.networks import Predictor, make_generator
+from agents.replay import ReplayBuffer
+from agents.selector import correction_matrix, corrected, policy_covariance, selector_gain
+
+STANDBY, PREDICTOR, Q_FILTER = "standby", "predictor", "q_filter"
+
+
+@dataclass(frozen=True)
+class PPMPConfig(ActorCriticConfig):
+    """PPMP's hyperparameters; defaults are the paper's (Section IV) and the authors' code."""
+
+    heads: int = 10
+    """Actor heads K; their spread at s gives Sigma_p."""
+    lr_predictor: float = 2e-4
+    """Adam learning rate of the predictor."""
+    buffer_corrections: int = 1600
+    """Capacity of the correction buffer B_c."""
+    n_p: int = 1500
+    """N_P: the predictor stays in standby for this many uncorrected samples."""
+    n_q: int = 4000
+    """N_Q: the Q-filter chooses between policy and predictor from this many samples on."""
+    predictor_sigma: float = 0.025
+    """Std of the Gaussian noise on the predictor's action, as a fraction of the action range."""
+    c_s: float = 0.5
+    """Selector scale c_s, as a fraction of the action range (upper bound of the correction)."""
+    resolution: float = 0.125
+    """The d the agent assumes, as a fraction of the action range; the offset is c_o = 2 d."""
+    sigma_hh: float = 1e-8
+    """Feedback covariance Sigma_hh = sigma_hh * I."""
+    offset_mode: str = "paper"
+    """paper: G diag(c_s) + 1 c_o^T (offset in every entry); diagonal: G diag(c_s) + diag(c_o)."""
+    use_predictor: bool = True
+    """False gives PMP: no predictor, no Q-filter."""
+    covariance_from_target: bool = True
+    """Sigma_p from the target actor's heads, as the authors' code does (else the online actor)."""
+
+
+class PPMP(ActorCriticAgent):
+    """PPMP (and PMP with ``use_predictor=False``)."""
+
+    name = "ppmp"
+    takes_feedback = True
+    config_cls = PPMPConfig
+    config: PPMPConfig
+
+    def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
+                 config: PPMPConfig, rng: np.random.Generator) -> None:
+        if config.offset_mode not in ("paper", "diagonal"):
+            raise ValueError(f"offset_mode must be 'paper' or 'diagonal', got {config.offset_mode!r}")
+        if config.heads < 2:
+            raise ValueError(f"PPMP needs at least 2 heads to estimate Sigma_p, got heads={config.heads}")
+        super().__init__(observation_space, action_space, config, rng)
+        c = config
+        span = (self.high - self.low).astype(np.float64)
+        self.center = (self.high + self.low).astype(np.float64) / 2
+        self.half_range = span / 2
+        self.c_s = c.c_s * span
+        self.c_o = 2.0 * c.resolution * span
+        self.sigma_hh = c.sigma_hh * np.eye(self.act_dim)
+        self.predictor_std = c.predictor_sigma * span
+        self.predictor = Predictor(self.obs_dim, self.act_dim, self.low, self.high, make_generator(rng), c.hidden)
+        self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=c.lr_predictor)
+        self.corrections = ReplayBuffer(c.buffer_corrections, self.obs_dim, self.act_dim)
+        self.samples = 0
+        self.uncorrected = 0
+        self._diag: dict[str, list[float]] = {}
+
+    # -- Algorithm 1, lines 5-7 -----------------------------------------------------------------
+    def stage(self) -> str:
+        """standby (first N_P uncorrected samples), predictor (until N_Q samples), q_filter."""
+        if not self.config.use_predictor or self.uncorrected < self.config.n_p:
+            return STANDBY
+        return PREDICTOR if self.samples < self.config.n_q else Q_FILTER
+
+    def propose(self, obs: np.ndarray) -> Proposal:
+        obs_t = torch.as_tensor(obs, dtype=torch.float32).view(1, -1)
+        stage = self.stage()
+        with torch.inference_mode():
+            heads = self.actor(obs_t)[0].numpy()
+            a_p = self.clip(heads[self.head] + self.noise())
+            a_c = None
+            source = "policy"
+            if stage != STANDBY:
+                pred = self.predictor(obs_t)[0].numpy()
+                a_c = self.clip(pred + self.predictor_std * self.rng.standard_normal(self.act_dim))
+                if stage == PREDICTOR:
+                    source = "predictor"
+                else:
+                    q = self.q_filter(obs_t, np.stack([a_p, a_c]))
+                    source = "predictor" if q[1] > q[0] else "policy"
+        a_q = a_c if source == "predictor" else a_p
+        self._note("q_filter/predictor_share", float(source == "predictor"))
+        return Proposal(action=a_q, obs=obs, info={"policy_action": a_p, "predicted_action": a_c,
+                                                   "source": source, "stage": stage})
+
+    def q_filter(self, obs_t: torch.Tensor, candidates: np.ndarray) -> np.ndarray:
+        """Q(s, a) for each candidate action, sharing the critic's state layer."""
+        with torch.inference_mode():
+            features = self.critic.state_features(obs_t).expand(len(candidates), -1)
+            return self.critic.q_from_features(features, torch.as_tensor(candidates)).view(-1).numpy()
+
+    # -- Algorithm 1, lines 8-12: the Selector ---------------------------------------------------
+    def policy_covariance(self, obs: np.ndarray) -> np.ndarray:
+        """Sigma_p from the K heads at s, in normalised action units as in the authors' code."""
+        actor = self.actor_target if self.config.covariance_from_target else self.actor
+        with torch.inference_mode():
+            heads = actor(torch.as_tensor(obs, dtype=torch.float32).view(1, -1))[0].numpy()
+        return policy_covariance((heads - self.center) / self.half_range)
+
+    def correct(self, proposal: Proposal, h: np.ndarray | None) -> np.ndarray:
+        if h is None:
+            return proposal.action
+        gain = selector_gain(self.policy_covariance(proposal.obs), self.sigma_hh)
+        e_hat = correction_matrix(gain, self.c_s, self.c_o, self.config.offset_mode)  # type: ignore[arg-type]
+        raw = corrected(proposal.action, h, e_hat)
+        action = np.clip(raw, self.low, self.high).astype(np.float32)  # = merge(...)
+        self.corrections.add(proposal.obs, action, 0.0, proposal.obs, False)
+        self._note("selector/gain", float(np.mean(np.diag(gain))))
+        self._note("selector/clipped", float(np.any(raw != action.astype(np.float64))))
+        return action
+
+    # -- learning ---------------------------------------------------------------------------------
+    def observe(self, transition: Transition) -> None:
+        super().observe(transition)
+        self.samples += 1
+        self.uncorrected += transition.feedback is None
+
+    def update(self) -> dict[str, float]:
+        losses = super().update()
+        if self.config.use_predictor and len(self.corrections) > self.config.batch_size:
+            losses["loss/predictor"] = self._predictor_step()
+        return losses
+
+    def _predictor_step(self) -> float:
+        """J^P = mean (P(s) - a)^2 over a minibatch of B_c."""
+        batch = self.corrections.sample(self.config.batch_size, self.rng)
+        loss = F.mse_loss(self.predictor(batch["obs"]), batch["action"])
+        self.predictor_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.predictor_opt.step()
+        return float(loss.detach())
+
+    # -- bookkeeping --------------------------------------------------------------------------------
+    def _note(self, key: str, value: float) -> None:
+        self._diag.setdefault(key, []).append(value)
+
+    def diagnostics(self) -> dict[str, float]:
+        out = {k: float(np.mean(v)) for k, v in self._diag.items() if v}
+        if self.config.use_predictor:
+            out["agent/stage"] = float([STANDBY, PREDICTOR, Q_FILTER].index(self.stage()))
+        else:
+            out.pop("q_filter/predictor_share", None)
+        self._diag = {}
+        return out
+
+    def _modules(self) -> dict[str, Any]:
+        return {**super()._modules(), "predictor": self.predictor, "predictor_opt": self.predictor_opt}
+
+    def state_dict(self, include_optimizers: bool = True) -> dict[str, Any]:
+        state = super().state_dict(include_optimizers)
+        state.update(samples=self.samples, uncorrected=self.uncorrected)
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        super().load_state_dict(state)
+        self.samples = int(state.get("samples", 0))
+        self.uncorrected = int(state.get("uncorrected", 0))
