@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 
 from agents.base import Agent, Proposal, Transition
-from agents.networks import Critic, MultiHeadActor, make_generator, soft_update
+from agents.networks import Critic, MultiHeadActor, adam, make_generator, soft_update
 from agents.noise import OrnsteinUhlenbeck
 from agents.replay import ReplayBuffer
 
@@ -72,8 +72,8 @@ class ActorCriticAgent(Agent):
         self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.critic_init)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.lr_actor)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.lr_critic)
+        self.actor_opt = adam(self.actor.parameters(), c.lr_actor)
+        self.critic_opt = adam(self.critic.parameters(), c.lr_critic)
         self.buffer = ReplayBuffer(c.buffer_size, self.obs_dim, self.act_dim)
         self.noise = OrnsteinUhlenbeck(self.act_dim, rng, c.ou_sigma, c.ou_theta, c.ou_dt)
         self.head = 0
@@ -140,8 +140,7 @@ class ActorCriticAgent(Agent):
             heads = self.actor(obs)  # (N, K, act)
             with torch.no_grad():
                 features = self.critic.state_features(obs)  # shared by the K heads
-            feats = features.unsqueeze(1).expand(-1, heads.shape[1], -1)
-            q = self.critic.q_from_features(feats, heads)  # (N, K, 1)
+            q = self.critic.q_many(features, heads)  # (N, K, 1)
             loss = -q.mean(dim=0).sum()
             self.actor_opt.zero_grad(set_to_none=True)
             loss.backward()

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 
 from agents.base import Agent, Proposal, Transition
-from agents.networks import MultiHeadActor, make_generator
+from agents.networks import MultiHeadActor, adam, make_generator
 from agents.replay import ReplayBuffer
 
 
@@ -54,7 +54,7 @@ class DCOACH(Agent):
         super().__init__(observation_space, action_space, config, rng)
         self.policy = MultiHeadActor(self.obs_dim, self.act_dim, self.low, self.high, make_generator(rng),
                                      config.hidden, heads=1, final_init=config.actor_init)
-        self.opt = torch.optim.Adam(self.policy.parameters(), lr=config.lr)
+        self.opt = adam(self.policy.parameters(), config.lr)
         self.buffer = ReplayBuffer(config.buffer_size, self.obs_dim, self.act_dim)
         self.center = torch.as_tensor((self.high + self.low) / 2)
         self.half_range = torch.as_tensor((self.high - self.low) / 2)

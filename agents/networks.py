@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils import skip_init
 
@@ -97,6 +98,21 @@ class Critic(nn.Module):
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.q_from_features(self.state_features(obs), action)
 
+    def q_many(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Q for K actions per state: features (N, h0), actions (N, K, act) -> (N, K, 1).
+
+        Equal to ``q_from_features`` on each (state, action) pair, but the join
+        layer is split, W [f; a] = W_f f + W_a a, so its state half (the
+        expensive one) is computed once per state instead of once per head.
+        """
+        join = self.rest[0]
+        h0 = features.shape[-1]
+        state_part = F.linear(features, join.weight[:, :h0], join.bias)  # (N, h1)
+        x = state_part.unsqueeze(-2) + F.linear(actions, join.weight[:, h0:])  # (N, K, h1)
+        if len(self.rest) == 1:
+            return x
+        return self.rest[2:](torch.relu(x))
+
 
 class Predictor(MultiHeadActor):
     """P(s | phi): regresses the corrected actions of B_c (one head, same shape as the actor)."""
@@ -116,6 +132,11 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
         sp = list(source.parameters())
         torch._foreach_mul_(tp, 1.0 - tau)
         torch._foreach_add_(tp, sp, alpha=tau)
+
+
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused CPU kernel: one pass over each parameter instead of a dozen ops."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
 
 
 def make_generator(rng: np.random.Generator) -> torch.Generator:

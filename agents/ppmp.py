@@ -21,7 +21,7 @@ import torch.nn.functional as F
 
 from agents.actor_critic import ActorCriticAgent, ActorCriticConfig
 from agents.base import Proposal, Transition
-from agents.networks import Predictor, make_generator
+from agents.networks import Predictor, adam, make_generator
 from agents.replay import ReplayBuffer
 from agents.selector import correction_matrix, corrected, policy_covariance, selector_gain
 
@@ -82,7 +82,7 @@ class PPMP(ActorCriticAgent):
         self.sigma_hh = c.sigma_hh * np.eye(self.act_dim)
         self.predictor_std = c.predictor_sigma * span
         self.predictor = Predictor(self.obs_dim, self.act_dim, self.low, self.high, make_generator(rng), c.hidden)
-        self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=c.lr_predictor)
+        self.predictor_opt = adam(self.predictor.parameters(), c.lr_predictor)
         self.corrections = ReplayBuffer(c.buffer_corrections, self.obs_dim, self.act_dim)
         self.samples = 0
         self.uncorrected = 0

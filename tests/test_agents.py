@@ -191,3 +191,15 @@ def test_checkpoint_roundtrip_restores_the_policy():
     b.load_state_dict(a.state_dict(include_optimizers=False))
     np.testing.assert_allclose(a.act_greedy(obs), b.act_greedy(obs))
     assert "predictor" in a.state_dict() and "predictor_opt" not in a.state_dict(include_optimizers=False)
+
+
+@pytest.mark.parametrize("hidden", [(16, 12), (8,), (16, 12, 6)])
+def test_q_many_equals_the_critic_on_each_pair(hidden):
+    from agents.networks import Critic
+
+    critic = Critic(3, 2, torch.Generator().manual_seed(0), hidden)
+    obs = torch.randn(5, 3, generator=torch.Generator().manual_seed(1))
+    actions = torch.randn(5, 4, 2, generator=torch.Generator().manual_seed(2))
+    many = critic.q_many(critic.state_features(obs), actions)
+    pairwise = critic(obs.repeat_interleave(4, 0), actions.reshape(-1, 2)).view(5, 4, 1)
+    torch.testing.assert_close(many, pairwise)
