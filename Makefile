@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run bench-learning clean
+.PHONY: venv test test-slow run bench bench-learning clean
 
 venv: $(STAMP)
 
@@ -29,6 +29,12 @@ EPISODES ?= 20
 SEED ?= 0
 run: $(STAMP)
 	$(PPMP) run --agent $(AGENT) --env $(ENV) --episodes $(EPISODES) --seed $(SEED)
+
+# Loop steps/s vs the update limit per agent, and SB3's DDPG, measured in one run (writes bench/throughput.json).
+bench: $(STAMP)
+	mkdir -p bench
+	$(PPMP) bench --agents ppmp pmp ddpg dcoach --envs Pendulum-v1 MountainCarContinuous-v0 LunarLanderContinuous-v3 \
+		--json bench/throughput.json
 
 # PPMP, PMP, DDPG (both settings) and D-COACH on Pendulum-v1 with the oracle (error 0): 3 seeds x 60 episodes.
 bench-learning: $(STAMP)
