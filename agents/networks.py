@@ -1,7 +1,8 @@
 """The paper's networks: (400, 300) ReLU MLPs with tanh outputs scaled to the bounds.
 
-Initialisation follows Lillicrap et al. (hidden layers uniform in +-1/sqrt(fan_in))
-with the paper's final-layer variance (0.001, drawn uniform), always from an
+Initialisation follows Lillicrap et al. (hidden layers uniform in +-1/sqrt(fan_in),
+output layers uniform in +-bound: 0.001 for the actor as in the authors' code, whose
+``initial_variance`` is that bound, 0.003 for critic and predictor), always from an
 explicit ``torch.Generator`` so the same seed gives the same networks.
 """
 
@@ -12,13 +13,14 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils import skip_init
 
 
-def init_linear(layer: nn.Linear, generator: torch.Generator, final_variance: float | None = None) -> None:
-    """Fan-in uniform init, or uniform with the given variance for output layers."""
-    bound = math.sqrt(3.0 * final_variance) if final_variance is not None else 1.0 / math.sqrt(layer.in_features)
+def init_linear(layer: nn.Linear, generator: torch.Generator, bound: float | None = None) -> None:
+    """Uniform in +-bound (output layers), else in +-1/sqrt(fan_in)."""
+    bound = bound if bound is not None else 1.0 / math.sqrt(layer.in_features)
     with torch.no_grad():
         layer.weight.uniform_(-bound, bound, generator=generator)
         layer.bias.uniform_(-bound, bound, generator=generator)
@@ -58,12 +60,12 @@ class MultiHeadActor(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
                  generator: torch.Generator, hidden: Sequence[int] = (400, 300), heads: int = 1,
-                 final_variance: float = 0.001) -> None:
+                 final_init: float = 0.001) -> None:
         super().__init__()
         self.heads, self.act_dim = heads, act_dim
         self.trunk = nn.Sequential(mlp([obs_dim, *hidden], generator), nn.ReLU())
         self.out = skip_init(nn.Linear, hidden[-1], heads * act_dim)
-        init_linear(self.out, generator, final_variance)
+        init_linear(self.out, generator, final_init)
         self.bound = BoundedOutput(low, high)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -79,13 +81,13 @@ class Critic(nn.Module):
     """
 
     def __init__(self, obs_dim: int, act_dim: int, generator: torch.Generator,
-                 hidden: Sequence[int] = (400, 300), final_variance: float = 0.001) -> None:
+                 hidden: Sequence[int] = (400, 300), final_init: float = 0.003) -> None:
         super().__init__()
         self.l1 = skip_init(nn.Linear, obs_dim, hidden[0])
         init_linear(self.l1, generator)
         # The action joins the state features at the second layer (Lillicrap et al.).
         self.rest = mlp([hidden[0] + act_dim, *hidden[1:], 1], generator)
-        init_linear(self.rest[-1], generator, final_variance)
+        init_linear(self.rest[-1], generator, final_init)
 
     def state_features(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.relu(self.l1(obs))
@@ -96,6 +98,32 @@ class Critic(nn.Module):
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.q_from_features(self.state_features(obs), action)
 
+    def q_many(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Q for K actions per state: features (N, h0), actions (N, K, act) -> (N, K, 1).
+
+        Equal to ``q_from_features`` on each (state, action) pair, but the join
+        layer is split, W [f; a] = W_f f + W_a a, so its state half (the
+        expensive one) is computed once per state instead of once per head.
+        """
+        join = self.rest[0]
+        h0 = features.shape[-1]
+        state_part = F.linear(features, join.weight[:, :h0], join.bias)  # (N, h1)
+        x = state_part.unsqueeze(-2) + F.linear(actions, join.weight[:, h0:])  # (N, K, h1)
+        if len(self.rest) == 1:
+            return x
+        return self.rest[2:](torch.relu(x))
+
+
+class Predictor(MultiHeadActor):
+    """P(s | phi): regresses the corrected actions of B_c (one head, same shape as the actor)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
+                 generator: torch.Generator, hidden: Sequence[int] = (400, 300), final_init: float = 0.003) -> None:
+        super().__init__(obs_dim, act_dim, low, high, generator, hidden, heads=1, final_init=final_init)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return super().forward(obs)[..., 0, :]
+
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """theta' <- tau theta + (1 - tau) theta' for parameters (buffers are copied)."""
@@ -104,6 +132,11 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
         sp = list(source.parameters())
         torch._foreach_mul_(tp, 1.0 - tau)
         torch._foreach_add_(tp, sp, alpha=tau)
+
+
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused CPU kernel: one pass over each parameter instead of a dozen ops."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
 
 
 def make_generator(rng: np.random.Generator) -> torch.Generator:
