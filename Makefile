@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run bench bench-learning clean
+.PHONY: venv test test-slow run bench bench-learning study clean
 
 venv: $(STAMP)
 
@@ -40,6 +40,11 @@ bench: $(STAMP)
 bench-learning: $(STAMP)
 	$(PY) -m studies.bench_learning --agents ppmp pmp ddpg ddpg-authors dcoach --seeds 0 1 2 --episodes 60 \
 		--at 10 20 30 60
+
+# Optuna sensitivity study of PPMP's N_Q x N_P (paper Fig. 5, top right), the small default: 3 x 3 grid,
+# 2 seeds, 6,000-step budget, 2 worker processes on ./optuna.db; figures in reports/figures/sensitivity/.
+study: $(STAMP)
+	$(PPMP) study --config studies/sensitivity.yaml -j 2
 
 clean:
 	rm -rf $(VENV) *.egg-info

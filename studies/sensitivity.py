@@ -6,13 +6,8 @@ and ``n_p``); its objective is the mean training return over the first
 several seeds. After each seed the running mean is reported, so a pruner can
 stop a hopeless trial before its remaining seeds.
 
-Several processes (on one or many machines) share one study through one
-Optuna storage URL (a SQLite file by default). Who runs which trial is
-decided under a study lock (a file lock beside a SQLite file, an advisory
-lock on PostgreSQL), so the global trial cap holds exactly and a grid point
-is never evaluated twice.
-
-Every trial is an MLflow run (params = the trial's params, metrics = per-seed
+Several processes share one study through one Optuna storage URL (see
+studies/distributed.py). Every trial is an MLflow run (params = the trial's params, metrics = per-seed
 returns and ``objective``); each seed's training run is nested under it, and
 the trials under one run for the study.
 """
@@ -21,16 +16,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fcntl
-import hashlib
 import json
 import logging
 import math
 import os
 import socket
-import threading
-import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -42,7 +33,7 @@ from agents.registry import get_entry
 from harness.config import ConfigError, RunConfig
 from harness.loop import EpisodeRecord, run_name, run_tags, train
 from harness.teachers.factory import TeacherConfig
-from harness.tracking import MlflowRun, MlflowTracker, with_retry
+from harness.tracking import MlflowRun, MlflowTracker
 
 log = logging.getLogger(__name__)
 
@@ -50,11 +41,6 @@ SAMPLERS = ("grid", "tpe", "random")
 PRUNERS = ("median", "none")
 PARAM_TYPES = ("int", "float", "categorical")
 DEFAULT_CONFIG = Path(__file__).with_name("sensitivity.yaml")
-DEFAULT_STORAGE_FILE = "optuna.db"
-#: Study user attribute holding the configuration a study was created with.
-CONFIG_ATTR = "ppmp_config"
-HEARTBEAT_SECONDS = int(os.environ.get("PPMP_STUDY_HEARTBEAT_S", "60"))
-"""A worker marks its running trial alive this often; one silent for 3x this long is failed (a dead worker's)."""
 
 
 class StudyConfigError(ConfigError):
@@ -130,7 +116,7 @@ def parse_param(agent: str, name: str, raw: Any) -> ParamSpec:
         raise StudyConfigError(f"{where}: unknown type {ptype!r}; expected one of: {', '.join(PARAM_TYPES)}")
     allowed = {"int": ("int", "categorical"), "float": ("float", "categorical")}.get(kind, ("categorical",))
     if ptype not in allowed:
-        raise StudyConfigError(f"{where}: {name} is a {kind} field of the {agent} config; type {ptype} does "
+        raise StudyConfigError(f"{where}: {name} is {'an' if kind == 'int' else 'a'} {kind} field of the {agent} config; type {ptype} does "
                                f"not fit (expected {' or '.join(allowed)})")
     values = raw.get("values")
     if values is not None:
@@ -257,9 +243,18 @@ class StudyConfig:
         return self.trials or 20
 
     def run_config(self, seed: int, params: Mapping[str, Any]) -> RunConfig:
-        """The training run of one seed of one trial."""
+        """The training run of one seed of one trial.
+
+        A searched ``resolution`` (the d the agent assumes) is also the oracle's
+        threshold, unless run.teacher fixes one: the paper's d is one number.
+        """
+        teacher = self.teacher
+        cls = get_entry(self.agent).cls
+        if "resolution" in params and cls.assumes_resolution and cls.takes_feedback and \
+                (teacher is None or teacher.resolution is None):
+            teacher = dataclasses.replace(teacher or TeacherConfig(), resolution=float(params["resolution"]))
         return RunConfig(env_id=self.env_id, agent=self.agent, seed=seed, episodes=self.episodes,
-                         teacher=self.teacher, agent_overrides={**self.overrides, **params}, eval_every=0,
+                         teacher=teacher, agent_overrides={**self.overrides, **params}, eval_every=0,
                          eval_episodes=0, max_episode_steps=self.max_episode_steps, checkpoint=False)
 
     def validate(self) -> None:
@@ -291,20 +286,34 @@ class StudyConfig:
         clash = sorted(set(self.overrides) & set(self.param_names))
         if clash:
             raise StudyConfigError(f"{', '.join(clash)} both fixed in run.overrides and searched; drop one")
-        # Every corner of the space must make a valid run (the agent's own checks included).
-        probes = [{p.name: v for p in self.space for v in [self._probe(p, i)]} for i in (0, 1)]
+        # Every value of every dimension must make a valid run and an agent (whose own checks run at
+        # construction), the other dimensions at their first value.
+        base = {p.name: self._values(p)[0] for p in self.space}
         try:
-            for probe in probes:
-                self.run_config(self.seeds[0], probe).validate()
             self.episode_limit
+            self.run_config(self.seeds[0], base).validate()
         except ConfigError as exc:
             raise StudyConfigError(str(exc)) from None
+        from agents import make_agent
+        from harness.envs import make_env
+
+        env = make_env(self.env_id)
+        try:
+            for p in self.space:
+                for value in self._values(p):
+                    params = {**base, p.name: value}
+                    try:
+                        self.run_config(self.seeds[0], params).validate()
+                        make_agent(self.agent, env.observation_space, env.action_space, seed=0,
+                                   **{**self.overrides, **params})
+                    except (ValueError, TypeError) as exc:
+                        raise StudyConfigError(f"search_space.{p.name}={value!r}: {exc}") from None
+        finally:
+            env.close()
 
     @staticmethod
-    def _probe(p: ParamSpec, corner: int) -> Any:
-        if p.values:
-            return p.values[-corner]
-        return p.low if corner == 0 else p.high
+    def _values(p: ParamSpec) -> list[Any]:
+        return list(p.values) if p.values else [p.low, p.high]
 
     def fingerprint(self) -> dict[str, Any]:
         """What makes two processes' trials comparable; a study refuses a different one."""
@@ -496,333 +505,6 @@ def _short(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-# -- storage, lock, study -------------------------------------------------------------------------
-
-def default_storage_url(project_dir: Path | None = None) -> str:
-    """A SQLite file in the project folder (the working directory)."""
-    return f"sqlite:///{(project_dir or Path.cwd()).resolve() / DEFAULT_STORAGE_FILE}"
-
-
-def sqlite_file(url: str) -> Path | None:
-    """The database file of a ``sqlite:///PATH`` URL (None for other URLs and in-memory SQLite)."""
-    if url.startswith("sqlite:///") and url[len("sqlite:///"):] not in ("", ":memory:"):
-        return Path(url[len("sqlite:///"):]).resolve()
-    return None
-
-
-def redact(url: str) -> str:
-    """The URL with any password hidden (for messages and tags)."""
-    try:
-        from sqlalchemy.engine import make_url
-
-        return make_url(url).render_as_string(hide_password=True)
-    except Exception:
-        return url
-
-
-def check_storage_url(url: str) -> None:
-    """One-line errors for a storage URL that cannot work (before any trial runs)."""
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError
-
-    try:
-        parsed = make_url(url)
-    except ArgumentError:
-        raise StudyConfigError(f"storage {url!r} is not an RDB URL (e.g. sqlite:///optuna.db, "
-                               "postgresql://user@host/db)") from None
-    if parsed.get_backend_name() == "sqlite":
-        path = sqlite_file(url)
-        if path is None:
-            raise StudyConfigError(f"storage {url!r}: use a file (sqlite:///PATH); other processes cannot "
-                                   "share an in-memory database")
-        if not path.parent.is_dir():
-            raise StudyConfigError(f"storage {url}: folder {path.parent} does not exist")
-
-
-def open_storage(url: str):
-    """An RDBStorage with heartbeats, so trials of a killed worker are failed and not waited for."""
-    import optuna
-
-    kwargs: dict[str, Any] = {}
-    if sqlite_file(url):
-        kwargs["engine_kwargs"] = {"connect_args": {"timeout": 60}}
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            return optuna.storages.RDBStorage(url, heartbeat_interval=HEARTBEAT_SECONDS,
-                                              grace_period=3 * HEARTBEAT_SECONDS, **kwargs)
-    except Exception as exc:
-        raise StudyConfigError(f"cannot open Optuna storage {redact(url)}: {str(exc).splitlines()[0]}") from None
-
-
-class StudyLock:
-    """Serialises "count the trials, then start one" across every process sharing the study.
-
-    SQLite (one machine): an exclusive flock on ``<db>.lock``. PostgreSQL: a
-    session advisory lock. Other databases: no lock, and the cap may be
-    overshot by up to (workers - 1) trials (a warning says so once).
-    """
-
-    def __init__(self, url: str, study_name: str) -> None:
-        self.url, self.study_name = url, study_name
-        self._file = sqlite_file(url)
-        self._engine = None
-        self._key = int.from_bytes(hashlib.sha256(f"ppmp-study:{study_name}".encode()).digest()[:8],
-                                   "big", signed=True)
-        self._thread_lock = threading.Lock()
-        if self._file is None:
-            from sqlalchemy import create_engine
-            from sqlalchemy.engine import make_url
-
-            from sqlalchemy.pool import NullPool
-
-            if make_url(url).get_backend_name() == "postgresql":
-                self._engine = create_engine(url, poolclass=NullPool)
-            else:
-                log.warning("no cross-process lock for %s: the trial cap may be overshot by concurrent workers",
-                            redact(url))
-
-    @contextlib.contextmanager
-    def __call__(self) -> Iterator[None]:
-        with self._thread_lock:
-            if self._file is not None:
-                with open(f"{self._file}.lock", "a+") as fh:
-                    fcntl.flock(fh, fcntl.LOCK_EX)
-                    try:
-                        yield
-                    finally:
-                        fcntl.flock(fh, fcntl.LOCK_UN)
-            elif self._engine is not None:
-                from sqlalchemy import text
-
-                with self._engine.connect() as conn:
-                    conn.execute(text("SELECT pg_advisory_lock(:k)"), {"k": self._key})
-                    try:
-                        yield
-                    finally:
-                        conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": self._key})
-            else:
-                yield
-
-
-def make_sampler(config: StudyConfig, trial_number: int | None = None):
-    """The study's sampler; for tpe/random seeded per trial number, so workers never draw alike."""
-    import optuna
-
-    seed = config.sampler_seed if trial_number is None else config.sampler_seed * 1_000_003 + trial_number
-    if config.sampler == "grid":
-        return optuna.samplers.GridSampler({p.name: list(p.values or ()) for p in config.space},
-                                           seed=config.sampler_seed)
-    if config.sampler == "tpe":
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            return optuna.samplers.TPESampler(seed=seed, constant_liar=True)
-    return optuna.samplers.RandomSampler(seed=seed)
-
-
-def make_pruner(config: StudyConfig):
-    import optuna
-
-    if config.pruner == "none":
-        return optuna.pruners.NopPruner()
-    return optuna.pruners.MedianPruner(n_startup_trials=config.pruner_startup_trials, n_warmup_steps=0)
-
-
-def open_study(config: StudyConfig, storage, storage_url: str, lock: StudyLock):
-    """Create the study or join it; refuse one created with a different configuration."""
-    import optuna
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    with lock():
-        study = optuna.create_study(storage=storage, study_name=config.name, direction="maximize",
-                                    sampler=make_sampler(config), pruner=make_pruner(config),
-                                    load_if_exists=True)
-        mine, stored = config.fingerprint(), study.user_attrs.get(CONFIG_ATTR)
-        if stored is None:
-            study.set_user_attr(CONFIG_ATTR, mine)
-        elif stored != mine:
-            differ = sorted(k for k in set(mine) | set(stored) if mine.get(k) != stored.get(k))
-            raise StudyConfigError(f"study {config.name!r} in {redact(storage_url)} was created with a different "
-                                   f"{', '.join(differ)}; use another --study-name (or the same config)")
-    return study
-
-
-def _param_key(params: Mapping[str, Any]) -> str:
-    return json.dumps({k: params[k] for k in sorted(params)}, default=str)
-
-
-def claim_trial(study, storage, config: StudyConfig, lock: StudyLock, on_stale=None):
-    """Start the next trial of the study, or None when the cap is reached or the grid is covered.
-
-    Under the lock: stale trials (a dead worker's) are failed; trials that
-    failed do not count toward the cap, so their slot (or grid point) is run
-    again; a grid point is enqueued only if no live or finished trial holds it.
-    ``on_stale(trial)`` is called for each trial failed here.
-    """
-    import optuna
-    from optuna.trial import TrialState
-
-    with lock(), warnings.catch_warnings():
-        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        # Optuna warns that heartbeats are meant for Study.optimize; this loop beats itself (heartbeat()).
-        warnings.filterwarnings("ignore", "Heartbeat of storage", UserWarning)
-        running = {t.number for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))}
-        optuna.storages.fail_stale_trials(study)
-        trials = study.get_trials(deepcopy=False)
-        for t in trials:
-            if t.number in running and t.state == TrialState.FAIL and on_stale is not None:
-                on_stale(t)
-        if not any(t.state == TrialState.WAITING for t in trials):
-            live = [t for t in trials if t.state != TrialState.FAIL]
-            if len(live) >= config.trial_cap:
-                return None
-            if config.sampler == "grid":
-                taken = {_param_key(t.system_attrs.get("fixed_params") or t.params) for t in live}
-                point = next((p for p in config.grid_points() if _param_key(p) not in taken), None)
-                if point is None:
-                    return None
-                study.enqueue_trial(point)
-        trial = study.ask()
-        storage.record_heartbeat(trial._trial_id)  # from now on a dead worker's trial goes stale
-    if config.sampler != "grid":
-        study.sampler = make_sampler(config, trial.number)
-    return trial
-
-
-@contextlib.contextmanager
-def heartbeat(storage, trial_id: int) -> Iterator[None]:
-    """Mark a running trial alive while this worker trains it."""
-    stop = threading.Event()
-
-    def beat() -> None:
-        while not stop.wait(HEARTBEAT_SECONDS):
-            try:
-                storage.record_heartbeat(trial_id)
-            except Exception as exc:  # a busy database must not kill the training
-                log.warning("heartbeat of trial %d failed: %s", trial_id, exc)
-
-    thread = threading.Thread(target=beat, name=f"heartbeat-{trial_id}", daemon=True)
-    thread.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        thread.join()
-
-
-def study_run_id(study, tracker: MlflowTracker, storage_url: str, lock: StudyLock) -> str:
-    """The MLflow run for the whole study: made by the first process, found by the others."""
-    key = f"mlflow_run_id:{tracker.uri}#{tracker.experiment}"
-    with lock():
-        run_id = study.user_attrs.get(key)
-        if run_id is not None:
-            try:
-                run = with_retry(lambda: tracker.client.get_run(run_id), "get study run")
-                if run.info.lifecycle_stage == "active":
-                    if run.info.status != "RUNNING":
-                        with_retry(lambda: tracker.client.update_run(run_id, status="RUNNING"), "reopen run")
-                    return run_id
-            except Exception:  # deleted from the tracking store: make a new one
-                pass
-        mrun = tracker.start_run(f"study {study.study_name}", {
-            "optuna.study": study.study_name, "kind": "study", "optuna.storage": redact(storage_url)},
-            description=f"Optuna study {study.study_name}; open it with: {dashboard_command(storage_url)}")
-        study.set_user_attr(key, mrun.run_id)
-        return mrun.run_id
-
-
-def dashboard_command(storage_url: str) -> str:
-    return f"optuna-dashboard {redact(storage_url)}"
-
-
-@dataclass
-class WorkerReport:
-    """What one worker process did."""
-
-    trials: list[tuple[int, str, float | None]] = field(default_factory=list)
-    """(trial number, final state, value) of each trial this worker ran."""
-
-
-def run_worker(config: StudyConfig, storage_url: str, tracker: MlflowTracker,
-               progress: StudyProgress | None = None) -> WorkerReport:
-    """Claim and run trials until the study's cap (or grid) is covered; safe to run in many processes."""
-    import optuna
-    from optuna.trial import TrialState
-
-    progress = progress or NoProgress()
-    lock = StudyLock(storage_url, config.name)
-    with lock():  # processes started together must not both create the storage's tables
-        storage = open_storage(storage_url)
-    study = open_study(config, storage, storage_url, lock)
-    parent = study_run_id(study, tracker, storage_url, lock)
-    report = WorkerReport()
-    def on_stale(t) -> None:
-        log.warning("trial %d was abandoned by its worker (no heartbeat); failed, its slot runs again", t.number)
-        close_abandoned_runs(tracker, t.user_attrs.get("mlflow_run_id"))
-
-    while (trial := claim_trial(study, storage, config, lock, on_stale)) is not None:
-        state, value = TrialState.COMPLETE, None
-        try:
-            with heartbeat(storage, trial._trial_id):
-                value = run_trial(trial, config, tracker, parent, progress)
-        except optuna.TrialPruned:
-            state = TrialState.PRUNED
-        except BaseException:
-            with contextlib.suppress(Exception):
-                study.tell(trial, state=TrialState.FAIL)
-            progress.trial_finished(trial.number, "FAIL", None)
-            raise
-        study.tell(trial, value if state == TrialState.COMPLETE else None, state=state)
-        report.trials.append((trial.number, state.name, value))
-        progress.trial_finished(trial.number, state.name, value)
-    finish_study_run(study, tracker, parent)
-    return report
-
-
-def close_abandoned_runs(tracker: MlflowTracker, trial_run_id: str | None) -> None:
-    """Mark the MLflow runs of a dead worker's trial (the trial run and its seed runs) FAILED."""
-    if not trial_run_id:
-        return
-    try:
-        children = with_retry(lambda: tracker.client.search_runs(
-            [tracker.experiment_id], f"tags.mlflow.parentRunId = '{trial_run_id}'"), "find seed runs")
-        for run_id in [r.info.run_id for r in children if r.info.status == "RUNNING"] + [trial_run_id]:
-            run = with_retry(lambda: tracker.client.get_run(run_id), "get run")
-            if run.info.status == "RUNNING":
-                with_retry(lambda: tracker.client.set_tag(run_id, "optuna.state", "FAIL"), "tag run")
-                with_retry(lambda: tracker.client.set_terminated(run_id, "FAILED"), "end run")
-    except Exception as exc:  # the study must go on even if the tracking store disagrees
-        log.warning("could not close the MLflow runs of an abandoned trial: %s", exc)
-
-
-def finish_study_run(study, tracker: MlflowTracker, run_id: str) -> None:
-    """Log the study's state on its run; end it FINISHED once no trial is running or waiting."""
-    from optuna.trial import TrialState
-
-    trials = study.get_trials(deepcopy=False)
-    counts = {s.name.lower(): sum(t.state == s for t in trials) for s in TrialState}
-    run = MlflowRun(tracker.client, run_id)
-    metrics = {f"trials/{k}": float(v) for k, v in counts.items() if k != "waiting"}
-    complete = [t for t in trials if t.state == TrialState.COMPLETE]
-    if complete:
-        metrics["best/objective"] = max(t.value for t in complete)
-    run.log_metrics(metrics, step=len(trials))
-    run.flush()
-    if not counts["running"] and not counts["waiting"]:
-        run.end("FINISHED")
-
-
-def load_study(config: StudyConfig, storage_url: str):
-    """The stored study (for reports), or a one-line error if it does not exist."""
-    import optuna
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    try:
-        return optuna.load_study(study_name=config.name, storage=open_storage(storage_url))
-    except KeyError:
-        raise StudyConfigError(f"no study {config.name!r} in {redact(storage_url)}") from None
-
-
 # -- tables -------------------------------------------------------------------------------------
 
 def trials_frame(study, config: StudyConfig):
@@ -855,20 +537,3 @@ def seed_frame(trials, config: StudyConfig):
                 rows.append({"number": r["number"], "state": r["state"], "seed": s, "return": float(value),
                              **{name: r[name] for name in config.param_names}})
     return pd.DataFrame(rows, columns=["number", "state", "seed", "return", *config.param_names])
-
-
-
-def worker_process(config: StudyConfig, storage_url: str, tracking_uri: str, experiment: str,
-                   errors) -> None:
-    """Entry point of a spawned worker (``ppmp study -j N``): run trials, report a failure in one line."""
-    import torch
-
-    torch.set_num_threads(1)
-    try:
-        run_worker(config, storage_url, MlflowTracker(tracking_uri, experiment, check=False))
-    except KeyboardInterrupt:
-        errors.put("interrupted")
-        raise SystemExit(130) from None
-    except Exception as exc:
-        errors.put(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
-        raise SystemExit(1) from None

@@ -20,17 +20,18 @@ from optuna.trial import TrialState
 from harness.cli import main as ppmp
 from harness.loop import EpisodeRecord
 from harness.tracking import MlflowTracker
+from studies import distributed as D
 from studies import sensitivity as S
 from tests.conftest import ROOT, TINY, run_cli
 
-# Until PPMP is on main, the study searches DDPG fields; the machinery is agent-agnostic.
-AGENT, SPACE = "ddpg", {"lr_actor": {"values": [1e-4, 1e-3, 1e-2]}, "tau": {"values": [1e-3, 1e-2, 5e-2]}}
+#: PPMP's N_Q x N_P, scaled to the tiny budgets below (100 steps = 5 episodes of 20).
+SPACE = {"n_q": {"values": [30, 60, 90]}, "n_p": {"values": [10, 30, 50]}}
 
 
 def write_config(path: Path, space=None, study=None, run=None) -> Path:
     body = {
         "study": {"name": "t", "sampler": "grid", "seeds": 2, "pruner": "none", **(study or {})},
-        "run": {"env": "Pendulum-v1", "agent": AGENT, "budget_steps": 40, "max_episode_steps": 20,
+        "run": {"env": "Pendulum-v1", "agent": "ppmp", "budget_steps": 100, "max_episode_steps": 20,
                 "overrides": dict(TINY), **(run or {})},
         "search_space": SPACE if space is None else space,
     }
@@ -73,7 +74,7 @@ def test_budget_return_averages_the_episodes_that_start_within_the_budget():
 
 
 def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(tmp_path):
-    config = write_config(tmp_path / "s.yaml", space={"lr_actor": [1e-4, 1e-3], "tau": [1e-3, 1e-2]})
+    config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 80], "n_p": [10, 40]})
     proc = run_cli("study", "--config", str(config), *store_args(tmp_path))
     assert proc.returncode == 0, proc.stderr
     assert f"optuna-dashboard sqlite:///{tmp_path / 'optuna.db'}" in proc.stderr
@@ -81,8 +82,7 @@ def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(
     study = load(tmp_path)
     trials = study.get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
-    grid = {(a, b) for a, b in itertools.product([1e-4, 1e-3], [1e-3, 1e-2])}
-    assert {(t.params["lr_actor"], t.params["tau"]) for t in trials} == grid
+    assert {(t.params["n_q"], t.params["n_p"]) for t in trials} == set(itertools.product([30, 80], [10, 40]))
 
     table = pd.read_csv(tmp_path / "out" / "trials.csv")
     assert sorted(table["number"]) == [0, 1, 2, 3] and set(table["state"]) == {"COMPLETE"}
@@ -97,23 +97,25 @@ def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(
     for t in trials:
         run = by_id[t.user_attrs["mlflow_run_id"]]
         assert run.info.status == "FINISHED" and run.data.tags["mlflow.parentRunId"] == study_run.info.run_id
-        assert float(run.data.params["lr_actor"]) == t.params["lr_actor"]
+        assert int(run.data.params["n_q"]) == t.params["n_q"] and int(run.data.params["n_p"]) == t.params["n_p"]
         assert run.data.metrics["objective"] == pytest.approx(t.value)
         seeds = t.user_attrs["seed_returns"]
         assert [run.data.metrics[f"return/seed_{s}"] for s in (0, 1)] == pytest.approx(seeds)
         assert t.value == pytest.approx(sum(seeds) / 2)
         row = table[table["number"] == t.number].iloc[0]
         assert [row["seed_0"], row["seed_1"]] == pytest.approx(seeds)
-    for seed_run in runs["seed"]:  # each seed's training run sits under its trial's run
-        assert seed_run.data.tags["mlflow.parentRunId"] in by_id
+    for seed_run in runs["seed"]:  # each seed's training run sits under its trial's run, with its N_Q, N_P
+        trial_run = by_id[seed_run.data.tags["mlflow.parentRunId"]]
         assert seed_run.info.status == "FINISHED" and "train/return" in seed_run.data.metrics
+        assert seed_run.data.params["agent.n_q"] == trial_run.data.params["n_q"]
+        assert seed_run.data.params["agent.n_p"] == trial_run.data.params["n_p"]
     assert {a.path for a in MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").list_artifacts(
         study_run.info.run_id, "study")} >= {"study/trials.csv", "study/sensitivity.png"}
 
 
 def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplicated(tmp_path):
     """A 3 x 3 grid capped at 6 trials, run by two `ppmp study` processes started together."""
-    config = write_config(tmp_path / "s.yaml", study={"seeds": 1}, run={"budget_steps": 100, "max_episode_steps": 50})
+    config = write_config(tmp_path / "s.yaml", study={"seeds": 1}, run={"budget_steps": 60})
     cmd = [sys.executable, "-m", "harness.cli", "study", "--config", str(config), "--trials", "6",
            *store_args(tmp_path)]
     procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -125,8 +127,8 @@ def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplica
     trials = load(tmp_path).get_trials()
     assert sorted(t.number for t in trials) == list(range(6))
     assert all(t.state == TrialState.COMPLETE for t in trials)
-    points = [(t.params["lr_actor"], t.params["tau"]) for t in trials]
-    grid = set(itertools.product(*SPACE["lr_actor"].values(), *SPACE["tau"].values()))
+    points = [(t.params["n_q"], t.params["n_p"]) for t in trials]
+    grid = set(itertools.product(SPACE["n_q"]["values"], SPACE["n_p"]["values"]))
     assert len(set(points)) == 6 and set(points) <= grid  # six different grid points, none twice
     assert len({t.user_attrs["worker"] for t in trials}) == 2  # both processes ran trials
     runs = mlflow_runs(tmp_path)
@@ -135,17 +137,21 @@ def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplica
 
 
 def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
-    """A recorded trial whose running mean is 0 (Pendulum returns are negative): the next one is pruned."""
+    """A recorded trial whose running mean is 0 (Pendulum returns are negative): the next one is pruned.
+
+    DDPG's actor learning rate here: the study searches any agent's config fields.
+    """
     config = S.load_config(write_config(tmp_path / "s.yaml", space={"lr_actor": [1e-4, 1e-3]},
-                                        study={"seeds": 3, "pruner": "median", "pruner_startup_trials": 1}))
+                                        study={"seeds": 3, "pruner": "median", "pruner_startup_trials": 1},
+                                        run={"agent": "ddpg", "budget_steps": 40}))
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
-    lock = S.StudyLock(url, config.name)
-    study = S.open_study(config, S.open_storage(url), url, lock)
+    lock = D.StudyLock(url, config.name)
+    study = D.open_study(config, D.open_storage(url), url, lock)
     study.add_trial(optuna.trial.create_trial(
         params={"lr_actor": 1e-4}, distributions={"lr_actor": optuna.distributions.FloatDistribution(1e-4, 1e-3)},
         value=0.0, intermediate_values={0: 0.0, 1: 0.0, 2: 0.0}))
     tracker = MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity")
-    report = S.run_worker(config, url, tracker)
+    report = D.run_worker(config, url, tracker)
 
     assert report.trials == [(1, "PRUNED", None)]  # the other grid point, pruned after its first seed
     pruned = load(tmp_path).trials[1]
@@ -157,21 +163,21 @@ def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
 
 
 def test_a_failed_grid_point_is_run_again_and_not_counted(tmp_path):
-    config = S.load_config(write_config(tmp_path / "s.yaml", space={"tau": [1e-3, 1e-2]}, study={"seeds": 1}))
+    config = S.load_config(write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]}, study={"seeds": 1}))
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
-    study = S.open_study(config, S.open_storage(url), url, S.StudyLock(url, config.name))
+    study = D.open_study(config, D.open_storage(url), url, D.StudyLock(url, config.name))
     study.add_trial(optuna.trial.create_trial(
-        state=TrialState.FAIL, params={"tau": 1e-2},
-        distributions={"tau": optuna.distributions.FloatDistribution(1e-3, 1e-2)}))
-    S.run_worker(config, url, MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"))
+        state=TrialState.FAIL, params={"n_q": 60}, distributions={"n_q": optuna.distributions.IntDistribution(30, 60)}))
+    D.run_worker(config, url, MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"))
     trials = load(tmp_path).get_trials()
     assert [t.state for t in trials] == [TrialState.FAIL, TrialState.COMPLETE, TrialState.COMPLETE]
-    assert sorted(t.params["tau"] for t in trials[1:]) == [1e-3, 1e-2]
+    assert sorted(t.params["n_q"] for t in trials[1:]) == [30, 60]
 
 
+@pytest.mark.slow  # two worker processes and a grace period: about a minute on a busy machine
 def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_path):
-    config = write_config(tmp_path / "s.yaml", space={"tau": [1e-3, 1e-2]},
-                          study={"seeds": 1}, run={"budget_steps": 600, "max_episode_steps": 100})
+    config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]},
+                          study={"seeds": 1}, run={"budget_steps": 300, "max_episode_steps": 100})
     env = {**os.environ, "PPMP_STUDY_HEARTBEAT_S": "1"}
     cmd = [sys.executable, "-m", "harness.cli", "study", "--config", str(config), *store_args(tmp_path)]
     victim = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -196,21 +202,22 @@ def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_p
     trials = load(tmp_path).get_trials()
     assert [t.state for t in trials].count(TrialState.FAIL) == 1
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
-    assert sorted(t.params["tau"] for t in complete) == [1e-3, 1e-2]
+    assert sorted(t.params["n_q"] for t in complete) == [30, 60]
     runs = mlflow_runs(tmp_path)
     assert all(r.info.status != "RUNNING" for rs in runs.values() for r in rs if r.data.tags["kind"] != "study")
 
 
 @pytest.mark.parametrize("space, study, message", [
-    ({"nonsense": [1, 2]}, {}, "'nonsense' is not a ddpg config field"),
-    ({"lr_actor": {"low": 0.1, "high": 0.01}}, {"sampler": "tpe"}, "low 0.1 > high 0.01"),
+    ({"n_z": [1, 2]}, {}, "'n_z' is not a ppmp config field"),
+    ({"n_q": {"low": 4000, "high": 1000}}, {"sampler": "tpe"}, "low 4000 > high 1000"),
     (None, {"sampler": "annealing"}, "unknown sampler 'annealing'"),
-    ({"batch_size": {"type": "float", "values": [8, 16]}}, {}, "batch_size is a int field"),
-    ({"batch_size": {"values": [8, "big"]}}, {}, "'big' is not a valid int for batch_size"),
-    ({"lr_actor": {"low": 1e-4, "high": 1e-2}}, {}, "the grid sampler needs values"),
-    ({"lr_actor": {"values": [1e-3], "stride": 2}}, {}, "unknown key(s) stride"),
-    ({"lr_actor": {"low": 0.0, "high": 1e-2, "log": True}}, {"sampler": "tpe"}, "a log scale needs low > 0"),
+    ({"n_q": {"type": "float", "values": [1000, 4000]}}, {}, "n_q is an int field of the ppmp config"),
+    ({"n_p": {"values": [500, "many"]}}, {}, "'many' is not a valid int for n_p"),
+    ({"c_s": {"low": 0.25, "high": 1.0}}, {}, "the grid sampler needs values"),
+    ({"n_q": {"values": [1000], "stride": 2}}, {}, "unknown key(s) stride"),
+    ({"predictor_sigma": {"low": 0.0, "high": 0.1, "log": True}}, {"sampler": "tpe"}, "a log scale needs low > 0"),
     ({"hidden": [[8], [16]]}, {}, "only int, float, bool and str fields can be searched"),
+    ({"heads": [1, 10]}, {}, "PPMP needs at least 2 heads"),
 ])
 def test_a_bad_search_space_is_one_line_before_any_trial(tmp_path, monkeypatch, capsys, space, study, message):
     monkeypatch.chdir(tmp_path)  # the default stores (./optuna.db, ./mlflow.db) must not appear
@@ -224,7 +231,7 @@ def test_a_bad_search_space_is_one_line_before_any_trial(tmp_path, monkeypatch, 
 
 
 def test_a_study_refuses_another_configuration_and_keeps_its_trials(tmp_path, capsys):
-    config = write_config(tmp_path / "s.yaml", space={"tau": [1e-3]}, study={"seeds": 1})
+    config = write_config(tmp_path / "s.yaml", space={"n_q": [30]}, study={"seeds": 1})
     assert ppmp(["study", "--config", str(config), *store_args(tmp_path)]) == 0
     capsys.readouterr()
     status = ppmp(["study", "--config", str(config), "--budget-steps", "60", *store_args(tmp_path)])
@@ -238,3 +245,27 @@ def test_report_only_needs_an_existing_study(tmp_path, capsys):
     status = ppmp(["study", "--config", str(config), "--report-only", *store_args(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
     assert status != 0 and len(err) == 1 and "no study 't'" in err[0]
+
+
+def test_the_shipped_configs_are_valid_and_sized_as_documented():
+    quick = S.load_config(ROOT / "studies" / "sensitivity.yaml")
+    assert quick.agent == "ppmp" and quick.param_names == ["n_q", "n_p"] and quick.trial_cap == 9
+    paper = S.load_config(ROOT / "studies" / "sensitivity-paper.yaml")
+    assert paper.budget_steps == 15_000 and paper.episodes == 75  # the paper's first 15,000 Pendulum steps
+    assert paper.trial_cap == len(paper.grid_points()) == 25 and len(paper.seeds) == 10
+    assert {(p["n_q"], p["n_p"]) for p in paper.grid_points()} >= {(4000, 1500)}  # the paper's defaults
+
+
+def test_random_trials_are_seeded_by_trial_number(tmp_path):
+    """Workers never draw alike (each trial its own stream), and a study is reproducible."""
+    space = {"n_q": {"low": 10, "high": 1000}, "predictor_sigma": {"low": 0.01, "high": 0.1, "log": True}}
+    drawn = []
+    for name in ("a", "b"):
+        config = S.load_config(write_config(tmp_path / f"{name}.yaml", space=space, run={"budget_steps": 20},
+                                            study={"name": name, "sampler": "random", "trials": 2, "seeds": 1}))
+        D.run_worker(config, f"sqlite:///{tmp_path / 'optuna.db'}",
+                     MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"))
+        drawn.append([t.params for t in load(tmp_path, name).trials])
+    assert drawn[0] == drawn[1]
+    assert drawn[0][0] != drawn[0][1]
+    assert all(0.01 <= p["predictor_sigma"] <= 0.1 for p in drawn[0])

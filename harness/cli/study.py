@@ -39,26 +39,27 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
+    from studies import distributed as D
     from studies import sensitivity as S
 
     config = S.load_config(args.config, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
                            seeds=args.seeds, budget_steps=args.budget_steps)
-    storage_url = args.storage or S.default_storage_url()
-    S.check_storage_url(storage_url)
+    storage_url = args.storage or D.default_storage_url()
+    D.check_storage_url(storage_url)
     from harness.tracking import MlflowTracker
 
     if args.report_only:
-        study = S.load_study(config, storage_url)
+        study = D.load_study(config, storage_url)
         tracker = MlflowTracker(args.tracking_uri, args.experiment)
         return _finish(args, config, study, storage_url, tracker, errors=[])
 
     one_torch_thread()
-    lock = S.StudyLock(storage_url, config.name)
+    lock = D.StudyLock(storage_url, config.name)
     with lock():  # processes started together must not both create the stores' tables
         tracker = MlflowTracker(args.tracking_uri, args.experiment)
-        storage = S.open_storage(storage_url)
-    study = S.open_study(config, storage, storage_url, lock)
-    S.study_run_id(study, tracker, storage_url, lock)
+        storage = D.open_storage(storage_url)
+    study = D.open_study(config, storage, storage_url, lock)
+    D.study_run_id(study, tracker, storage_url, lock)
     errors: list[str] = []
     if args.jobs == 1:
         _run_here(config, storage_url, tracker, study)
@@ -105,7 +106,7 @@ class _Bars:
 
 
 def _run_here(config, storage_url, tracker, study) -> None:
-    from studies.sensitivity import run_worker
+    from studies.distributed import run_worker
 
     with progress_bar() as bar:
         run_worker(config, storage_url, tracker, _Bars(bar, study, config))
@@ -117,7 +118,7 @@ def _run_spawned(jobs: int, config, storage_url, tracker, study) -> list[str]:
 
     from optuna.trial import TrialState
 
-    from studies.sensitivity import worker_process
+    from studies.distributed import worker_process
 
     ctx = mp.get_context("spawn")  # no forked torch/sqlite state in the workers
     errors = ctx.Queue()
@@ -148,13 +149,15 @@ def _run_spawned(jobs: int, config, storage_url, tracker, study) -> list[str]:
 
 def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int:
     from reports.sensitivity import write_outputs
+    from studies import distributed as D
     from studies import sensitivity as S
 
     trials = S.trials_frame(study, config)
     seeds = S.seed_frame(trials, config)
     outputs = write_outputs(study, trials, seeds, config.param_names, args.out, agent=config.agent,
                             env=config.env_id, budget_steps=config.budget_steps,
-                            log_params={p.name for p in config.space if p.log})
+                            log_params={p.name for p in config.space if p.log},
+                            discrete={p.name for p in config.space if config.sampler == "grid" or p.type == "categorical"})
     run_id = study.user_attrs.get(f"mlflow_run_id:{tracker.uri}#{tracker.experiment}")
     if run_id:
         from harness.tracking import with_retry
@@ -166,16 +169,18 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
     counts = trials["state"].value_counts().to_dict() if len(trials) else {}
     summary = ", ".join(f"{counts[s]} {s.lower()}" for s in ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")
                         if counts.get(s))
-    print(f"study {config.name!r} in {S.redact(storage_url)}: {len(trials)} trials ({summary or 'none'})",
+    print(f"study {config.name!r} in {D.redact(storage_url)}: {len(trials)} trial{'s' * (len(trials) != 1)} "
+          f"({summary or 'none'})",
           file=err)
     complete = trials[trials["state"] == "COMPLETE"]
     if len(complete):
         best = complete.loc[complete["value"].idxmax()]
-        label = " ".join(f"{p}={best[p]}" for p in config.param_names)
+        label = " ".join(f"{p}={best[p]:.4g}" if isinstance(best[p], float) else f"{p}={best[p]}"
+                         for p in config.param_names)
         print(f"best objective {best['value']:.1f} at {label} (trial {int(best['number'])})", file=err)
     for out in outputs:
         print(f"  {out.name}: {out.path}" if out.path else f"  {out.name}: {out.note}", file=err)
-    print(f"open the study: {S.dashboard_command(storage_url)}   (pip install optuna-dashboard)", file=err)
+    print(f"open the study: {D.dashboard_command(storage_url)}   (pip install optuna-dashboard)", file=err)
     print(f"MLflow: experiment {tracker.experiment!r} in {tracker.uri} (ppmp ui --tracking-uri {tracker.uri})",
           file=err)
     if errors:
