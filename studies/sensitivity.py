@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import itertools
 import json
 import logging
 import math
@@ -231,7 +232,7 @@ class StudyConfig:
         """Every combination of the grid values, in a fixed shuffled order (a capped grid stays spread)."""
         names = self.param_names
         axes = [p.values or () for p in self.space]
-        points = [dict(zip(names, combo)) for combo in _product(axes)]
+        points = [dict(zip(names, combo)) for combo in itertools.product(*axes)]
         order = np.random.default_rng(self.sampler_seed).permutation(len(points))
         return [points[i] for i in order]
 
@@ -311,9 +312,11 @@ class StudyConfig:
         finally:
             env.close()
 
-    @staticmethod
-    def _values(p: ParamSpec) -> list[Any]:
-        return list(p.values) if p.values else [p.low, p.high]
+    def _values(self, p: ParamSpec) -> list[Any]:
+        """The values a trial can take on ``p``: its grid points, choices, or both bounds."""
+        if p.type == "categorical" or (self.sampler == "grid" and p.values):
+            return list(p.values or ())
+        return [p.low, p.high]
 
     def fingerprint(self) -> dict[str, Any]:
         """What makes two processes' trials comparable; a study refuses a different one."""
@@ -324,12 +327,6 @@ class StudyConfig:
             "teacher": dataclasses.asdict(self.teacher) if self.teacher else None,
             "space": [dataclasses.asdict(p) for p in self.space],
         }, default=str))
-
-
-def _product(axes: Sequence[Sequence[Any]]) -> list[tuple[Any, ...]]:
-    import itertools
-
-    return list(itertools.product(*axes))
 
 
 _SECTIONS = {

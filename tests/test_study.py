@@ -269,3 +269,16 @@ def test_random_trials_are_seeded_by_trial_number(tmp_path):
     assert drawn[0] == drawn[1]
     assert drawn[0][0] != drawn[0][1]
     assert all(0.01 <= p["predictor_sigma"] <= 0.1 for p in drawn[0])
+
+
+@pytest.mark.parametrize("storage, message", [
+    ("sqlite:////no/such/folder/optuna.db", "folder /no/such/folder does not exist"),
+    ("not a url", "is not an RDB URL"),
+    ("sqlite:///:memory:", "other processes cannot share an in-memory database"),
+])
+def test_a_bad_storage_is_one_line_and_creates_no_store(tmp_path, monkeypatch, capsys, storage, message):
+    monkeypatch.chdir(tmp_path)
+    status = ppmp(["study", "--config", str(write_config(tmp_path / "s.yaml")), "--storage", storage])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status != 0 and len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "mlflow.db").exists()
