@@ -14,8 +14,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-import torch.nn.functional as F
 
+from agents import losses
 from agents.base import Agent, Proposal, Transition
 from agents.networks import Critic, MultiHeadActor, adam, make_generator, soft_update
 from agents.noise import OrnsteinUhlenbeck
@@ -104,50 +104,41 @@ class ActorCriticAgent(Agent):
         t = transition
         self.buffer.add(t.obs, t.action, t.reward, t.next_obs, t.terminated, self.head)
 
-    def update(self) -> dict[str, float]:
+    def ready_to_update(self) -> bool:
         c = self.config
-        if len(self.buffer) < max(c.batch_size, c.learning_starts):
+        return len(self.buffer) >= max(c.batch_size, c.learning_starts)
+
+    def update(self) -> dict[str, float]:
+        if not self.ready_to_update():
             return {}
-        batch = self.buffer.sample(c.batch_size, self.rng)
+        batch = self.buffer.sample(self.config.batch_size, self.rng)
         critic_loss = self._critic_step(batch)
         actor_loss = self._actor_step(batch["obs"])
-        soft_update(self.critic_target, self.critic, c.tau)
-        soft_update(self.actor_target, self.actor, c.tau)
+        soft_update(self.critic_target, self.critic, self.config.tau)
+        soft_update(self.actor_target, self.actor, self.config.tau)
         self.updates += 1
         return {"loss/critic": critic_loss, "loss/actor": actor_loss}
 
     def td_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        """y = r + gamma Q'(s', pi'_j(s')) with j the head stored with each transition."""
-        with torch.no_grad():
-            next_heads = self.actor_target(batch["next_obs"])  # (N, K, act)
-            idx = batch["head"].view(-1, 1, 1).expand(-1, 1, self.act_dim)
-            next_action = next_heads.gather(1, idx).squeeze(1)
-            target_q = self.critic_target(batch["next_obs"], next_action)
-            # Terminal states stop bootstrapping; time-limit truncation does not.
-            return batch["reward"] + self.config.gamma * (1.0 - batch["done"]) * target_q
+        return losses.td_target(self.actor_target, self.critic_target, batch, self.config.gamma)
 
     def _critic_step(self, batch: dict[str, torch.Tensor]) -> float:
-        loss = F.mse_loss(self.critic(batch["obs"], batch["action"]), self.td_target(batch))
+        loss = losses.critic_loss(self.critic, batch, self.td_target(batch))
         self.critic_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.critic_opt.step()
         return float(loss.detach())
 
     def _actor_step(self, obs: torch.Tensor) -> float:
-        """Multihead sampled policy gradient: every head on every state of the batch."""
-        self.critic.requires_grad_(False)
+        self.critic.requires_grad_(False)  # the actor step must not accumulate critic gradients
         try:
-            heads = self.actor(obs)  # (N, K, act)
-            with torch.no_grad():
-                features = self.critic.state_features(obs)  # shared by the K heads
-            q = self.critic.q_many(features, heads)  # (N, K, 1)
-            loss = -q.mean(dim=0).sum()
+            loss = losses.actor_loss(self.actor, self.critic.state_features, self.critic.q_many, obs)
             self.actor_opt.zero_grad(set_to_none=True)
             loss.backward()
             self.actor_opt.step()
         finally:
             self.critic.requires_grad_(True)
-        return float(loss.detach()) / heads.shape[1]
+        return float(loss.detach()) / self.config.heads
 
     # -- checkpoints ----------------------------------------------------------
     def _modules(self) -> dict[str, Any]:

@@ -17,8 +17,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-import torch.nn.functional as F
 
+from agents import losses
 from agents.actor_critic import ActorCriticAgent, ActorCriticConfig
 from agents.base import Proposal, Transition
 from agents.networks import Predictor, adam, make_generator
@@ -148,16 +148,18 @@ class PPMP(ActorCriticAgent):
         self.samples += 1
         self.uncorrected += transition.feedback is None
 
+    def predictor_ready(self) -> bool:
+        return self.config.use_predictor and len(self.corrections) > self.config.batch_size
+
     def update(self) -> dict[str, float]:
-        losses = super().update()
-        if self.config.use_predictor and len(self.corrections) > self.config.batch_size:
-            losses["loss/predictor"] = self._predictor_step()
-        return losses
+        out = super().update()
+        if self.predictor_ready():
+            out["loss/predictor"] = self._predictor_step()
+        return out
 
     def _predictor_step(self) -> float:
-        """J^P = mean (P(s) - a)^2 over a minibatch of B_c."""
         batch = self.corrections.sample(self.config.batch_size, self.rng)
-        loss = F.mse_loss(self.predictor(batch["obs"]), batch["action"])
+        loss = losses.predictor_loss(self.predictor, batch)
         self.predictor_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.predictor_opt.step()
