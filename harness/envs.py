@@ -44,7 +44,25 @@ def check_env_id(env_id: str) -> None:
 def make_env(env_id: str, render_mode: str | None = None) -> gym.Env:
     """Make ``env_id``; a discrete or unknown one is an EnvError naming the supported ids."""
     check_env_id(env_id)
-    return gym.make(env_id, render_mode=render_mode)
+    env = gym.make(env_id, render_mode=render_mode)
+    return KeepDisplayOnClose(env) if render_mode == "rgb_array" else env
+
+
+class KeepDisplayOnClose(gym.Wrapper):
+    """Closing an rgb_array env must not close a pygame window that someone else owns.
+
+    gymnasium's classic-control envs (Pendulum, MountainCar) call
+    ``pygame.quit()`` in ``close()`` once they have rendered, even in
+    rgb_array mode, where they only drew on an offscreen Surface; that would
+    destroy the teaching window of ``ppmp teach``. In rgb_array mode the env
+    owns no display, so its Surface is dropped before the env closes.
+    """
+
+    def close(self) -> None:
+        inner = self.env.unwrapped
+        if getattr(inner, "screen", None) is not None:
+            inner.screen = None
+        super().close()
 
 
 def action_range(env: gym.Env) -> np.ndarray:

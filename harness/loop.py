@@ -26,6 +26,7 @@ from agents import Agent, Transition, make_agent
 from harness.config import RunConfig, flatten
 from harness.envs import make_env
 from harness.teachers import FeedbackContext, Teacher, make_teacher
+from harness.teachers.base import EndSession
 from harness.tracking import Tracker
 
 log = logging.getLogger(__name__)
@@ -82,6 +83,8 @@ class RunResult:
     records: list[EpisodeRecord]
     agent: Agent
     wall_seconds: float
+    ended_by: str | None = None
+    """None when every configured episode ran; else the EndSession reason (e.g. "esc")."""
 
     @property
     def train_returns(self) -> list[float]:
@@ -142,21 +145,29 @@ def records_csv(records: list[EpisodeRecord]) -> str:
 
 def train(config: RunConfig, tracker: Tracker | None = None,
           on_episode: Callable[[EpisodeRecord], None] | None = None,
-          teacher: Teacher | None = None) -> RunResult:
+          teacher: Teacher | None = None, render_mode: str | None = None) -> RunResult:
     """Run one configuration to the end, logging per episode to ``tracker``.
 
-    ``teacher`` replaces the configured one (human or replayed sessions).
+    ``teacher`` replaces the configured one (human or replayed sessions); if
+    it has an ``attach(env)`` method it is called with the training env, and
+    if its ``feedback`` raises EndSession the run ends there, keeping every
+    finished episode. ``render_mode`` (e.g. "rgb_array") makes the training
+    env renderable for such a teacher; rendering reads the env's state and
+    does not change the dynamics (tests check the returns are identical).
     """
     config.validate()
     start = time.perf_counter()
     streams = Streams.from_seed(config.seed)
-    env = make_env(config.env_id)
+    env = make_env(config.env_id, render_mode=render_mode)
     eval_env = make_env(config.env_id)
     agent = make_agent(config.agent, env.observation_space, env.action_space, rng=streams.agent,
                        **config.agent_overrides)
     teacher_cfg = config.resolved_teacher()
     if teacher is None:
         teacher = make_teacher(teacher_cfg, config.env_id, env.action_space, streams.teacher)
+    attach = getattr(teacher, "attach", None)
+    if callable(attach):
+        attach(env)
     eval_seeds = streams.eval.integers(0, 2**31 - 1, size=config.eval_episodes)
     if tracker is not None:
         tracker.set_tags(run_tags(config, teacher.name))
@@ -165,6 +176,7 @@ def train(config: RunConfig, tracker: Tracker | None = None,
 
     records: list[EpisodeRecord] = []
     env_steps = cumulative = 0
+    ended_by: str | None = None
     try:
         for episode in range(1, config.episodes + 1):
             obs, _ = env.reset(seed=int(streams.env.integers(0, 2**31 - 1)))
@@ -173,7 +185,7 @@ def train(config: RunConfig, tracker: Tracker | None = None,
             losses: dict[str, list[float]] = {}
             while True:
                 proposal = agent.propose(obs)
-                h = teacher.feedback(obs, proposal.action, FeedbackContext(episode, k))
+                h = teacher.feedback(obs, proposal.action, FeedbackContext(episode, k, total))
                 if h is not None:
                     given += 1
                     errors += int(teacher.last_was_error)
@@ -202,6 +214,9 @@ def train(config: RunConfig, tracker: Tracker | None = None,
                 tracker.log_metrics(record.metrics(), step=episode)
             if on_episode is not None:
                 on_episode(record)
+    except EndSession as stop:
+        ended_by = stop.reason
+        log.info("session ended (%s) after %d finished episodes", stop.reason, len(records))
     finally:
         env.close()
         eval_env.close()
@@ -213,7 +228,7 @@ def train(config: RunConfig, tracker: Tracker | None = None,
             torch.save({"agent": config.agent, "config": config.resolved(),
                         "state": agent.state_dict(include_optimizers=False)}, path)
             tracker.log_file(path)
-    return RunResult(records, agent, time.perf_counter() - start)
+    return RunResult(records, agent, time.perf_counter() - start, ended_by)
 
 
 def resolved_summary(config: RunConfig) -> dict[str, Any]:

@@ -16,6 +16,21 @@ class FeedbackContext:
     """Training episode, counted from 1."""
     step: int
     """Step within the episode, counted from 0."""
+    episode_return: float = 0.0
+    """Return of this episode so far (the rewards of steps 0 .. step-1); a human teacher shows it."""
+
+
+class EndSession(Exception):
+    """Raised by a teacher's ``feedback`` to end the run cleanly (a human pressed Esc).
+
+    The loop stops at once, drops the unfinished episode and returns normally
+    with every finished one (logged, checkpointed). ``reason`` says why
+    (``"esc"``, ``"closed"``, ``"skip"``).
+    """
+
+    def __init__(self, reason: str = "esc") -> None:
+        super().__init__(reason)
+        self.reason = reason
 
 
 @runtime_checkable
@@ -26,6 +41,11 @@ class Teacher(Protocol):
     feedback is given this step. ``last_was_error`` tells the loop whether the
     h just returned was deliberately corrupted (synthetic teachers only), and
     ``last_flips`` how many of its components were flipped.
+
+    Optional, for teachers that watch the env (the human one): a method
+    ``attach(env)``, which the loop calls once with its training env before
+    the first episode (made with ``train(..., render_mode=...)`` so that
+    ``env.render()`` gives frames), and ``feedback`` may raise EndSession.
     """
 
     name: str

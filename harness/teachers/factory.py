@@ -15,6 +15,8 @@ from harness.teachers.schedule import RateSchedule, default_schedule
 
 #: Synthetic teacher kinds that the factory can build.
 TEACHER_KINDS = ("oracle", "partial", "none")
+#: A person at the keyboard (``ppmp teach``): valid in a config, built by the caller and passed to train().
+HUMAN_KIND = "human"
 
 
 @dataclass(frozen=True)
@@ -22,7 +24,7 @@ class TeacherConfig:
     """Which teacher gives feedback and how; None fields take the env's/agent's default."""
 
     kind: str = "oracle"
-    """oracle (the env's expert), partial (LunarLander: can fly, cannot land) or none."""
+    """oracle (the env's expert), partial (LunarLander: can fly, cannot land), none, or human."""
     error_rate: float = 0.0
     """Probability that a feedback signal is erroneous, in [0, 1]."""
     error_model: str = "vector"
@@ -38,8 +40,8 @@ class TeacherConfig:
 
     def resolved(self, env_id: str, assumes_resolution: bool = True) -> "TeacherConfig":
         """Every None filled in for ``env_id``."""
-        if self.kind == "none":
-            return TeacherConfig(kind="none", error_rate=0.0, error_model=self.error_model,
+        if self.kind in ("none", HUMAN_KIND):
+            return TeacherConfig(kind=self.kind, error_rate=0.0, error_model=self.error_model,
                                  resolution=0.0, amount=0.0, end=0.0, span=1.0)
         base = default_schedule(env_id)
         return TeacherConfig(
@@ -51,8 +53,9 @@ class TeacherConfig:
         )
 
     def validate(self, env_id: str) -> None:
-        if self.kind not in TEACHER_KINDS:
-            raise ValueError(f"unknown teacher {self.kind!r}; expected one of: {', '.join(TEACHER_KINDS)}")
+        if self.kind not in (*TEACHER_KINDS, HUMAN_KIND):
+            raise ValueError(f"unknown teacher {self.kind!r}; expected one of: {', '.join(TEACHER_KINDS)}, "
+                             f"{HUMAN_KIND}")
         if not 0.0 <= self.error_rate <= 1.0:
             raise ValueError(f"error rate {self.error_rate} is outside [0, 1]")
         if self.error_model not in ERROR_MODELS:
@@ -69,6 +72,9 @@ def make_teacher(config: TeacherConfig, env_id: str, action_space: gym.spaces.Bo
     """Build the teacher of a *resolved* config."""
     if config.kind == "none":
         return NoTeacher()
+    if config.kind == HUMAN_KIND:
+        raise ValueError("the human teacher is interactive: build a HumanTeacher (or a ReplayTeacher) and "
+                         "pass it to train(..., teacher=...), as `ppmp teach` does")
     config.validate(env_id)
     expert = (PARTIAL_EXPERTS if config.kind == "partial" else EXPERTS)[env_id]
     span = np.asarray(action_space.high, np.float64) - np.asarray(action_space.low, np.float64)

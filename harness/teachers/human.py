@@ -1,0 +1,100 @@
+"""HumanTeacher: corrective feedback from the keyboard while the env plays in a window.
+
+Per step the loop asks ``feedback``; the teacher renders the env's frame
+(the loop's own training env, made with render_mode="rgb_array" and handed
+over through ``attach``), reads the key events, blocks while paused (the env
+does not step), paces the session at ``controls.fps`` and records every
+nonzero h with its wall time. Esc (or closing the window) raises EndSession:
+the loop keeps every finished episode and returns.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import time
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+from harness.teachers.base import EndSession, FeedbackContext, Teacher
+from harness.teachers.keymap import KeyMap
+from harness.teachers.session import FeedbackEvent
+from harness.teachers.window import Controls, View, Window
+
+#: How often the paused window redraws and reads the keyboard.
+PAUSED_FPS = 30
+
+
+class HumanTeacher:
+    """The Teacher protocol on a person's keys; ``source`` (the demo's oracle) can give h instead.
+
+    One Controls object may be shared by several teachers (the phases of a
+    session): the held keys and the speed carry over, and each phase starts
+    paused.
+    """
+
+    last_was_error = False  # a person's mistakes are not known to be mistakes
+    last_flips = 0
+
+    def __init__(self, window: Window, controls: Controls, *, title: str = "", subtitle: str = "",
+                 episodes: int | None = None, message: str = "Space: start", source: Teacher | None = None,
+                 source_label: str = "you (keyboard)", name: str = "human",
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.window, self.controls, self.source = window, controls, source
+        self.name = name
+        self.view = View(controls.keymap, title=title, subtitle=subtitle, episodes=episodes, message=message,
+                         source=source_label, skippable=controls.allow_skip)
+        self.env: gym.Env | None = None
+        self.events: list[FeedbackEvent] = []
+        self.started_at = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+        self.start_fps = controls.fps
+        self._clock = clock
+        self._t0 = clock()
+        self._episode = 0
+
+    def attach(self, env: gym.Env) -> None:
+        """The loop's training env; it must render rgb_array frames and fit the key map."""
+        if env.render_mode != "rgb_array":
+            raise ValueError("the human teacher needs the training env made with render_mode='rgb_array' "
+                             "(train(..., render_mode='rgb_array'))")
+        dims = int(np.prod(env.action_space.shape))
+        if dims != self.controls.keymap.act_dim:
+            raise ValueError(f"the key map has {self.controls.keymap.act_dim} action dimensions, the env {dims}")
+        self.env = env
+
+    def on_episode(self, record) -> None:
+        """Called with each finished EpisodeRecord (the CLI wires it to train's on_episode)."""
+        self.view.last_return = record.train_return
+        self.view.last_rate = record.feedback_count / max(record.steps, 1)
+        if record.eval_return is not None:
+            self.view.last_eval = record.eval_return
+
+    def feedback(self, obs: np.ndarray, action: np.ndarray, ctx: FeedbackContext) -> np.ndarray | None:
+        if self.env is None:
+            raise RuntimeError("HumanTeacher.feedback before attach(env): pass it to train(..., teacher=...)")
+        view, controls = self.view, self.controls
+        if ctx.episode != self._episode:
+            self._episode, view.given = ctx.episode, 0
+        view.episode, view.step, view.episode_return = ctx.episode, ctx.step, ctx.episode_return
+        self.window.pump(controls)
+        frame = self.env.render()
+        while controls.paused and controls.stop is None:
+            view.paused, view.fps, view.h = True, controls.fps, None
+            self.window.show(frame, view)
+            self.window.tick(PAUSED_FPS)
+            self.window.pump(controls)
+        view.paused = False
+        if controls.stop is not None:
+            raise EndSession(controls.stop)
+        h = self.source.feedback(obs, action, ctx) if self.source is not None else controls.feedback()
+        controls.step_done()
+        given = h is not None and bool(np.any(h))
+        view.h, view.fps = (h if given else None), controls.fps
+        if given:
+            view.given += 1
+            self.events.append(FeedbackEvent(ctx.episode, ctx.step, tuple(float(x) for x in h),
+                                             self._clock() - self._t0))
+        self.window.show(frame, view)
+        self.window.tick(controls.fps)
+        return np.asarray(h, np.float32) if given else None

@@ -1,0 +1,319 @@
+"""The teaching window: key state (Controls), what to draw (View), drawing (compose), the display (Window).
+
+Controls keeps the set of held keys from KEYDOWN/KEYUP events; it never
+polls ``pygame.key.get_pressed()``, which does not see events posted to the
+queue, so headless tests (SDL_VIDEODRIVER=dummy) drive it like a keyboard.
+``compose`` draws onto any surface, so a test can save a screenshot of an
+offscreen surface without a display.
+"""
+
+from __future__ import annotations
+
+import os
+import textwrap
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from harness.teachers.keymap import CONTROL_LINES, KeyMap, feedback_from_keys, key_label
+
+#: Left column: the env frame (scaled to fit), then the key map below it; right column: the overlay panel.
+FRAME_BOX = (600, 420)
+PANEL_W = 460
+WINDOW_SIZE = (FRAME_BOX[0] + PANEL_W, 640)
+#: Speeds that + and - step through (env steps per second).
+FPS_LADDER: tuple[float, ...] = (2, 5, 10, 15, 20, 30, 45, 60, 90, 120)
+
+# Okabe-Ito colours (colour-blind safe): blue for -1, orange for +1, on dark backgrounds.
+MINUS_COLOUR = (86, 180, 233)
+PLUS_COLOUR = (230, 159, 0)
+TEXT = (240, 240, 240)
+MUTED = (185, 185, 190)
+PANEL_BG = (22, 24, 32)
+BG = (40, 42, 50)
+
+
+class HumanUIError(RuntimeError):
+    """The window cannot be used (no pygame, no display); the message says what to do."""
+
+
+def require_pygame() -> ModuleType:
+    """pygame, or a one-line HumanUIError saying how to install it."""
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # pygame prints a banner on import otherwise
+    try:
+        import pygame
+    except ImportError:
+        raise HumanUIError("pygame is not installed; the human teacher needs it for its window "
+                           "(.venv/bin/pip install pygame-ce)") from None
+    return pygame
+
+
+@dataclass
+class Controls:
+    """Key state of a session: held feedback keys, pause, speed, and whether to stop.
+
+    A key pressed and released between two env steps (a tap) still counts
+    for the next step; taps made while paused are dropped on resume.
+    """
+
+    keymap: KeyMap
+    fps: float = 20.0
+    """Env steps per second."""
+    paused: bool = True
+    """A session starts paused."""
+    allow_skip: bool = False
+    """Whether Enter ends the current phase (demo and practice runs of --protocol paper)."""
+    stop: str | None = None
+    """Set by Esc ("esc"), closing the window ("closed") or Enter ("skip")."""
+    held: set[str] = field(default_factory=set)
+    tapped: set[str] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        pg = require_pygame()
+        self._pg = pg
+        names = {k for a in self.keymap.axes for k in (a.minus_key, a.plus_key)}
+        self._names = {pg.key.key_code(n): n for n in names}
+        self._faster = {pg.K_PLUS, pg.K_EQUALS, pg.K_KP_PLUS}
+        self._slower = {pg.K_MINUS, pg.K_KP_MINUS, pg.K_UNDERSCORE}
+
+    def handle(self, event: Any) -> None:
+        pg = self._pg
+        if event.type == pg.KEYDOWN:
+            name = self._names.get(event.key)
+            if name is not None:
+                self.held.add(name)
+                self.tapped.add(name)
+            elif event.key == pg.K_SPACE:
+                self.paused = not self.paused
+                if not self.paused:
+                    self.tapped.clear()
+            elif event.key == pg.K_ESCAPE:
+                self.stop = "esc"
+            elif event.key in (pg.K_RETURN, pg.K_KP_ENTER) and self.allow_skip:
+                self.stop = self.stop or "skip"
+            elif event.key in self._faster:
+                self.fps = faster(self.fps)
+            elif event.key in self._slower:
+                self.fps = slower(self.fps)
+        elif event.type == pg.KEYUP:
+            name = self._names.get(event.key)
+            if name is not None:
+                self.held.discard(name)
+        elif event.type == pg.QUIT:
+            self.stop = "closed"
+        elif event.type == getattr(pg, "WINDOWFOCUSLOST", None):
+            self.held.clear()  # key releases while unfocused never arrive
+
+    def feedback(self) -> np.ndarray:
+        """h from the keys held now or tapped since the last step."""
+        return feedback_from_keys(self.held | self.tapped, self.keymap)
+
+    def step_done(self) -> None:
+        self.tapped.clear()
+
+
+def faster(fps: float) -> float:
+    return next((f for f in FPS_LADDER if f > fps), max(fps, FPS_LADDER[-1]))
+
+
+def slower(fps: float) -> float:
+    return next((f for f in reversed(FPS_LADDER) if f < fps), min(fps, FPS_LADDER[0]))
+
+
+@dataclass
+class View:
+    """Everything the window shows besides the env frame."""
+
+    keymap: KeyMap
+    title: str = ""
+    subtitle: str = ""
+    episode: int = 1
+    episodes: int | None = None
+    step: int = 0
+    episode_return: float = 0.0
+    h: np.ndarray | None = None
+    """The feedback given this step (None: none)."""
+    given: int = 0
+    """Steps with feedback so far this episode."""
+    last_return: float | None = None
+    last_rate: float | None = None
+    last_eval: float | None = None
+    fps: float = 20.0
+    paused: bool = False
+    source: str = "you (keyboard)"
+    """Who gives the feedback shown: you, or the oracle in the demo."""
+    message: str = ""
+    """Shown under PAUSED (what Space starts)."""
+    skippable: bool = False
+    """Whether Enter skips the rest of this phase (then the window says so)."""
+
+    @property
+    def rate(self) -> float:
+        return self.given / (self.step + 1)
+
+
+class Fonts:
+    """The window's fonts (pygame's default font; sizes chosen for legibility at 100 % scaling)."""
+
+    def __init__(self) -> None:
+        pg = require_pygame()
+        pg.font.init()
+        self.title = pg.font.Font(None, 40)
+        self.body = pg.font.Font(None, 31)
+        self.small = pg.font.Font(None, 26)
+        self.banner = pg.font.Font(None, 88)
+
+
+def compose(surface: Any, frame: np.ndarray | None, view: View, fonts: Fonts) -> None:
+    """Draw the whole window onto ``surface`` (the display, or an offscreen Surface for a screenshot)."""
+    pg = require_pygame()
+    surface.fill(BG)
+    fw, fh = FRAME_BOX
+    if frame is not None:
+        img = pg.surfarray.make_surface(np.ascontiguousarray(np.asarray(frame)[..., :3].swapaxes(0, 1)))
+        scale = min(fw / img.get_width(), fh / img.get_height())
+        size = (max(1, round(img.get_width() * scale)), max(1, round(img.get_height() * scale)))
+        img = pg.transform.smoothscale(img, size)
+        surface.blit(img, ((fw - size[0]) // 2, (fh - size[1]) // 2))
+    if view.paused:
+        band = pg.Surface((fw, 170), pg.SRCALPHA)
+        band.fill((0, 0, 0, 200))
+        surface.blit(band, (0, fh // 2 - 85))
+        _centre(surface, fonts.banner, "PAUSED", TEXT, fw // 2, fh // 2 - 38)
+        _centre(surface, fonts.body, view.message or "Space: resume", TEXT, fw // 2, fh // 2 + 30)
+    _draw_keys(surface, view, fonts, 0, fh)
+    _draw_panel(surface, view, fonts, fw)
+
+
+def _centre(surface: Any, font: Any, text: str, colour: tuple, x: int, y: int) -> None:
+    img = font.render(text, True, colour)
+    surface.blit(img, (x - img.get_width() // 2, y - img.get_height() // 2))
+
+
+def _text(surface: Any, font: Any, text: str, colour: tuple, x: int, y: int) -> int:
+    """Draw one line; returns the y of the next line."""
+    surface.blit(font.render(text, True, colour), (x, y))
+    return y + font.get_linesize() + 4
+
+
+def _draw_keys(surface: Any, view: View, fonts: Fonts, x0: int, y0: int) -> None:
+    """Below the frame: what each key asks for in this env, then the session keys."""
+    pg = require_pygame()
+    w, h = FRAME_BOX[0], WINDOW_SIZE[1] - y0
+    pg.draw.rect(surface, PANEL_BG, (x0, y0, w, h))
+    x, y = x0 + 14, y0 + 10
+    for a in view.keymap.axes:
+        for key, value, meaning, colour in ((a.minus_key, "-1", a.minus_meaning, MINUS_COLOUR),
+                                            (a.plus_key, "+1", a.plus_meaning, PLUS_COLOUR)):
+            label = f"{key_label(key)}:"
+            surface.blit(fonts.small.render(label, True, colour), (x, y))
+            for line in textwrap.wrap(f"{value} {a.quantity}, {meaning}", 50):
+                y = _text(surface, fonts.small, line, TEXT, x + 72, y)
+    y += 4
+    pg.draw.line(surface, MUTED, (x, y), (w - 14, y))
+    y += 8
+    for line in CONTROL_LINES:
+        if line.startswith("Enter") and not view.skippable:
+            continue
+        y = _text(surface, fonts.small, line, MUTED, x, y)
+
+
+def _draw_panel(surface: Any, view: View, fonts: Fonts, x0: int) -> None:
+    pg = require_pygame()
+    pg.draw.rect(surface, PANEL_BG, (x0, 0, PANEL_W, WINDOW_SIZE[1]))
+    pg.draw.line(surface, MUTED, (x0, 0), (x0, WINDOW_SIZE[1]))
+    x, y = x0 + 18, 14
+    y = _text(surface, fonts.title, view.title, TEXT, x, y)
+    if view.subtitle:
+        y = _text(surface, fonts.small, view.subtitle, MUTED, x, y)
+    y += 8
+    of = f" / {view.episodes}" if view.episodes else ""
+    lines = [
+        f"Episode {view.episode}{of}    step {view.step}",
+        f"Return so far: {view.episode_return:.1f}",
+        f"Feedback: {view.rate:.0%} of steps ({view.given})",
+    ]
+    if view.last_return is not None:
+        lines.append(f"Last episode: {view.last_return:.1f}, feedback {view.last_rate or 0.0:.0%}")
+    if view.last_eval is not None:
+        lines.append(f"Last greedy evaluation: {view.last_eval:.1f}")
+    lines.append(f"Speed: {view.fps:g} steps/s")
+    for line in lines:
+        y = _text(surface, fonts.body, line, TEXT, x, y)
+    y += 10
+    y = _text(surface, fonts.body, f"Feedback now, from {view.source}:", TEXT, x, y)
+    h = view.h if view.h is not None else np.zeros(view.keymap.act_dim)
+    for a in view.keymap.axes:
+        y = _text(surface, fonts.small, a.quantity, MUTED, x, y)
+        y = _draw_cells(surface, fonts, x, y, a, float(h[a.dim])) + 8
+
+
+def _draw_cells(surface: Any, fonts: Fonts, x: int, y: int, a: Any, value: float) -> int:
+    """Three cells -1 / 0 / +1; the one given is filled, the others outlined."""
+    pg = require_pygame()
+    cw, ch, gap = 132, 38, 8
+    cells = ((-1.0, f"{key_label(a.minus_key)} -1", MINUS_COLOUR), (0.0, "0", MUTED),
+             (1.0, f"+1 {key_label(a.plus_key)}", PLUS_COLOUR))
+    for i, (v, label, colour) in enumerate(cells):
+        rect = pg.Rect(x + i * (cw + gap), y, cw, ch)
+        active = v == value
+        if active:
+            pg.draw.rect(surface, colour, rect, border_radius=6)
+        pg.draw.rect(surface, colour, rect, width=2, border_radius=6)
+        img = fonts.body.render(label, True, (0, 0, 0) if active else colour)
+        surface.blit(img, (rect.centerx - img.get_width() // 2, rect.centery - img.get_height() // 2))
+    return y + ch
+
+
+class Window:
+    """The pygame display: pumps events into Controls, shows frames, paces the session."""
+
+    def __init__(self, title: str) -> None:
+        pg = require_pygame()
+        self._pg = pg
+        try:
+            self.surface = pg.display.set_mode(WINDOW_SIZE)
+        except pg.error as exc:
+            raise HumanUIError(f"cannot open a window: {exc}") from None
+        pg.display.set_caption(title)
+        self.fonts = Fonts()
+        self.clock = pg.time.Clock()
+
+    def pump(self, controls: Controls) -> None:
+        for event in self._pg.event.get():
+            controls.handle(event)
+
+    def show(self, frame: np.ndarray | None, view: View) -> None:
+        compose(self.surface, frame, view, self.fonts)
+        self._pg.display.flip()
+
+    def tick(self, fps: float) -> None:
+        """Wait out the rest of this step's 1/fps seconds."""
+        self.clock.tick(fps)
+
+    def screenshot(self, path: Path) -> None:
+        self._pg.image.save(self.surface, str(path))
+
+    def close(self) -> None:
+        self._pg.display.quit()
+
+
+def open_window(title: str = "ppmp teach") -> Window:
+    """The window, or a one-line HumanUIError when there is no pygame or no display to open it on."""
+    pg = require_pygame()
+    wanted = os.environ.get("SDL_VIDEODRIVER", "")
+    try:
+        pg.display.init()
+    except pg.error as exc:
+        raise HumanUIError(f"cannot open a window: SDL says {str(exc) or 'no video device'!r} (no display? run "
+                           "in a desktop session, or set SDL_VIDEODRIVER=dummy for a headless test)") from None
+    driver = pg.display.get_driver()
+    if driver in ("offscreen", "dummy") and driver not in wanted.split(","):
+        pg.display.quit()
+        raise HumanUIError(f"no display: SDL found no screen for the window and fell back to its {driver!r} "
+                           "driver; run `ppmp teach` in a desktop session (DISPLAY or WAYLAND_DISPLAY set), or "
+                           "set SDL_VIDEODRIVER=dummy for a headless test")
+    return Window(title)
