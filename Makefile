@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run bench-learning clean
+.PHONY: venv test test-slow run teach bench-learning clean
 
 venv: $(STAMP)
 
@@ -29,6 +29,13 @@ EPISODES ?= 20
 SEED ?= 0
 run: $(STAMP)
 	$(PPMP) run --agent $(AGENT) --env $(ENV) --episodes $(EPISODES) --seed $(SEED)
+
+# A human teaching session with the paper's protocol (demo, practice, 4 recorded runs); needs a display.
+# make teach PARTICIPANT=P01 [TEACH_AGENT=pmp] [ENV=MountainCarContinuous-v0]
+PARTICIPANT ?=
+TEACH_AGENT ?= ppmp
+teach: $(STAMP)
+	$(PPMP) teach --agent $(TEACH_AGENT) --env $(ENV) --participant "$(PARTICIPANT)" --protocol paper --seed $(SEED)
 
 # PPMP, PMP, DDPG (both settings) and D-COACH on Pendulum-v1 with the oracle (error 0): 3 seeds x 60 episodes.
 bench-learning: $(STAMP)

@@ -18,7 +18,6 @@ import gymnasium as gym
 import numpy as np
 
 from harness.teachers.base import EndSession, FeedbackContext, Teacher
-from harness.teachers.keymap import KeyMap
 from harness.teachers.session import FeedbackEvent
 from harness.teachers.window import Controls, View, Window
 

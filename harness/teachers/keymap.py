@@ -51,9 +51,9 @@ class KeyMap:
         return len(self.axes)
 
     def lines(self) -> list[str]:
-        """One line per key pair, for the window and ``--help``."""
-        return [f"{key_label(a.minus_key)} / {key_label(a.plus_key)}: {a.quantity} "
-                f"-1 {a.minus_meaning} / +1 {a.plus_meaning}" for a in self.axes]
+        """One line per key: "Right  +1 torque: counter-clockwise (...)" (``--help``, session files)."""
+        return [f"{key_label(key):<6} {value} {a.quantity}: {meaning}" for a in self.axes
+                for key, value, meaning in ((a.minus_key, "-1", a.minus_meaning), (a.plus_key, "+1", a.plus_meaning))]
 
 
 #: Key pairs (minus, plus) for the dimensions of an env without a map of its own.
@@ -115,7 +115,8 @@ CONTROL_LINES: tuple[str, ...] = (
 
 def help_text() -> str:
     """The key maps of every env, for ``ppmp teach --help``."""
-    out = ["keys (hold a key to keep giving feedback; release gives 0; h corrects the agent's proposed action):"]
+    out = ["keys: hold a key to keep giving feedback, release it for none; h corrects the action the agent",
+           "proposes (dimension: -1 or +1) and does not set it."]
     for km in (*KEYMAPS.values(), generic_keymap(2)):
         out.append(f"  {km.title}:")
         out.extend(f"    {line}" for line in km.lines())

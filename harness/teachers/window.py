@@ -9,8 +9,12 @@ offscreen surface without a display.
 
 from __future__ import annotations
 
+import logging
 import os
-import textwrap
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -19,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from harness.teachers.keymap import CONTROL_LINES, KeyMap, feedback_from_keys, key_label
+
+log = logging.getLogger(__name__)
 
 #: Left column: the env frame (scaled to fit), then the key map below it; right column: the overlay panel.
 FRAME_BOX = (600, 420)
@@ -193,10 +199,23 @@ def _centre(surface: Any, font: Any, text: str, colour: tuple, x: int, y: int) -
     surface.blit(img, (x - img.get_width() // 2, y - img.get_height() // 2))
 
 
-def _text(surface: Any, font: Any, text: str, colour: tuple, x: int, y: int) -> int:
-    """Draw one line; returns the y of the next line."""
-    surface.blit(font.render(text, True, colour), (x, y))
-    return y + font.get_linesize() + 4
+def _text(surface: Any, font: Any, text: str, colour: tuple, x: int, y: int, width: int | None = None) -> int:
+    """Draw ``text`` (word-wrapped to ``width`` pixels if given); returns the y of the next line."""
+    for line in _wrap(font, text, width) if width else [text]:
+        surface.blit(font.render(line, True, colour), (x, y))
+        y += font.get_linesize() + 4
+    return y
+
+
+def _wrap(font: Any, text: str, width: int) -> list[str]:
+    """Greedy word wrap by rendered width (a word longer than the width gets a line of its own)."""
+    lines: list[str] = []
+    for word in text.split():
+        if lines and font.size(f"{lines[-1]} {word}")[0] <= width:
+            lines[-1] = f"{lines[-1]} {word}"
+        else:
+            lines.append(word)
+    return lines or [""]
 
 
 def _draw_keys(surface: Any, view: View, fonts: Fonts, x0: int, y0: int) -> None:
@@ -210,8 +229,7 @@ def _draw_keys(surface: Any, view: View, fonts: Fonts, x0: int, y0: int) -> None
                                             (a.plus_key, "+1", a.plus_meaning, PLUS_COLOUR)):
             label = f"{key_label(key)}:"
             surface.blit(fonts.small.render(label, True, colour), (x, y))
-            for line in textwrap.wrap(f"{value} {a.quantity}, {meaning}", 50):
-                y = _text(surface, fonts.small, line, TEXT, x + 72, y)
+            y = _text(surface, fonts.small, f"{value} {a.quantity}, {meaning}", TEXT, x + 72, y, w - 100)
     y += 4
     pg.draw.line(surface, MUTED, (x, y), (w - 14, y))
     y += 8
@@ -225,14 +243,14 @@ def _draw_panel(surface: Any, view: View, fonts: Fonts, x0: int) -> None:
     pg = require_pygame()
     pg.draw.rect(surface, PANEL_BG, (x0, 0, PANEL_W, WINDOW_SIZE[1]))
     pg.draw.line(surface, MUTED, (x0, 0), (x0, WINDOW_SIZE[1]))
-    x, y = x0 + 18, 14
-    y = _text(surface, fonts.title, view.title, TEXT, x, y)
+    x, y, width = x0 + 18, 14, PANEL_W - 30
+    y = _text(surface, fonts.title, view.title, TEXT, x, y, width)
     if view.subtitle:
-        y = _text(surface, fonts.small, view.subtitle, MUTED, x, y)
+        y = _text(surface, fonts.small, view.subtitle, MUTED, x, y, width)
     y += 8
     of = f" / {view.episodes}" if view.episodes else ""
     lines = [
-        f"Episode {view.episode}{of}    step {view.step}",
+        f"Episode {view.episode}{of} · step {view.step}",
         f"Return so far: {view.episode_return:.1f}",
         f"Feedback: {view.rate:.0%} of steps ({view.given})",
     ]
@@ -242,9 +260,9 @@ def _draw_panel(surface: Any, view: View, fonts: Fonts, x0: int) -> None:
         lines.append(f"Last greedy evaluation: {view.last_eval:.1f}")
     lines.append(f"Speed: {view.fps:g} steps/s")
     for line in lines:
-        y = _text(surface, fonts.body, line, TEXT, x, y)
+        y = _text(surface, fonts.body, line, TEXT, x, y, width)
     y += 10
-    y = _text(surface, fonts.body, f"Feedback now, from {view.source}:", TEXT, x, y)
+    y = _text(surface, fonts.body, f"Feedback now, from {view.source}:", TEXT, x, y, width)
     h = view.h if view.h is not None else np.zeros(view.keymap.act_dim)
     for a in view.keymap.axes:
         y = _text(surface, fonts.small, a.quantity, MUTED, x, y)
@@ -301,12 +319,33 @@ class Window:
         self._pg.display.quit()
 
 
+@contextmanager
+def _sdl_output_to_log() -> Iterator[None]:
+    """SDL and its back ends (libwayland, pulse) print probe failures straight to fd 2; log them instead."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            text = tmp.read().decode(errors="replace").strip()
+            if text:
+                log.debug("SDL said: %s", text)
+
+
 def open_window(title: str = "ppmp teach") -> Window:
     """The window, or a one-line HumanUIError when there is no pygame or no display to open it on."""
     pg = require_pygame()
     wanted = os.environ.get("SDL_VIDEODRIVER", "")
     try:
-        pg.display.init()
+        with _sdl_output_to_log():
+            pg.display.init()
+            # Everything else now, quietly: gymnasium's render calls pygame.init() on its first frame.
+            pg.init()
     except pg.error as exc:
         raise HumanUIError(f"cannot open a window: SDL says {str(exc) or 'no video device'!r} (no display? run "
                            "in a desktop session, or set SDL_VIDEODRIVER=dummy for a headless test)") from None

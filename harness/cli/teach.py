@@ -1,0 +1,188 @@
+"""``ppmp teach``: a person gives corrective feedback from the keyboard; recorded runs are tracked."""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+
+from harness.cli.common import CliError, add_store_options, one_torch_thread, positive_int, progress_bar
+from harness.teachers.keymap import help_text
+
+PARTICIPANT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+
+DESCRIPTION = """\
+Teach an agent from the keyboard: the env plays in a window and you correct the action the agent
+proposes, per action dimension, by holding a key (h = -1 or +1; no key: no feedback). Every
+recorded run is tracked like any other (experiment 'human', tags teacher=human, participant=ID),
+and every feedback event (episode, step, h, wall time) is saved on it as session.json.
+--replay runs a recorded session again without a window and checks that it gives the same returns.
+"""
+
+
+def fps_value(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected steps per second in (0, 1000], got {text!r}") from None
+    if not 0 < value <= 1000:
+        raise argparse.ArgumentTypeError(f"expected steps per second in (0, 1000], got {text}")
+    return value
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("teach", help="give corrective feedback from the keyboard (human teacher)",
+                       description=DESCRIPTION, epilog=help_text(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agent", default="ppmp", help="a registered agent (default: ppmp)")
+    p.add_argument("--env", default="Pendulum-v1", help="gymnasium id (default: Pendulum-v1)")
+    p.add_argument("--participant", default=None, metavar="ID",
+                   help="who teaches (letters, digits, _ . -); required unless --replay")
+    p.add_argument("--episodes", type=positive_int, default=20, help="episodes per run (default: 20)")
+    p.add_argument("--fps", type=fps_value, default=20.0, help="env steps per second to start at (default: 20)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first recorded run; run i uses seed + i")
+    p.add_argument("--runs", type=positive_int, default=None,
+                   help="recorded runs (default: 1, or 4 with --protocol paper)")
+    p.add_argument("--protocol", choices=("none", "paper"), default="none",
+                   help="paper: one demo episode with the oracle's feedback, one practice run (neither "
+                        "recorded), then the recorded runs")
+    p.add_argument("--eval-every", type=int, default=5, help="greedy evaluation every N episodes (0: never)")
+    p.add_argument("--eval-episodes", type=int, default=3)
+    p.add_argument("--max-episode-steps", type=positive_int, default=None)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="agent config override (YAML value), e.g. --set lr_actor=0.001; repeatable")
+    p.add_argument("--replay", default=None, metavar="SESSION",
+                   help="replay a recorded session (a session.json file or the id of a human run in the store)")
+    p.add_argument("--show", action="store_true", help="with --replay: show the replay in the window")
+    add_store_options(p, "human")
+    p.set_defaults(handler=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    if args.replay is not None:
+        return _replay(args)
+    from harness.cli.run import parse_overrides
+    from harness.config import ConfigError, RunConfig
+    from harness.teach import SessionError, env_keymap, human_config, plan_session
+    from harness.teachers.experts import EXPERTS
+
+    if args.participant is None:
+        raise CliError("--participant ID is required (who gives the feedback)")
+    if not PARTICIPANT.match(args.participant):
+        raise CliError(f"--participant must be 1-64 letters, digits, _ . - (starting with a letter or digit), "
+                       f"got {args.participant!r}")
+    base = RunConfig(env_id=args.env, agent=args.agent, seed=args.seed, episodes=args.episodes,
+                     agent_overrides=parse_overrides(args.set), eval_every=args.eval_every,
+                     eval_episodes=args.eval_episodes, max_episode_steps=args.max_episode_steps)
+    try:
+        human_config(base).validate()
+        keymap = env_keymap(args.env)
+        runs = args.runs or (4 if args.protocol == "paper" else 1)
+        phases = plan_session(args.protocol, runs, args.seed, args.episodes)
+    except (ConfigError, SessionError) as exc:
+        raise CliError(str(exc)) from None
+    if args.protocol == "paper" and args.env not in EXPERTS:
+        raise CliError(f"--protocol paper demonstrates with the synthetic oracle, and {args.env!r} has none; "
+                       f"oracles exist for: {', '.join(EXPERTS)}")
+    return _teach(args, base, keymap, phases)
+
+
+def _teach(args, base, keymap, phases) -> int:
+    from harness.teach import run_session
+    from harness.teachers.window import Controls, HumanUIError, open_window, require_pygame
+    from harness.tracking import MlflowTracker
+
+    try:
+        require_pygame()
+    except HumanUIError as exc:
+        raise CliError(str(exc)) from None
+    one_torch_thread()
+    try:  # the window first: without a display nothing is created in the store
+        window = open_window(f"ppmp teach: {args.env} ({args.participant})")
+    except HumanUIError as exc:
+        raise CliError(str(exc)) from None
+    recorded = [p for p in phases if p.tracked]
+    try:
+        tracker = MlflowTracker(args.tracking_uri, args.experiment)
+        controls = Controls(keymap, fps=args.fps)
+        with progress_bar() as bar:
+            tasks = {}
+
+            def on_episode(phase, rec) -> None:
+                if phase not in tasks:
+                    tasks[phase] = bar.add_task(phase.title, total=phase.episodes, status="")
+                rate = rec.feedback_count / max(rec.steps, 1)
+                bar.update(tasks[phase], advance=1, status=f"return {rec.train_return:8.1f}  feedback {rate:4.0%}")
+
+            outcomes = run_session(base, args.participant, phases, window, controls, tracker,
+                                   protocol=args.protocol, on_episode=on_episode)
+    finally:
+        window.close()
+    err = sys.stderr
+    for o in outcomes:
+        if o.run_id is None:
+            continue
+        ended = "" if o.result.ended_by is None else f", ended with {o.result.ended_by}"
+        print(f"{o.phase.title}: run {o.run_id} ({o.status}), {len(o.result.records)} episodes{ended}, "
+              f"{len(o.session.events)} feedback events", file=err)
+    done = sum(1 for o in outcomes if o.run_id is not None and o.result.records)
+    print(f"{done} of {len(recorded)} recorded runs kept in experiment {args.experiment!r}, store {tracker.uri}; "
+          f"replay one: ppmp teach --replay RUN_ID --tracking-uri {tracker.uri}", file=err)
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from harness.teach import SessionError, load_session, replay_session, replay_teacher
+    from harness.tracking import MlflowTracker
+
+    from pathlib import Path
+
+    try:
+        local = Path(args.replay).is_file()
+        session = load_session(args.replay) if local else None  # a bad file: nothing created in the store
+        tracker = MlflowTracker(args.tracking_uri, args.experiment)
+        session = session or load_session(args.replay, tracker)
+        config = session.run_config()
+        config.validate()
+    except (SessionError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+    one_torch_thread()
+    teacher, window, render_mode = None, None, None
+    if args.show:
+        from harness.teach import env_keymap
+        from harness.teachers.human import HumanTeacher
+        from harness.teachers.window import Controls, HumanUIError, open_window
+
+        try:
+            keymap = env_keymap(config.env_id)
+            window = open_window(f"ppmp teach --replay: {config.env_id} ({session.participant})")
+        except (SessionError, HumanUIError) as exc:
+            raise CliError(str(exc)) from None
+        teacher = HumanTeacher(window, Controls(keymap, fps=args.fps), title="Replay",
+                               subtitle=f"participant {session.participant} · {config.agent} · {config.env_id}",
+                               episodes=config.episodes, message="Space: start the replay",
+                               source=replay_teacher(session), source_label="the recording", name="replay")
+        render_mode = "rgb_array"
+    try:
+        with progress_bar() as bar:
+            task = bar.add_task(f"replay {session.participant}", total=session.episodes_finished, status="")
+
+            def on_episode(rec) -> None:
+                if teacher is not None:
+                    teacher.on_episode(rec)
+                bar.update(task, advance=1, status=f"return {rec.train_return:8.1f}")
+
+            result, run_id = replay_session(session, tracker, on_episode, teacher, render_mode)
+    finally:
+        if window is not None:
+            window.close()
+    n = len(result.records)
+    same = result.train_returns == session.returns[:n]
+    print(f"replayed {n} of {session.episodes_finished} episodes of {session.participant}'s session into run "
+          f"{run_id}: returns {'identical to' if same else 'DIFFER from'} the recording", file=sys.stderr)
+    if not same:
+        first = next((i for i, (a, b) in enumerate(zip(result.train_returns, session.returns)) if a != b),
+                     len(session.returns))
+        print(f"first difference at episode {first + 1}", file=sys.stderr)
+        return 1
+    return 0
