@@ -318,8 +318,24 @@ def test_cli_replays_a_recorded_run_from_the_store_and_from_a_file(window, share
     history = [m.value for m in sorted(client.get_metric_history(replays[0].info.run_id, "train/return"),
                                        key=lambda m: m.step)]
     assert history == outcome.result.train_returns
-    # a session file whose returns were tampered with is caught (in-process: the same entry point)
+    # watched in the window (--show): a keyboard thread presses Space when the window is up
     from harness.cli import main
+
+    window.close()
+
+    def press_space() -> None:
+        deadline = time.monotonic() + 60
+        while pygame.display.get_surface() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        pygame.event.post(SPACE)
+
+    keyboard = threading.Thread(target=press_space)
+    keyboard.start()
+    rc = main(["teach", "--replay", outcome.run_id, "--show", "--fps", "1000", "--tracking-uri", store,
+               "--experiment", "human-replay"])
+    keyboard.join()
+    assert rc == 0 and "returns identical to the recording" in capsys.readouterr().err
+    # a session file whose returns were tampered with is caught (in-process: the same entry point)
 
     bad = json.loads(outcome.session.to_json())
     bad["returns"][1] += 1.0

@@ -109,7 +109,7 @@ CONTROL_LINES: tuple[str, ...] = (
     "Space: pause / resume (a session starts paused)",
     "+ / -: faster / slower",
     "Esc: end the session (finished episodes are kept)",
-    "Enter: skip the rest of the demo or the practice run (--protocol paper)",
+    "Enter: skip the rest of the demo or practice run (--protocol paper)",
 )
 
 

@@ -236,7 +236,7 @@ def _draw_keys(surface: Any, view: View, fonts: Fonts, x0: int, y0: int) -> None
     for line in CONTROL_LINES:
         if line.startswith("Enter") and not view.skippable:
             continue
-        y = _text(surface, fonts.small, line, MUTED, x, y)
+        y = _text(surface, fonts.small, line, MUTED, x, y, w - 28)
 
 
 def _draw_panel(surface: Any, view: View, fonts: Fonts, x0: int) -> None:
