@@ -20,6 +20,7 @@ COMMANDS = [
     "harness.cli.run",
     "harness.cli.agents",
     "harness.cli.bench",
+    "harness.cli.teach",
 ]
 
 
