@@ -8,11 +8,13 @@ give the honest learning curve beside the noisy training return.
 from __future__ import annotations
 
 import csv
+import dataclasses
+import functools
 import io
 import logging
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -143,92 +145,193 @@ def records_csv(records: list[EpisodeRecord]) -> str:
     return buf.getvalue()
 
 
+class Run:
+    """One run's state and its steps, so one seed (``train``) or many in lockstep (``train_seeds``)
+    drive the very same code.
+
+    ``teacher`` replaces the configured one (human or replayed sessions); if
+    it has an ``attach(env)`` method it is called with the training env.
+    ``render_mode`` (e.g. "rgb_array") makes the training env renderable for
+    such a teacher; rendering reads the env's state and does not change the
+    dynamics (tests check the returns are identical).
+    """
+
+    def __init__(self, config: RunConfig, tracker: Tracker | None = None,
+                 on_episode: Callable[[EpisodeRecord], None] | None = None,
+                 teacher: Teacher | None = None, render_mode: str | None = None) -> None:
+        config.validate()
+        self.config, self.tracker, self.on_episode = config, tracker, on_episode
+        self.start = time.perf_counter()
+        self.streams = Streams.from_seed(config.seed)
+        self.env = make_env(config.env_id, render_mode=render_mode)
+        self.eval_env = make_env(config.env_id)
+        self.agent = make_agent(config.agent, self.env.observation_space, self.env.action_space,
+                                rng=self.streams.agent, **config.agent_overrides)
+        if teacher is None:
+            teacher = make_teacher(config.resolved_teacher(), config.env_id, self.env.action_space,
+                                   self.streams.teacher)
+        self.teacher = teacher
+        attach = getattr(teacher, "attach", None)
+        if callable(attach):
+            attach(self.env)
+        self.eval_seeds = self.streams.eval.integers(0, 2**31 - 1, size=config.eval_episodes)
+        if tracker is not None:
+            tracker.set_tags(run_tags(config, teacher.name))
+            tracker.log_params(flatten(config.resolved()))
+            tracker.log_text(yaml.safe_dump(config.resolved(), sort_keys=False), "config.yaml")
+        self.records: list[EpisodeRecord] = []
+        self.env_steps = self.cumulative = 0
+        self.episode = 0
+        self.in_episode = False
+        self.ended_by: str | None = None
+
+    @property
+    def finished(self) -> bool:
+        return self.ended_by is not None or (not self.in_episode and self.episode >= self.config.episodes)
+
+    def begin_episode(self) -> None:
+        self.episode += 1
+        self.obs, _ = self.env.reset(seed=int(self.streams.env.integers(0, 2**31 - 1)))
+        self.agent.reset_episode()
+        self.ep_return, self.k, self.given, self.errors = 0.0, 0, 0, 0
+        self.losses: dict[str, list[float]] = {}
+        self.in_episode = True
+
+    def act(self) -> bool:
+        """propose -> feedback -> correct -> env step -> observe; True when the episode is over."""
+        agent, obs = self.agent, self.obs
+        proposal = agent.propose(obs)
+        h = self.teacher.feedback(obs, proposal.action, FeedbackContext(self.episode, self.k, self.ep_return))
+        if h is not None:
+            self.given += 1
+            self.errors += int(self.teacher.last_was_error)
+        action = agent.correct(proposal, h)
+        next_obs, reward, term, trunc, _ = self.env.step(action)
+        self.k += 1
+        limit = self.config.max_episode_steps
+        trunc = trunc or (limit is not None and self.k >= limit)
+        agent.observe(Transition(obs, action, float(reward), next_obs, bool(term), bool(trunc), h, proposal))
+        self.ep_return += float(reward)
+        self.obs = next_obs
+        return bool(term or trunc)
+
+    def learn(self, losses: dict[str, float]) -> None:
+        for name, value in losses.items():
+            self.losses.setdefault(name, []).append(value)
+
+    def end_episode(self) -> EpisodeRecord:
+        self.in_episode = False
+        self.env_steps += self.k
+        self.cumulative += self.given
+        record = EpisodeRecord(self.episode, self.ep_return, self.k, self.env_steps, self.given, self.cumulative,
+                               self.errors, wall_seconds=time.perf_counter() - self.start)
+        record.extra.update({n: float(np.mean(v)) for n, v in self.losses.items()})
+        record.extra.update(self.agent.diagnostics())
+        c = self.config
+        if c.eval_every and c.eval_episodes and self.episode % c.eval_every == 0:
+            record.eval_return = evaluate(self.agent, self.eval_env, self.eval_seeds, c.max_episode_steps)
+        self.records.append(record)
+        if self.tracker is not None:
+            self.tracker.log_metrics(record.metrics(), step=self.episode)
+        if self.on_episode is not None:
+            self.on_episode(record)
+        return record
+
+    def step(self) -> None:
+        """One env step of a run trained on its own (the update is the agent's own)."""
+        if not self.in_episode:
+            self.begin_episode()
+        done = self.act()
+        self.learn(self.agent.update())
+        if done:
+            self.end_episode()
+
+    def stop(self, reason: str) -> None:
+        """A teacher ended the session: drop the unfinished episode, keep the finished ones."""
+        self.ended_by = reason
+        self.in_episode = False
+        log.info("session ended (%s) after %d finished episodes", reason, len(self.records))
+
+    def close(self) -> None:
+        """Close the envs and save the per-episode CSV (also after an error)."""
+        self.env.close()
+        self.eval_env.close()
+        if self.tracker is not None and self.records:
+            self.tracker.log_text(records_csv(self.records), "episodes.csv")
+
+    def result(self) -> RunResult:
+        """The final checkpoint (if tracked) and the run's records."""
+        if self.tracker is not None and self.config.checkpoint:
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "checkpoint.pt"
+                torch.save({"agent": self.config.agent, "config": self.config.resolved(),
+                            "state": self.agent.state_dict(include_optimizers=False)}, path)
+                self.tracker.log_file(path)
+        return RunResult(self.records, self.agent, time.perf_counter() - self.start, self.ended_by)
+
+
 def train(config: RunConfig, tracker: Tracker | None = None,
           on_episode: Callable[[EpisodeRecord], None] | None = None,
           teacher: Teacher | None = None, render_mode: str | None = None) -> RunResult:
     """Run one configuration to the end, logging per episode to ``tracker``.
 
-    ``teacher`` replaces the configured one (human or replayed sessions); if
-    it has an ``attach(env)`` method it is called with the training env, and
-    if its ``feedback`` raises EndSession the run ends there, keeping every
-    finished episode. ``render_mode`` (e.g. "rgb_array") makes the training
-    env renderable for such a teacher; rendering reads the env's state and
-    does not change the dynamics (tests check the returns are identical).
+    If the teacher's ``feedback`` raises EndSession the run ends there,
+    keeping every finished episode (``RunResult.ended_by`` says why).
     """
-    config.validate()
-    start = time.perf_counter()
-    streams = Streams.from_seed(config.seed)
-    env = make_env(config.env_id, render_mode=render_mode)
-    eval_env = make_env(config.env_id)
-    agent = make_agent(config.agent, env.observation_space, env.action_space, rng=streams.agent,
-                       **config.agent_overrides)
-    teacher_cfg = config.resolved_teacher()
-    if teacher is None:
-        teacher = make_teacher(teacher_cfg, config.env_id, env.action_space, streams.teacher)
-    attach = getattr(teacher, "attach", None)
-    if callable(attach):
-        attach(env)
-    eval_seeds = streams.eval.integers(0, 2**31 - 1, size=config.eval_episodes)
-    if tracker is not None:
-        tracker.set_tags(run_tags(config, teacher.name))
-        tracker.log_params(flatten(config.resolved()))
-        tracker.log_text(yaml.safe_dump(config.resolved(), sort_keys=False), "config.yaml")
-
-    records: list[EpisodeRecord] = []
-    env_steps = cumulative = 0
-    ended_by: str | None = None
+    run = Run(config, tracker, on_episode, teacher, render_mode)
     try:
-        for episode in range(1, config.episodes + 1):
-            obs, _ = env.reset(seed=int(streams.env.integers(0, 2**31 - 1)))
-            agent.reset_episode()
-            total, k, given, errors = 0.0, 0, 0, 0
-            losses: dict[str, list[float]] = {}
-            while True:
-                proposal = agent.propose(obs)
-                h = teacher.feedback(obs, proposal.action, FeedbackContext(episode, k, total))
-                if h is not None:
-                    given += 1
-                    errors += int(teacher.last_was_error)
-                action = agent.correct(proposal, h)
-                next_obs, reward, term, trunc, _ = env.step(action)
-                k += 1
-                trunc = trunc or (config.max_episode_steps is not None and k >= config.max_episode_steps)
-                agent.observe(Transition(obs, action, float(reward), next_obs, bool(term), bool(trunc),
-                                         h, proposal))
-                for name, value in agent.update().items():
-                    losses.setdefault(name, []).append(value)
-                total += float(reward)
-                obs = next_obs
-                if term or trunc:
-                    break
-            env_steps += k
-            cumulative += given
-            record = EpisodeRecord(episode, total, k, env_steps, given, cumulative, errors,
-                                   wall_seconds=time.perf_counter() - start)
-            record.extra.update({n: float(np.mean(v)) for n, v in losses.items()})
-            record.extra.update(agent.diagnostics())
-            if config.eval_every and config.eval_episodes and episode % config.eval_every == 0:
-                record.eval_return = evaluate(agent, eval_env, eval_seeds, config.max_episode_steps)
-            records.append(record)
-            if tracker is not None:
-                tracker.log_metrics(record.metrics(), step=episode)
-            if on_episode is not None:
-                on_episode(record)
+        while not run.finished:
+            run.step()
     except EndSession as stop:
-        ended_by = stop.reason
-        log.info("session ended (%s) after %d finished episodes", stop.reason, len(records))
+        run.stop(stop.reason)
     finally:
-        env.close()
-        eval_env.close()
-        if tracker is not None and records:
-            tracker.log_text(records_csv(records), "episodes.csv")
-    if tracker is not None and config.checkpoint:
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "checkpoint.pt"
-            torch.save({"agent": config.agent, "config": config.resolved(),
-                        "state": agent.state_dict(include_optimizers=False)}, path)
-            tracker.log_file(path)
-    return RunResult(records, agent, time.perf_counter() - start, ended_by)
+        run.close()
+    return run.result()
+
+
+def train_seeds(configs: Sequence[RunConfig], trackers: Sequence[Tracker | None] | None = None,
+                on_episode: Callable[[int, EpisodeRecord], None] | None = None) -> list[RunResult]:
+    """Train several seeds of one cell in one process, in lockstep, their updates batched.
+
+    Each seed keeps its own env, teacher, buffers and RNG streams and is
+    logged to its own tracker exactly as ``train`` would log it; only the
+    learning step of actor-critic agents runs batched (``BatchedActorCritic``,
+    tested equal to the per-seed update). Other agents update one by one.
+    A seed that has used up its episodes stops stepping while the others go on.
+    """
+    from agents.vectorized import BatchedActorCritic, batchable
+
+    trackers = list(trackers) if trackers is not None else [None] * len(configs)
+    if len(trackers) != len(configs):
+        raise ValueError(f"{len(configs)} configs but {len(trackers)} trackers")
+    if len({dataclasses.replace(c, seed=0).cell_key() for c in configs}) > 1:
+        raise ValueError("train_seeds needs configs that differ only in their seed")
+    runs: list[Run] = []
+    try:
+        for i, (config, tracker) in enumerate(zip(configs, trackers)):
+            callback = None if on_episode is None else functools.partial(on_episode, i)
+            runs.append(Run(config, tracker, callback))
+        batch = BatchedActorCritic([r.agent for r in runs]) if len(runs) > 1 and batchable(runs[0].agent) \
+            else None
+        while not all(r.finished for r in runs):
+            active = [not r.finished for r in runs]
+            done = [False] * len(runs)
+            for i, r in enumerate(runs):
+                if active[i]:
+                    if not r.in_episode:
+                        r.begin_episode()
+                    done[i] = r.act()
+            losses = batch.update(active) if batch is not None else \
+                [r.agent.update() if on else {} for r, on in zip(runs, active)]
+            for i, r in enumerate(runs):
+                if active[i]:
+                    r.learn(losses[i])
+                    if done[i]:
+                        r.end_episode()
+    finally:
+        for r in runs:
+            r.close()
+    return [r.result() for r in runs]
 
 
 def resolved_summary(config: RunConfig) -> dict[str, Any]:

@@ -78,3 +78,58 @@ def test_an_inactive_seed_is_left_exactly_as_it_was():
 def test_seed_batch_refuses_mixed_configs():
     with pytest.raises(ValueError, match="one kind with one config"):
         BatchedActorCritic([filled("ppmp", 0), filled("pmp", 1)])
+
+
+# -- the lockstep loop ---------------------------------------------------------------------------
+# Batched matmuls round differently from single ones, so over a few hundred updates the curves
+# agree to float rounding only: compared with a small tolerance, not bit for bit.
+CLOSE = {"rtol": 1e-3, "atol": 1e-2}
+
+from harness.config import RunConfig  # noqa: E402
+from harness.loop import train, train_seeds  # noqa: E402
+from harness.tracking import MemoryTracker  # noqa: E402
+
+
+def cells(agent: str, env_id: str = "Pendulum-v1", seeds=(0, 1, 2), episodes: int = 3, steps: int = 50):
+    over = {"hidden": [16, 16], "batch_size": 8} if agent == "dcoach" else dict(TINY)
+    if agent == "ppmp":
+        over.update(n_p=20, n_q=60)
+    return [RunConfig(env_id, agent, seed=s, episodes=episodes, eval_every=episodes, eval_episodes=1,
+                      max_episode_steps=steps, agent_overrides=over) for s in seeds]
+
+
+@pytest.mark.parametrize("agent", ["ppmp", "ddpg", "dcoach"])
+def test_seeds_in_lockstep_log_what_each_seed_logs_alone(agent):
+    configs = cells(agent)
+    vec_trackers = [MemoryTracker() for _ in configs]
+    together = train_seeds(configs, vec_trackers)
+    for config, result, vt in zip(configs, together, vec_trackers):
+        at = MemoryTracker()
+        alone = train(config, at)
+        np.testing.assert_allclose(result.train_returns, alone.train_returns, **CLOSE)
+        assert vt.tags == at.tags and vt.params == at.params  # indistinguishable in schema
+        assert set(vt.metrics) == set(at.metrics) and set(vt.artifacts) == set(at.artifacts)
+        assert [s for s, _ in vt.metrics["train/return"]] == [1, 2, 3]
+
+
+def test_lockstep_is_deterministic_and_seeds_differ():
+    a = [r.train_returns for r in train_seeds(cells("ppmp"))]
+    b = [r.train_returns for r in train_seeds(cells("ppmp"))]
+    assert a == b
+    assert a[0] != a[1]
+
+
+def test_seeds_whose_episodes_end_at_different_times():
+    """LunarLander episodes end when the lander crashes: seeds drift apart and finish apart."""
+    configs = cells("pmp", "LunarLanderContinuous-v3", episodes=4, steps=120)
+    together = train_seeds(configs)
+    lengths = [[r.steps for r in res.records] for res in together]
+    assert len({sum(x) for x in lengths}) > 1  # the seeds really did run out of step
+    for config, result in zip(configs, together):
+        np.testing.assert_allclose(result.train_returns, train(config).train_returns, **CLOSE)
+
+
+def test_train_seeds_refuses_cells_that_differ_in_more_than_the_seed():
+    a, b = cells("ppmp", seeds=(0, 1))
+    with pytest.raises(ValueError, match="differ only in their seed"):
+        train_seeds([a, RunConfig(b.env_id, "pmp", seed=1)])
