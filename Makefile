@@ -30,6 +30,12 @@ SEED ?= 0
 run: $(STAMP)
 	$(PPMP) run --agent $(AGENT) --env $(ENV) --episodes $(EPISODES) --seed $(SEED)
 
+# Browse the runs: the MLflow UI on ./mlflow.db (TRACKING_URI=... for another store); Ctrl-C stops it.
+.PHONY: ui
+UI_PORT ?= 5000
+ui: $(STAMP)
+	$(PPMP) ui --port $(UI_PORT) $(if $(TRACKING_URI),--tracking-uri $(TRACKING_URI))
+
 bench-learning: $(STAMP)
 	$(PY) -m studies.bench_learning
 

@@ -24,8 +24,10 @@ class OneLineParser(argparse.ArgumentParser):
         sys.exit(2)
 
 
-def add_store_options(p: argparse.ArgumentParser, experiment: str) -> None:
-    p.add_argument("--experiment", default=experiment, help=f"MLflow experiment (default: {experiment})")
+def add_store_options(p: argparse.ArgumentParser, experiment: str | None) -> None:
+    """--experiment (unless ``experiment`` is None: commands that read the whole store) and --tracking-uri."""
+    if experiment is not None:
+        p.add_argument("--experiment", default=experiment, help=f"MLflow experiment (default: {experiment})")
     p.add_argument("--tracking-uri", default=None,
                    help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///./mlflow.db)")
 
