@@ -1,0 +1,395 @@
+"""``ppmp ui``: a real ``mlflow server`` on a store made by a tiny real grid, checked through MLflow's
+REST API and in a real headless Chromium, then stopped with Ctrl-C leaving no server process.
+
+One server for the module (it takes seconds to start). The screenshots go to a temporary folder, or
+to $PPMP_UI_SCREENSHOTS (``PPMP_UI_SCREENSHOTS=docs .venv/bin/python -m pytest tests/test_ui.py``
+refreshes the ones the README shows).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.parse
+import urllib.request
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+from harness.cli import main
+from harness.config import RunConfig
+from harness.loop import run_name, run_tags, train
+from harness.teachers.factory import TeacherConfig
+from harness.tracking import MlflowTracker
+from harness.ui import UiConfig, check_port, free_port
+from tests.browser import BrowserError, Chromium, chromium_path
+from tests.conftest import ROOT, TINY
+
+EXPERIMENT = "tiny-grid"
+#: (error rate, seed) per cell: a 2 x 2 grid of DDPG on Pendulum with the oracle teacher.
+CELLS = [(0.0, 0), (0.0, 1), (0.2, 0), (0.2, 1)]
+
+
+@dataclass(frozen=True)
+class GridStore:
+    """What a finished grid leaves in a store, as the checks need it."""
+
+    uri: str
+    path: Path
+    experiment_id: str
+    parent_id: str
+    parent_name: str
+    description: str
+    children: dict[str, RunConfig]
+    """run id -> the cell's config"""
+
+
+def make_tiny_grid_store(root: Path) -> GridStore:
+    """A store as a tiny grid leaves it: a parent run with a description, one real child run per cell.
+
+    Built with the library the grid orchestrator uses (MlflowTracker, harness.loop.train); when
+    ``ppmp grid`` lands this one function becomes ``ppmp grid`` on a tiny YAML plus a REST lookup.
+    """
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    tracker = MlflowTracker(uri, EXPERIMENT)
+    parent_name = "grid tiny.yaml"
+    parent = tracker.start_run(parent_name, tags={"grid": "tiny.yaml"},
+                               description="Grid `tiny.yaml`: ddpg x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1")
+    children = {}
+    for error_rate, seed in CELLS:
+        config = RunConfig(env_id="Pendulum-v1", agent="ddpg", seed=seed, episodes=2, eval_every=1,
+                           eval_episodes=1, max_episode_steps=30, agent_overrides=TINY,
+                           teacher=TeacherConfig(kind="oracle", error_rate=error_rate))
+        with tracker.run(run_name(config), parent_run_id=parent.run_id) as run:
+            train(config, run)
+        children[run.run_id] = config
+    description = (f"Grid `tiny.yaml`: {len(CELLS)} cells, {len(CELLS)} finished, 0 failed "
+                   "(ddpg x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1)")
+    parent.set_tags({"mlflow.note.content": description})
+    parent.end("FINISHED")
+    return GridStore(uri, root / "mlflow.db", tracker.experiment_id, parent.run_id, parent_name, description,
+                     children)
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory) -> GridStore:
+    return make_tiny_grid_store(tmp_path_factory.mktemp("ui-store"))
+
+
+@dataclass
+class RunningUi:
+    proc: subprocess.Popen
+    config: UiConfig
+    stdout: list[str]
+    stderr: queue.Queue
+
+
+@pytest.fixture(scope="module")
+def ui(grid: GridStore):
+    """``ppmp ui`` as a user starts it, in a subprocess; stopped (if a test has not) at the end."""
+    config = UiConfig(grid.uri, port=free_port())
+    proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "ui", "--port", str(config.port),
+                             "--tracking-uri", grid.uri], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    lines: queue.Queue = queue.Queue()
+    errors: queue.Queue = queue.Queue()
+    threading.Thread(target=_pump, args=(proc.stdout, lines), daemon=True).start()
+    threading.Thread(target=_pump, args=(proc.stderr, errors), daemon=True).start()
+    stdout: list[str] = []
+    deadline = time.monotonic() + 240
+    while not any(EXPERIMENT in ln for ln in stdout):
+        try:
+            stdout.append(lines.get(timeout=max(deadline - time.monotonic(), 0.1)))
+        except queue.Empty:
+            proc.kill()
+            pytest.fail(f"ppmp ui printed no URL in 240 s; stderr: {_drain(errors)}")
+        if stdout[-1] is None:
+            pytest.fail(f"ppmp ui exited with {proc.wait()}: {_drain(errors)}")
+    yield RunningUi(proc, config, stdout, errors)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def _pump(stream, q: queue.Queue) -> None:
+    for line in stream:
+        q.put(line.rstrip("\n"))
+    q.put(None)
+
+
+def _drain(q: queue.Queue) -> str:
+    out = []
+    while not q.empty():
+        item = q.get()
+        if item is not None:
+            out.append(item)
+    return "\n".join(out)
+
+
+def rest(config: UiConfig, endpoint: str, body: dict | None = None, **query) -> dict:
+    """GET (or POST with a JSON body) one of MLflow's REST endpoints."""
+    url = f"{config.base_url}/api/2.0/mlflow/{endpoint}"
+    if query:
+        url += "?" + urllib.parse.urlencode(query)
+    data = json.dumps(body).encode() if body is not None else None
+    req = urllib.request.Request(url, data=data, headers={"Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=30) as resp:
+        return json.load(resp)
+
+
+def processes_mentioning(text: str) -> list[int]:
+    """Live processes whose command line or environment contains ``text`` (the unique store path)."""
+    found = []
+    needle = text.encode()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+            blob = (entry / "cmdline").read_bytes() + (entry / "environ").read_bytes()
+        except (OSError, IndexError):
+            continue
+        if state not in ("Z", "X") and needle in blob:
+            found.append(int(entry.name))
+    return found
+
+
+# -- the server and its REST API -------------------------------------------------------------------
+
+def test_ppmp_ui_prints_a_url_per_experiment_and_answers_health(ui: RunningUi, grid: GridStore):
+    assert any(ln.startswith(f"MLflow UI for {grid.uri}: {ui.config.base_url}/#/") for ln in ui.stdout)
+    exp_line = next(ln for ln in ui.stdout if EXPERIMENT in ln)
+    assert exp_line.split()[-1] == ui.config.url(grid.experiment_id)
+    assert "#/experiments/" in exp_line and "workflowType=machine_learning" in exp_line
+    with urllib.request.urlopen(ui.config.base_url + "/health", timeout=10) as resp:
+        assert resp.status == 200 and resp.read().strip() == b"OK"
+
+
+def test_rest_api_finds_the_grid_runs_with_names_tags_and_nesting(ui: RunningUi, grid: GridStore):
+    exp = rest(ui.config, "experiments/get-by-name", experiment_name=EXPERIMENT)["experiment"]
+    assert exp["experiment_id"] == grid.experiment_id
+    runs = rest(ui.config, "runs/search", {"experiment_ids": [exp["experiment_id"]], "max_results": 100})["runs"]
+    by_id = {r["info"]["run_id"]: r for r in runs}
+    assert set(by_id) == {grid.parent_id, *grid.children}
+
+    parent = by_id[grid.parent_id]
+    parent_tags = {t["key"]: t["value"] for t in parent["data"]["tags"]}
+    assert parent["info"]["run_name"] == grid.parent_name and parent["info"]["status"] == "FINISHED"
+    assert parent_tags["mlflow.note.content"] == grid.description
+    assert "mlflow.parentRunId" not in parent_tags
+
+    names = set()
+    for run_id, config in grid.children.items():
+        run = by_id[run_id]
+        tags = {t["key"]: t["value"] for t in run["data"]["tags"]}
+        metrics = {m["key"] for m in run["data"]["metrics"]}
+        assert run["info"]["run_name"] == run_name(config) == tags["mlflow.runName"]
+        assert tags["mlflow.parentRunId"] == grid.parent_id
+        assert {k: tags[k] for k in run_tags(config)} == run_tags(config)
+        assert {"train/return", "eval/return", "feedback/rate", "feedback/cumulative"} <= metrics
+        assert run["info"]["status"] == "FINISHED"
+        names.add(run["info"]["run_name"])
+    assert names == {f"ddpg Pendulum-v1 err={e:g} seed={s}" for e, s in CELLS}  # readable, distinct
+
+    # What the UI's nesting asks for: the children of the parent, found by tag.
+    nested = rest(ui.config, "runs/search", {"experiment_ids": [grid.experiment_id],
+                                             "filter": f"tags.mlflow.parentRunId = '{grid.parent_id}'"})["runs"]
+    assert {r["info"]["run_id"] for r in nested} == set(grid.children)
+
+
+def test_artifacts_are_served_from_the_stores_folder(ui: RunningUi, grid: GridStore):
+    run_id, config = next(iter(grid.children.items()))
+    listed = rest(ui.config, "artifacts/list", run_id=run_id)
+    assert {"config.yaml", "episodes.csv", "checkpoint.pt"} <= {f["path"] for f in listed["files"]}
+    assert listed["root_uri"].startswith((grid.path.parent / "mlartifacts").as_uri())
+    # the endpoint the UI's artifact viewer reads
+    query = urllib.parse.urlencode({"path": "config.yaml", "run_uuid": run_id})
+    with urllib.request.urlopen(f"{ui.config.base_url}/get-artifact?{query}", timeout=30) as resp:
+        text = resp.read().decode()
+    assert "env: Pendulum-v1" in text and f"seed: {config.seed}" in text
+
+
+# -- the browser -------------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def browser():
+    if chromium_path() is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed; .ci/run installs it (apt-get install chromium)")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    with Chromium(width=1400, height=900) as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def screenshots(tmp_path_factory) -> Path:
+    target = os.environ.get("PPMP_UI_SCREENSHOTS")
+    return Path(target) if target else tmp_path_factory.mktemp("screenshots")
+
+
+EXPANDER = 'button[data-component-id*="runnamecellrenderer"]'
+CLOSE_ASSISTANT = 'button[data-component-id="mlflow.assistant.chat_panel.close"]'
+
+
+def _arrange_runs_table(b: Chromium, ui: RunningUi, grid: GridStore) -> None:
+    """Pick the columns a person would (returns, feedback, error rate, seed) and open the grid's parent.
+
+    Through the UI's saved view state in localStorage, as the Columns menu and the expander would
+    leave it; if a later MLflow ignores it, the page still shows the runs (the test clicks too).
+    """
+    state = {"selectedColumns": ["metrics.`eval/return`", "metrics.`train/return`",
+                                 "metrics.`feedback/cumulative`", "tags.`error_rate`", "tags.`seed`"],
+             "columnOrder": ["attributes.`Run Name`", "runDateAndNestInfo", "metrics.`eval/return`",
+                             "metrics.`train/return`", "metrics.`feedback/cumulative`", "tags.`error_rate`",
+                             "tags.`seed`", "duration"],
+             "columnWidths": {"attributes.`Run Name`": 330, "runDateAndNestInfo": 120,
+                              "metrics.`feedback/cumulative`": 160},
+             "runsExpanded": {grid.parent_id: True}}
+    key = f'MLflowLocalStorage-1.1-ExperimentPage-["{grid.experiment_id}"]-ReactComponentState'
+    b.goto(ui.config.base_url + "/")
+    b.wait_for_text("MLflow")
+    b.evaluate(f"localStorage.setItem({json.dumps(key)}, {json.dumps(json.dumps(state))})")
+
+
+def _looks_like_a_page(png: Path) -> None:
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(data) > 20_000, f"{png} is {len(data)} bytes: a blank page?"
+
+
+def test_browser_shows_the_grid_runs_nested_under_the_parent(ui, grid, browser, screenshots):
+    _arrange_runs_table(browser, ui, grid)
+    browser.goto(ui.config.url(grid.experiment_id))
+    browser.wait_for_text(grid.parent_name, EXPERIMENT)
+    child_names = [run_name(c) for c in grid.children.values()]
+    try:
+        text = browser.wait_for_text(*child_names, timeout=10)
+    except BrowserError:  # the saved view did not expand the parent: click its expander
+        assert browser.click_all(EXPANDER) >= 1
+        text = browser.wait_for_text(*child_names)
+    assert text.index(grid.parent_name) < min(text.index(n) for n in child_names)  # children below it
+    assert re.search(rf"{len(CELLS) + 1}\s+matching runs", text)
+    browser.click_all(CLOSE_ASSISTANT)
+    time.sleep(1.0)  # let the panel close and the table settle before the picture
+    _looks_like_a_page(browser.screenshot(screenshots / "ui-runs.png"))
+
+
+def test_browser_charts_group_metrics_by_prefix(ui, grid, browser):
+    browser.goto(f"{ui.config.base_url}/#/experiments/{grid.experiment_id}/runs?workflowType=machine_learning"
+                 "&compareRunsMode=CHART")
+    text = browser.wait_for_text(grid.parent_name, "Add chart")
+    # one chart section per metric prefix, with the number of metrics in it
+    for section, count in (("train", 1), ("eval", 1), ("feedback", 4)):
+        assert re.search(rf"(^|\n){section}\s*\({count}\)", text), f"no chart section {section} ({count})"
+
+
+def test_browser_shows_a_cells_run_page(ui, grid, browser, screenshots):
+    run_id, config = next(iter(grid.children.items()))
+    browser.goto(ui.config.url(grid.experiment_id, run_id))
+    text = browser.wait_for_text(run_name(config), "train/return", "eval/return", "feedback/rate",
+                                 "Parent run", grid.parent_name)
+    assert re.search(r"error_rate\s*:\s*" + re.escape(run_tags(config)["error_rate"]), text)
+    browser.click_all(CLOSE_ASSISTANT)
+    time.sleep(1.0)
+    _looks_like_a_page(browser.screenshot(screenshots / "ui-run.png"))
+
+
+def test_browser_shows_the_parents_description_and_children(ui, grid, browser, screenshots):
+    browser.goto(ui.config.url(grid.experiment_id, grid.parent_id))
+    # the Markdown note renders as text: backticks gone
+    shown = grid.description.replace("`", "")
+    browser.wait_for_text(grid.parent_name, shown, "Child runs", *(run_name(c) for c in grid.children.values()))
+    browser.click_all(CLOSE_ASSISTANT)
+    time.sleep(1.0)
+    _looks_like_a_page(browser.screenshot(screenshots / "ui-parent.png"))
+
+
+# -- stopping ---------------------------------------------------------------------------------------
+
+def test_ctrl_c_stops_the_server_and_leaves_no_process(ui: RunningUi, grid: GridStore):
+    before = processes_mentioning(str(grid.path))
+    # ppmp ui, the mlflow CLI and its uvicorn worker (which has the store in its environment)
+    assert len(before) >= 3, before
+    ui.proc.send_signal(signal.SIGINT)
+    assert ui.proc.wait(timeout=60) == 0
+    assert "MLflow UI stopped" in _drain(ui.stderr)
+    assert processes_mentioning(str(grid.path)) == []
+    check_port(ui.config.host, ui.config.port)  # free again: raises if anything still listens
+    with pytest.raises(OSError):
+        urllib.request.urlopen(ui.config.base_url + "/health", timeout=3)
+
+
+# -- one-line errors (in-process: nothing starts) -----------------------------------------------------
+
+def _one_line_error(capsys, *args: str) -> str:
+    status = main(["ui", *args])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert status == 2 and len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+def test_a_store_that_does_not_exist_yet_says_how_to_make_one(tmp_path, capsys):
+    missing = tmp_path / "mlflow.db"
+    line = _one_line_error(capsys, "--tracking-uri", f"sqlite:///{missing}", "--port", str(free_port()))
+    assert f"no tracking store at {missing}" in line and "ppmp run" in line and "--tracking-uri" in line
+    assert not missing.exists()  # not created empty by a server
+
+
+def test_the_default_store_is_the_project_folders_mlflow_db(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    line = _one_line_error(capsys, "--port", str(free_port()))
+    assert f"no tracking store at {tmp_path.resolve() / 'mlflow.db'}" in line
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda p: p.write_text("not a database"), "is not an MLflow store"),
+    (lambda p: __import__("sqlite3").connect(p).execute("CREATE TABLE t (x)").connection.commit(),
+     "not an MLflow store (no experiments/runs tables)"),
+])
+def test_a_file_that_is_not_an_mlflow_store_is_refused(tmp_path, capsys, make, message):
+    path = tmp_path / "other.db"
+    make(path)
+    before = path.read_bytes()
+    line = _one_line_error(capsys, "--tracking-uri", f"sqlite:///{path}", "--port", str(free_port()))
+    assert message in line
+    assert path.read_bytes() == before  # untouched
+
+
+def test_a_port_in_use_says_so(grid: GridStore, capsys):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        line = _one_line_error(capsys, "--tracking-uri", grid.uri, "--port", str(port))
+    assert f"port {port} on 127.0.0.1 is already in use" in line and "--port" in line
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--tracking-uri", "http://127.0.0.1:5000"], "is already a tracking server"),
+    (["--tracking-uri", "sqlite:relative.db"], "is not of the form sqlite:///PATH"),
+    (["--port", "70000"], "expected a port number in 1-65535"),
+    (["--host", "no-such-host.invalid"], "cannot resolve --host"),
+])
+def test_bad_arguments_are_one_line(grid: GridStore, capsys, args, message):
+    argv = ["--tracking-uri", grid.uri, "--port", str(free_port()), *args]
+    try:
+        line = _one_line_error(capsys, *argv)
+    except SystemExit as exc:  # argparse's own one-line errors exit from parse_args
+        assert exc.code == 2
+        line = capsys.readouterr().err.strip()
+        assert len(line.splitlines()) == 1
+    assert message in line
