@@ -20,6 +20,8 @@ COMMANDS = [
     "harness.cli.run",
     "harness.cli.agents",
     "harness.cli.ui",
+    "harness.cli.bench",
+    "harness.cli.teach",
 ]
 
 
