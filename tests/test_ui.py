@@ -35,7 +35,8 @@ from tests.browser import BrowserError, Chromium, chromium_path
 from tests.conftest import ROOT, TINY
 
 EXPERIMENT = "tiny-grid"
-#: (error rate, seed) per cell: a 2 x 2 grid of DDPG on Pendulum with the oracle teacher.
+AGENT = "ppmp"
+#: (error rate, seed) per cell: a 2 x 2 grid of PPMP on Pendulum with the oracle teacher.
 CELLS = [(0.0, 0), (0.0, 1), (0.2, 0), (0.2, 1)]
 
 
@@ -63,17 +64,17 @@ def make_tiny_grid_store(root: Path) -> GridStore:
     tracker = MlflowTracker(uri, EXPERIMENT)
     parent_name = "grid tiny.yaml"
     parent = tracker.start_run(parent_name, tags={"grid": "tiny.yaml"},
-                               description="Grid `tiny.yaml`: ddpg x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1")
+                               description=f"Grid `tiny.yaml`: {AGENT} x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1")
     children = {}
     for error_rate, seed in CELLS:
-        config = RunConfig(env_id="Pendulum-v1", agent="ddpg", seed=seed, episodes=2, eval_every=1,
+        config = RunConfig(env_id="Pendulum-v1", agent=AGENT, seed=seed, episodes=2, eval_every=1,
                            eval_episodes=1, max_episode_steps=30, agent_overrides=TINY,
                            teacher=TeacherConfig(kind="oracle", error_rate=error_rate))
         with tracker.run(run_name(config), parent_run_id=parent.run_id) as run:
             train(config, run)
         children[run.run_id] = config
     description = (f"Grid `tiny.yaml`: {len(CELLS)} cells, {len(CELLS)} finished, 0 failed "
-                   "(ddpg x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1)")
+                   f"({AGENT} x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1)")
     parent.set_tags({"mlflow.note.content": description})
     parent.end("FINISHED")
     return GridStore(uri, root / "mlflow.db", tracker.experiment_id, parent.run_id, parent_name, description,
@@ -201,7 +202,7 @@ def test_rest_api_finds_the_grid_runs_with_names_tags_and_nesting(ui: RunningUi,
         assert {"train/return", "eval/return", "feedback/rate", "feedback/cumulative"} <= metrics
         assert run["info"]["status"] == "FINISHED"
         names.add(run["info"]["run_name"])
-    assert names == {f"ddpg Pendulum-v1 err={e:g} seed={s}" for e, s in CELLS}  # readable, distinct
+    assert names == {f"{AGENT} Pendulum-v1 err={e:g} seed={s}" for e, s in CELLS}  # readable, distinct
 
     # What the UI's nesting asks for: the children of the parent, found by tag.
     nested = rest(ui.config, "runs/search", {"experiment_ids": [grid.experiment_id],
