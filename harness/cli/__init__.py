@@ -19,7 +19,9 @@ from harness.cli.common import CliError, OneLineParser
 COMMANDS = [
     "harness.cli.run",
     "harness.cli.agents",
+    "harness.cli.ui",
     "harness.cli.bench",
+    "harness.cli.teach",
     "harness.cli.study",
 ]
 
