@@ -298,6 +298,7 @@ def run_worker(config: StudyConfig, storage_url: str, tracker: MlflowTracker,
     study = open_study(config, storage, storage_url, lock)
     parent = study_run_id(study, tracker, storage_url, lock)
     report = WorkerReport()
+
     def on_stale(t) -> None:
         log.warning("trial %d was abandoned by its worker (no heartbeat); failed, its slot runs again", t.number)
         close_abandoned_runs(tracker, t.user_attrs.get("mlflow_run_id"))
