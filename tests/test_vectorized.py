@@ -133,3 +133,20 @@ def test_train_seeds_refuses_cells_that_differ_in_more_than_the_seed():
     a, b = cells("ppmp", seeds=(0, 1))
     with pytest.raises(ValueError, match="differ only in their seed"):
         train_seeds([a, RunConfig(b.env_id, "pmp", seed=1)])
+
+
+@pytest.mark.slow
+def test_vectorised_learning_curves_are_statistically_those_of_single_runs():
+    """Pendulum, paper-size networks: the IQM of final returns of 4 lockstep seeds lies in the
+    bootstrap 95% CI of the single-seed runs (and vice versa)."""
+    from scipy.stats import bootstrap, trim_mean
+
+    configs = [RunConfig("Pendulum-v1", "ddpg", seed=s, episodes=25, eval_every=0, checkpoint=False)
+               for s in range(4)]
+    final = lambda res: float(np.mean(res.train_returns[-5:]))  # noqa: E731
+    vec = np.array([final(r) for r in train_seeds(configs)])
+    one = np.array([final(train(c)) for c in configs])
+    iqm = lambda x, axis=-1: trim_mean(x, 0.25, axis=axis)  # noqa: E731
+    for sample, other in ((one, vec), (vec, one)):
+        ci = bootstrap((sample,), iqm, n_resamples=2000, random_state=0).confidence_interval
+        assert ci.low - 1e-6 <= iqm(other) <= ci.high + 1e-6
