@@ -1,0 +1,85 @@
+"""``ppmp report``: figures and tables from an experiment's runs, without training again."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from harness.cli.common import CliError, add_store_options, positive_int, progress_bar
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("report", help="figures and summary tables from an experiment's runs",
+                       description="Read an experiment's finished runs from MLflow and write the paper's "
+                                   "figures (PNG + PDF), summary.md and CSV tables to --out; the figures are "
+                                   "also logged on a report run in the experiment.")
+    add_store_options(p, "default")
+    p.add_argument("--out", type=Path, default=Path("reports/figures"), help="output folder (default: reports/figures)")
+    p.add_argument("--reference", default="ppmp",
+                   help="agent whose probability of improvement over each baseline is reported (default: ppmp)")
+    p.add_argument("--threshold", action="append", default=[], metavar="ENV=RETURN",
+                   help="return threshold for 'episodes/feedback to threshold', e.g. Pendulum-v1=-200; repeatable")
+    p.add_argument("--reps", type=positive_int, default=2000, help="bootstrap replicates for the tables")
+    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap")
+    p.add_argument("--formats", default="png,pdf", help="comma-separated figure formats (default: png,pdf)")
+    p.add_argument("--no-cache", action="store_true", help="read every metric history from the store again")
+    p.add_argument("--no-log", action="store_true", help="do not log the figures on a report run in MLflow")
+    p.add_argument("--workers", type=positive_int, default=8, help="threads reading metric histories")
+    p.set_defaults(handler=handle)
+
+
+def parse_thresholds(items: list[str]) -> dict[str, float]:
+    out = {}
+    for item in items:
+        env, sep, value = item.partition("=")
+        try:
+            if not sep or not env:
+                raise ValueError
+            out[env.strip()] = float(value)
+        except ValueError:
+            raise CliError(f"--threshold expects ENV=RETURN (a number), got {item!r}") from None
+    return out
+
+
+def handle(args: argparse.Namespace) -> int:
+    from harness.tracking import TrackingError, check_tracking_uri, resolve_tracking_uri
+    from reports.data import ReportDataError
+    from reports.report import ReportConfig, build_report
+
+    formats = tuple(f.strip().lower() for f in args.formats.split(",") if f.strip())
+    bad = [f for f in formats if f not in ("png", "pdf", "svg")]
+    if bad or not formats:
+        raise CliError(f"--formats expects a comma-separated list of png, pdf, svg; got {args.formats!r}")
+    thresholds = parse_thresholds(args.threshold)
+    uri = resolve_tracking_uri(args.tracking_uri)
+    try:
+        check_tracking_uri(uri)
+    except TrackingError as exc:
+        raise CliError(str(exc)) from None
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
+        raise CliError(f"no tracking store at {uri}; run a grid first or pass --tracking-uri")
+    cfg = ReportConfig(experiment=args.experiment, out=args.out, tracking_uri=uri, use_cache=not args.no_cache,
+                       reference=args.reference, thresholds=thresholds, reps=args.reps,
+                       seed=args.seed, formats=formats, log_to_mlflow=not args.no_log, workers=args.workers)
+    with progress_bar(transient=True) as bar:
+        task = bar.add_task("report", total=1, status="")
+
+        def progress(what: str, done: int, total: int) -> None:
+            bar.update(task, description=what, completed=done, total=max(total, 1))
+
+        try:
+            result = build_report(cfg, progress)
+        except ReportDataError as exc:
+            raise CliError(str(exc)) from None
+    err = sys.stderr
+    loaded = result.loaded
+    source = "cache" if loaded.from_cache else f"store in {loaded.fetch_seconds:.1f}s"
+    print(f"report on {len(loaded.selection.runs)} runs of {args.experiment!r} (read from {source}): "
+          f"{len(result.files)} files in {args.out}", file=err)
+    for stem, why in result.skipped.items():
+        print(f"  skipped {stem}: {why}", file=err)
+    if result.report_run_id:
+        print(f"  logged on run {result.report_run_id}", file=err)
+    print(f"  summary: {args.out / 'summary.md'}", file=err)
+    return 0

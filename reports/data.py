@@ -1,0 +1,373 @@
+"""MLflow runs -> one tidy DataFrame: one row per (run, episode).
+
+``search_runs`` only holds each metric's last value, so the per-episode
+curves come from ``MlflowClient.get_metric_history``, one call per run and
+metric, spread over a thread pool (the calls are I/O: a SQLite query or an
+HTTP request each). The result is cached as parquet, keyed by the set of run
+ids and their end times, so a second report on the same runs reads one file.
+
+Which runs count: training runs (they carry the tracking schema's ``agent``,
+``env`` and ``seed`` tags; parent grid runs and report runs do not) that are
+FINISHED. Where a cell (``cell_key``) was run more than once, the newest
+finished run stands for it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import re
+import threading
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+log = logging.getLogger(__name__)
+
+#: Per-episode metric (the loop's name) -> DataFrame column.
+METRICS: dict[str, str] = {
+    "train/return": "train_return",
+    "eval/return": "eval_return",
+    "feedback/rate": "feedback_rate",
+    "feedback/count": "feedback_count",
+    "feedback/cumulative": "feedback_cumulative",
+    "feedback/errors": "feedback_errors",
+    "env/steps": "env_steps",
+    "episode/length": "episode_length",
+}
+#: The metric logged at every episode (it defines which episodes a run has).
+EPISODE_METRIC = "train/return"
+#: Run-level columns, repeated on each of the run's rows.
+RUN_COLUMNS = ["run_id", "parent_run_id", "agent", "env", "error_rate", "seed", "teacher", "cell_key",
+               "participant", "episodes_planned", "max_episode_steps"]
+#: Bump when the frame's layout changes, so that old cache files are not read.
+SCHEMA_VERSION = 1
+#: The tags that make a run a training run.
+REQUIRED_TAGS = ("agent", "env", "seed")
+
+
+class ReportDataError(ValueError):
+    """The runs cannot be turned into a frame; the message says which and what was expected."""
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What a training run contributes besides its metric histories."""
+
+    run_id: str
+    tags: dict[str, str]
+    params: dict[str, str]
+    status: str
+    end_time: int | None
+    start_time: int | None = None
+
+    def row(self) -> dict[str, Any]:
+        t, p = self.tags, self.params
+        return {
+            "run_id": self.run_id,
+            "parent_run_id": t.get("mlflow.parentRunId", ""),
+            "agent": t["agent"],
+            "env": t["env"],
+            "error_rate": float(t.get("error_rate", "0") or 0.0),
+            "seed": int(t["seed"]),
+            "teacher": t.get("teacher", ""),
+            "cell_key": t.get("cell_key", ""),
+            "participant": t.get("participant", ""),
+            "episodes_planned": int(p["episodes"]) if p.get("episodes", "").isdigit() else -1,
+            "max_episode_steps": int(p["max_episode_steps"]) if p.get("max_episode_steps", "").isdigit() else -1,
+        }
+
+
+@dataclass
+class Selection:
+    """The runs chosen from an experiment, and what was left out and why."""
+
+    experiment: str
+    experiment_id: str
+    runs: list[RunRecord]
+    skipped: dict[str, int] = field(default_factory=dict)
+    """Reason -> number of runs left out (not finished, superseded by a newer run of the cell, ...)."""
+
+    def key(self) -> str:
+        """Cache key: the run ids with their end times (a rerun cell changes it) and the schema."""
+        ident = sorted((r.run_id, r.end_time or 0) for r in self.runs)
+        blob = json.dumps([SCHEMA_VERSION, sorted(METRICS), ident])
+        return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+@dataclass
+class RunFrame:
+    """The tidy frame and how it came to be."""
+
+    frame: pd.DataFrame
+    selection: Selection
+    from_cache: bool
+    fetch_seconds: float
+    dropped: dict[str, str] = field(default_factory=dict)
+    """run id -> why the run was dropped after its metrics were read (missing episodes, ...)."""
+
+
+# -- choosing runs ---------------------------------------------------------------------------------
+
+def experiment_names(client) -> list[str]:
+    return sorted(e.name for e in client.search_experiments())
+
+
+def get_experiment(client, name: str, uri: str):
+    from harness.tracking import with_retry
+
+    exp = with_retry(lambda: client.get_experiment_by_name(name), "get experiment")
+    if exp is None or exp.lifecycle_stage == "deleted":
+        known = ", ".join(experiment_names(client)) or "none"
+        raise ReportDataError(f"experiment {name!r} does not exist in {uri} (experiments there: {known})")
+    return exp
+
+
+def search_all_runs(client, experiment_id: str, filter_string: str = "") -> list:
+    """Every run of the experiment, following the pages."""
+    from harness.tracking import with_retry
+
+    runs, token = [], None
+    while True:
+        page = with_retry(lambda: client.search_runs([experiment_id], filter_string=filter_string,
+                                                     max_results=1000, page_token=token), "search runs")
+        runs.extend(page)
+        token = page.token
+        if not token:
+            return runs
+
+
+def is_training_run(run) -> bool:
+    tags = run.data.tags
+    return all(t in tags for t in REQUIRED_TAGS) and tags.get("ppmp.kind", "") != "report"
+
+
+def select_runs(client, experiment: str, uri: str,
+                where: Callable[[dict[str, str]], bool] | None = None, dedupe: bool = True) -> Selection:
+    """The experiment's finished training runs, newest per cell; ``where`` filters on tags.
+
+    ``dedupe=False`` keeps every run (human sessions repeat a cell on purpose).
+    """
+    exp = get_experiment(client, experiment, uri)
+    skipped: dict[str, int] = {}
+
+    def skip(reason: str) -> None:
+        skipped[reason] = skipped.get(reason, 0) + 1
+
+    by_cell: dict[str, RunRecord] = {}
+    for run in search_all_runs(client, exp.experiment_id):
+        if not is_training_run(run):
+            continue
+        if where is not None and not where(run.data.tags):
+            continue
+        info = run.info
+        if info.status != "FINISHED":
+            skip(f"status {info.status}")
+            continue
+        rec = RunRecord(info.run_id, dict(run.data.tags), dict(run.data.params), info.status,
+                        info.end_time, info.start_time)
+        key = rec.tags.get("cell_key") if dedupe else None
+        key = key or rec.run_id
+        old = by_cell.get(key)
+        if old is not None:
+            skip("superseded by a newer run of the same cell")
+            if (old.end_time or 0) >= (rec.end_time or 0):
+                continue
+        by_cell[key] = rec
+    runs = sorted(by_cell.values(), key=lambda r: (r.tags["env"], r.tags["agent"], r.tags.get("error_rate", ""),
+                                                   int(r.tags["seed"]), r.run_id))
+    return Selection(experiment, exp.experiment_id, runs, skipped)
+
+
+# -- reading metric histories ----------------------------------------------------------------------
+
+def fetch_histories(client, run_ids: Sequence[str], keys: Sequence[str] = tuple(METRICS),
+                    workers: int = 8, on_done: Callable[[], None] | None = None) -> pd.DataFrame:
+    """Long frame (run_id, key, step, value, timestamp) of every history, ``workers`` calls at a time."""
+    from harness.tracking import with_retry
+
+    def one(job: tuple[str, str]) -> list[tuple[str, str, int, float, int]]:
+        run_id, key = job
+        hist = with_retry(lambda: client.get_metric_history(run_id, key), "metric history")
+        if on_done is not None:
+            on_done()
+        return [(run_id, key, int(m.step), float(m.value), int(m.timestamp)) for m in hist]
+
+    jobs = [(r, k) for r in run_ids for k in keys]
+    if workers <= 1:
+        parts = [one(j) for j in jobs]
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            parts = list(pool.map(one, jobs))
+    rows = [row for part in parts for row in part]
+    return pd.DataFrame(rows, columns=["run_id", "key", "step", "value", "timestamp"])
+
+
+def tidy(runs: Sequence[RunRecord], long: pd.DataFrame) -> tuple[pd.DataFrame, dict[str, str]]:
+    """One row per (run, episode); runs whose episodes are incomplete are dropped (and said why)."""
+    dropped: dict[str, str] = {}
+    long = long.sort_values(["run_id", "key", "step", "timestamp"]).drop_duplicates(
+        ["run_id", "key", "step"], keep="last")
+    wide = long.pivot(index=["run_id", "step"], columns="key", values="value")
+    wide = wide.reindex(columns=list(METRICS)).rename(columns=METRICS)
+    frames = []
+    present = set(wide.index.get_level_values(0))
+    for rec in runs:
+        meta = rec.row()
+        if rec.run_id not in present:
+            dropped[rec.run_id] = "no per-episode metrics"
+            continue
+        part = wide.loc[rec.run_id]
+        episodes = part.index[part["train_return"].notna()]
+        n = meta["episodes_planned"] if meta["episodes_planned"] > 0 else int(episodes.max())
+        expected = pd.RangeIndex(1, n + 1)
+        missing = expected.difference(episodes)
+        if len(missing):
+            dropped[rec.run_id] = (f"{len(missing)} of {n} episodes have no {EPISODE_METRIC} "
+                                   f"(first missing: {int(missing[0])})")
+            continue
+        part = part.reindex(expected).rename_axis("episode").reset_index()
+        for col, value in meta.items():
+            part[col] = value
+        frames.append(part)
+    columns = RUN_COLUMNS + ["episode"] + list(METRICS.values())
+    if not frames:
+        return pd.DataFrame(columns=columns), dropped
+    frame = pd.concat(frames, ignore_index=True)[columns]
+    frame.columns.name = None
+    for col in ("feedback_count", "feedback_cumulative", "feedback_errors", "env_steps", "episode_length"):
+        if frame[col].notna().all():
+            frame[col] = frame[col].astype(np.int64)
+    frame["episode"] = frame["episode"].astype(np.int64)
+    return frame, dropped
+
+
+# -- the cache -------------------------------------------------------------------------------------
+
+def _cache_file(cache_dir: Path, selection: Selection) -> Path:
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", selection.experiment) or "experiment"
+    return cache_dir / f"{safe}-{selection.key()}.parquet"
+
+
+def _write_cache(path: Path, frame: pd.DataFrame, dropped: dict[str, str]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    stem = path.name.rsplit("-", 1)[0]
+    for old in path.parent.glob(f"{stem}-*.parquet"):  # one cache file per experiment is enough
+        if old != path and re.fullmatch(rf"{re.escape(stem)}-[0-9a-f]{{20}}\.parquet", old.name):
+            old.unlink(missing_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    frame.attrs = {"dropped": json.dumps(dropped)}
+    frame.to_parquet(tmp, index=False)
+    tmp.replace(path)  # atomic: a concurrent report never reads half a file
+
+
+def _read_cache(path: Path) -> tuple[pd.DataFrame, dict[str, str]] | None:
+    if not path.is_file():
+        return None
+    try:
+        frame = pd.read_parquet(path)
+    except Exception as exc:  # a damaged cache is rebuilt, never trusted
+        log.warning("ignoring unreadable cache %s: %s", path, exc)
+        return None
+    dropped = json.loads(frame.attrs.get("dropped", "{}")) if frame.attrs else {}
+    return frame, dropped
+
+
+# -- the entry point -------------------------------------------------------------------------------
+
+def load_frame(uri: str, experiment: str, cache_dir: Path | None = None, workers: int = 8,
+               where: Callable[[dict[str, str]], bool] | None = None,
+               progress: Callable[[int, int], None] | None = None, dedupe: bool = True) -> RunFrame:
+    """The experiment's finished training runs as a tidy frame (cached under ``cache_dir``).
+
+    ``progress(done, total)`` is called as metric histories arrive.
+    """
+    import time
+
+    from harness.tracking import get_client
+
+    client = get_client(uri)
+    selection = select_runs(client, experiment, uri, where, dedupe)
+    path = _cache_file(cache_dir, selection) if cache_dir is not None else None
+    if path is not None and (hit := _read_cache(path)) is not None:
+        log.info("read %d rows from cache %s", len(hit[0]), path)
+        return RunFrame(hit[0], selection, True, 0.0, hit[1])
+    total = len(selection.runs) * len(METRICS)
+    done = 0
+    lock = threading.Lock()
+
+    def tick() -> None:
+        nonlocal done
+        with lock:
+            done += 1
+            if progress is not None:
+                progress(done, total)
+
+    start = time.perf_counter()
+    long = fetch_histories(client, [r.run_id for r in selection.runs], workers=workers, on_done=tick)
+    frame, dropped = tidy(selection.runs, long)
+    seconds = time.perf_counter() - start
+    log.info("read %d runs' histories in %.2fs", len(selection.runs), seconds)
+    if path is not None and selection.runs:
+        _write_cache(path, frame, dropped)
+    return RunFrame(frame, selection, False, seconds, dropped)
+
+
+# -- the other experiments: the Optuna study and the human sessions ----------------------------------
+
+#: Names a sensitivity trial may give N_Q and N_P (the study's own, or the flattened agent config's).
+SENSITIVITY_PARAMS = {"n_q": ("n_q", "agent.n_q"), "n_p": ("n_p", "agent.n_p")}
+SENSITIVITY_METRIC = "objective"
+
+
+def load_sensitivity(uri: str, experiment: str = "sensitivity") -> pd.DataFrame | None:
+    """Finished trial runs with params n_q, n_p and metric ``objective``; None when there are none.
+
+    Schema (the sensitivity study): one run per Optuna trial, params ``n_q``
+    and ``n_p``, metric ``objective`` = mean return over the first 15000 env
+    steps; the ``env`` tag or param when present.
+    """
+    from harness.tracking import get_client
+
+    client = get_client(uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None or exp.lifecycle_stage == "deleted":
+        return None
+    rows = []
+    for run in search_all_runs(client, exp.experiment_id):
+        if run.info.status != "FINISHED" or SENSITIVITY_METRIC not in run.data.metrics:
+            continue
+        params, values = run.data.params, {}
+        for col, names in SENSITIVITY_PARAMS.items():
+            found = next((params[n] for n in names if n in params), None)
+            try:
+                values[col] = float(found) if found is not None else None
+            except ValueError:
+                values[col] = None
+        if values["n_q"] is None or values["n_p"] is None:
+            continue
+        env = run.data.tags.get("env") or params.get("env") or ""
+        rows.append({"run_id": run.info.run_id, "env": env, **values,
+                     "objective": float(run.data.metrics[SENSITIVITY_METRIC])})
+    return pd.DataFrame(rows) if rows else None
+
+
+def load_human(uri: str, experiment: str = "human", cache_dir: Path | None = None,
+               workers: int = 8) -> pd.DataFrame | None:
+    """The human sessions (runs tagged teacher=human) as a tidy frame; None when there are none."""
+    from harness.tracking import get_client
+
+    client = get_client(uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None or exp.lifecycle_stage == "deleted":
+        return None
+    loaded = load_frame(uri, experiment, cache_dir, workers, where=lambda t: t.get("teacher") == "human",
+                        dedupe=False)
+    return loaded.frame if len(loaded.frame) else None

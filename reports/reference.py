@@ -1,0 +1,63 @@
+"""Reference returns for the partial-oracle figure: the teachers flown on their own.
+
+The teacher's own return is not in the tracking store (a run logs the agent,
+not the teacher), so it is measured here: the expert controller from
+``harness.teachers.experts`` rolled out on the env from ``episodes`` fixed
+start states (reset seeds 0 .. episodes-1), with the same episode cap as the
+runs it is compared with. Deterministic: the experts are analytic controllers.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+def expert_returns(env_id: str, kind: str = "partial", episodes: int = 10,
+                   max_episode_steps: int | None = None) -> np.ndarray:
+    """Return of each of ``episodes`` rollouts of the ``kind`` expert (oracle or partial)."""
+    from harness.envs import make_env
+    from harness.teachers.experts import EXPERTS, PARTIAL_EXPERTS
+
+    experts = PARTIAL_EXPERTS if kind == "partial" else EXPERTS
+    if env_id not in experts:
+        raise ValueError(f"no {kind} expert for {env_id!r}; there is one for: {', '.join(experts)}")
+    expert = experts[env_id]
+    env = make_env(env_id)
+    out = []
+    try:
+        for seed in range(episodes):
+            obs, _ = env.reset(seed=seed)
+            total, k = 0.0, 0
+            while True:
+                obs, reward, term, trunc, _ = env.step(expert(obs))
+                total += float(reward)
+                k += 1
+                if term or trunc or (max_episode_steps is not None and k >= max_episode_steps):
+                    break
+            out.append(total)
+    finally:
+        env.close()
+    return np.asarray(out)
+
+
+def cached_expert_returns(cache_dir: Path | None, env_id: str, kind: str, episodes: int,
+                          max_episode_steps: int | None) -> np.ndarray:
+    """``expert_returns``, remembered in ``cache_dir`` (a LunarLander rollout set takes seconds)."""
+    if cache_dir is None:
+        return expert_returns(env_id, kind, episodes, max_episode_steps)
+    path = cache_dir / f"expert-{env_id}-{kind}-{episodes}-{max_episode_steps or 'full'}.json"
+    if path.is_file():
+        try:
+            return np.asarray(json.loads(path.read_text()), dtype=np.float64)
+        except (ValueError, OSError) as exc:
+            log.warning("ignoring unreadable %s: %s", path, exc)
+    values = expert_returns(env_id, kind, episodes, max_episode_steps)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(values.tolist()))
+    return values

@@ -1,0 +1,171 @@
+"""One report: runs -> frame -> summaries -> figures + tables, logged on a report run in MLflow."""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from reports import metrics as M
+from reports.data import ReportDataError, RunFrame, load_frame, load_human, load_sensitivity
+from reports.figures import FIGURES, FigureData, Skipped, save, theme
+from reports.summary import write_summary
+
+log = logging.getLogger(__name__)
+
+#: Metrics aggregated into summary.csv.
+SUMMARY_METRICS = ("final_eval_return", "final_train_return", "eval_auc", "episodes_to_threshold",
+                   "env_steps_to_threshold", "feedback_to_threshold", "total_feedback")
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    """What to report on and where to put it."""
+
+    experiment: str
+    """MLflow experiment holding the grid's runs (quick, paper, ...)."""
+    out: Path
+    """Folder for the figures and tables (created if missing)."""
+    tracking_uri: str
+    """The store (already resolved: --tracking-uri, $MLFLOW_TRACKING_URI or the embedded default)."""
+    cache_dir: Path | None = None
+    """Where the run frame is cached; None = OUT/.cache."""
+    use_cache: bool = True
+    """Read and write the cache (off: always read the store)."""
+    reference: str = "ppmp"
+    """The agent whose probability of improvement over each baseline is reported."""
+    thresholds: dict[str, float] = field(default_factory=dict)
+    """Per-env return thresholds overriding reports.metrics.DEFAULT_THRESHOLDS."""
+    reps: int = 2000
+    """Bootstrap replicates for the tables (figure curves use ``curve_reps``)."""
+    curve_reps: int = 500
+    """Bootstrap replicates per point of a learning curve."""
+    seed: int = 0
+    """Seed of the bootstrap's random stream (the report is deterministic)."""
+    formats: tuple[str, ...] = ("png", "pdf")
+    log_to_mlflow: bool = True
+    """Log the figures and tables as artifacts of a report run in the experiment."""
+    sensitivity_experiment: str = "sensitivity"
+    human_experiment: str = "human"
+    workers: int = 8
+    """Threads fetching metric histories."""
+    teacher_episodes: int = 10
+    """Rollouts of the partial teacher and the full oracle for their reference lines."""
+
+    @property
+    def cache(self) -> Path | None:
+        if not self.use_cache:
+            return None
+        return self.cache_dir if self.cache_dir is not None else self.out / ".cache"
+
+
+@dataclass
+class ReportResult:
+    files: list[Path]
+    skipped: dict[str, str]
+    """Figure -> why it was not drawn."""
+    loaded: RunFrame
+    report_run_id: str | None
+    seconds: dict[str, float]
+
+
+Progress = Callable[[str, int, int], None]
+
+
+def _describe_skips(skipped: dict[str, int]) -> str:
+    return ", ".join(f"{n} {why}" for why, n in sorted(skipped.items()))
+
+
+def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportResult:
+    """Write every figure that has data, summary.md and the CSVs; raise ReportDataError on no data."""
+    if cfg.out.exists() and not cfg.out.is_dir():
+        raise ReportDataError(f"--out {cfg.out} is a file; expected a folder (it is created if missing)")
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    loaded = load_frame(cfg.tracking_uri, cfg.experiment, cfg.cache, cfg.workers,
+                        progress=(lambda d, t: progress("reading runs", d, t)) if progress else None)
+    seconds["read"] = time.perf_counter() - t0
+    sel = loaded.selection
+    if not sel.runs:
+        extra = f" ({_describe_skips(sel.skipped)})" if sel.skipped else ""
+        raise ReportDataError(f"experiment {cfg.experiment!r} has no finished training runs{extra}; "
+                              f"run a grid into it first (ppmp grid FILE --experiment {cfg.experiment})")
+    if loaded.frame.empty:
+        raise ReportDataError(f"none of the {len(sel.runs)} finished runs of {cfg.experiment!r} has complete "
+                              f"per-episode metrics (first problem: {next(iter(loaded.dropped.values()))})")
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    thresholds = {**M.DEFAULT_THRESHOLDS, **cfg.thresholds}
+
+    t0 = time.perf_counter()
+    summaries = M.run_summaries(loaded.frame, thresholds)
+    agg = M.aggregate(summaries, SUMMARY_METRICS, reps=cfg.reps, seed=cfg.seed)
+    poi = M.improvement_table(summaries, cfg.reference, reps=cfg.reps, seed=cfg.seed)
+    seconds["statistics"] = time.perf_counter() - t0
+
+    data = FigureData(loaded.frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
+                      cfg.teacher_episodes,
+                      sensitivity=load_sensitivity(cfg.tracking_uri, cfg.sensitivity_experiment),
+                      human=load_human(cfg.tracking_uri, cfg.human_experiment, cfg.cache, cfg.workers))
+    files: list[Path] = []
+    skipped: dict[str, str] = {}
+    t0 = time.perf_counter()
+    for k, (stem, draw) in enumerate(FIGURES.items()):
+        if progress:
+            progress(f"figure {stem}", k, len(FIGURES))
+        with theme():
+            try:
+                fig = draw(data)
+            except Skipped as why:
+                skipped[stem] = str(why)
+                log.info("figure %s skipped: %s", stem, why)
+                continue
+            files += save(fig, cfg.out, stem, cfg.formats)
+    if progress:
+        progress("figures", len(FIGURES), len(FIGURES))
+    seconds["figures"] = time.perf_counter() - t0
+
+    header = [f"Experiment `{cfg.experiment}` in `{cfg.tracking_uri}`: {len(sel.runs)} finished training runs "
+              f"({summaries['agent'].nunique()} agents, {summaries['env'].nunique()} envs, "
+              f"{len(loaded.frame)} episodes)."]
+    notes = _notes(cfg, loaded, skipped, thresholds)
+    files += write_summary(cfg.out, agg, poi, summaries, cfg.reference, header, notes)
+
+    run_id = _log_report_run(cfg, loaded, files) if cfg.log_to_mlflow else None
+    return ReportResult(files, skipped, loaded, run_id, seconds)
+
+
+def _notes(cfg: ReportConfig, loaded: RunFrame, skipped: dict[str, str],
+           thresholds: dict[str, float]) -> list[str]:
+    sel = loaded.selection
+    notes = []
+    if sel.skipped:
+        notes.append(f"Runs left out: {_describe_skips(sel.skipped)}.")
+    for run_id, why in loaded.dropped.items():
+        notes.append(f"Run `{run_id}` dropped: {why}.")
+    for stem, why in skipped.items():
+        notes.append(f"Figure *{stem}* skipped: {why}.")
+    envs = sorted(set(loaded.frame["env"]))
+    notes.append("Return thresholds: " + ", ".join(
+        f"{e} {thresholds[e]:g}" if e in thresholds else f"{e} none" for e in envs) + " (--threshold ENV=VALUE).")
+    if "partial_oracle" not in skipped:
+        notes.append(f"Partial-oracle reference lines: the partial teacher and the full oracle flown on their own "
+                     f"for {cfg.teacher_episodes} episodes from reset seeds 0..{cfg.teacher_episodes - 1}, "
+                     "with the runs' episode cap.")
+    notes.append(f"Bootstrap: {cfg.reps} replicates for the tables, {cfg.curve_reps} per curve point, "
+                 f"seed {cfg.seed}; percentile intervals.")
+    notes.append(f"Run set key `{sel.key()}`" + (" (read from the cache)." if loaded.from_cache else "."))
+    return notes
+
+
+def _log_report_run(cfg: ReportConfig, loaded: RunFrame, files: list[Path]) -> str:
+    from harness.tracking import MlflowTracker
+
+    tracker = MlflowTracker(cfg.tracking_uri, cfg.experiment)
+    tags = {"ppmp.kind": "report", "ppmp.report.runs": str(len(loaded.selection.runs)),
+            "ppmp.report.runs_key": loaded.selection.key()}
+    with tracker.run(f"report {cfg.experiment}", tags=tags) as run:
+        for path in files:
+            run.log_file(path, "figures" if path.suffix in (".png", ".pdf") else None)
+    return run.run_id

@@ -1,0 +1,122 @@
+"""The headline numbers as a Markdown table (summary.md) and as CSV, beside the figures."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import pandas as pd
+
+from reports.style import agent_label, percent, sort_agents
+
+#: Metric column -> heading in summary.md, in table order.
+HEADLINE: dict[str, str] = {
+    "final_eval_return": "final return",
+    "eval_auc": "eval AUC",
+    "episodes_to_threshold": "episodes to threshold",
+    "feedback_to_threshold": "feedback to threshold",
+    "total_feedback": "total feedback",
+}
+#: Metrics where a run that never reaches the threshold counts as its whole budget.
+CENSORED = {"episodes_to_threshold", "env_steps_to_threshold", "feedback_to_threshold"}
+
+
+def _num(x: float) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    ax = abs(x)
+    text = f"{x:,.0f}" if ax >= 100 else f"{x:.1f}" if ax >= 1 else f"{x:.2f}"
+    return text.replace("-", "−")
+
+
+def format_estimate(iqm: float, low: float, high: float) -> str:
+    return f"{_num(iqm)} [{_num(low)}, {_num(high)}]"
+
+
+def headline_table(agg: pd.DataFrame, metrics: Sequence[str] = tuple(HEADLINE)) -> pd.DataFrame:
+    """One row per (env, teacher, error rate, agent), one formatted 'IQM [low, high]' column per metric."""
+    if agg.empty:
+        return pd.DataFrame()
+    rows = []
+    keys = ["env", "teacher", "error_rate", "agent"]
+    for key, group in agg.groupby(keys, sort=False):
+        row = dict(zip(keys, key))
+        by_metric = group.set_index("metric")
+        row["runs"] = int(group["runs"].iloc[0])
+        for metric in metrics:
+            if metric not in by_metric.index:
+                row[HEADLINE.get(metric, metric)] = "-"
+                continue
+            r = by_metric.loc[metric]
+            text = format_estimate(r["iqm"], r["ci_low"], r["ci_high"])
+            if metric in CENSORED:
+                text += f" ({int(r['reached'])}/{int(r['runs'])} reached)"
+            row[HEADLINE.get(metric, metric)] = text
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    order = {a: i for i, a in enumerate(sort_agents(table["agent"].unique()))}
+    table["_o"] = table["agent"].map(order)
+    return table.sort_values(["env", "teacher", "error_rate", "_o"]).drop(columns="_o").reset_index(drop=True)
+
+
+def _markdown(table: pd.DataFrame) -> str:
+    cols = list(table.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
+    for _, row in table.iterrows():
+        lines.append("| " + " | ".join(str(row[c]) for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def _pretty(table: pd.DataFrame) -> pd.DataFrame:
+    out = table.copy()
+    if "agent" in out:
+        out["agent"] = out["agent"].map(agent_label)
+    if "error_rate" in out:
+        out["error_rate"] = out["error_rate"].map(lambda e: "" if pd.isna(e) else percent(float(e)))
+    return out.rename(columns={"error_rate": "error rate"})
+
+
+def poi_markdown(poi: pd.DataFrame, reference: str) -> pd.DataFrame:
+    if poi.empty:
+        return pd.DataFrame()
+    out = poi.copy()
+    out["baseline"] = out["baseline"].map(agent_label)
+    out[f"P({agent_label(reference)} > baseline)"] = [
+        f"{r.poi:.2f} [{r.ci_low:.2f}, {r.ci_high:.2f}]" for r in out.itertuples()]
+    out["runs"] = [f"{r.n_reference} vs {r.n_baseline}" for r in out.itertuples()]
+    out["error_rate"] = out["error_rate"].map(lambda e: "all" if pd.isna(e) else percent(float(e)))
+    return out[["env", "teacher", "error_rate", "baseline", f"P({agent_label(reference)} > baseline)", "runs"]
+               ].rename(columns={"error_rate": "error rate"})
+
+
+def write_summary(out: Path, agg: pd.DataFrame, poi: pd.DataFrame, runs: pd.DataFrame, reference: str,
+                  header: Sequence[str], notes: Sequence[str]) -> list[Path]:
+    """summary.md, summary.csv (the aggregates, long), probability_of_improvement.csv, runs.csv."""
+    paths = {"md": out / "summary.md", "csv": out / "summary.csv",
+             "poi": out / "probability_of_improvement.csv", "runs": out / "runs.csv"}
+    agg.to_csv(paths["csv"], index=False)
+    poi.to_csv(paths["poi"], index=False)
+    runs.to_csv(paths["runs"], index=False)
+    parts = ["# Report", "", *header, ""]
+    table = headline_table(agg)
+    parts += ["## Headline numbers", "",
+              "IQM over runs (seeds) with a stratified-bootstrap 95% CI in brackets. "
+              "*final return*: greedy eval return over the last 10% of the episodes; "
+              "*eval AUC*: area under the greedy-eval curve divided by its span (the curve's mean height); "
+              "*to threshold*: the first evaluation at or above the env's threshold (a run that never gets "
+              "there counts as its whole budget, so those entries are lower bounds); "
+              "*feedback*: steps with a nonzero correction.", ""]
+    parts += [_markdown(_pretty(table)) if len(table) else "(no runs)", ""]
+    parts += ["## Probability of improvement", ""]
+    pm = poi_markdown(poi, reference)
+    if len(pm):
+        parts += [f"P({agent_label(reference)} > baseline) on the final return: the share of run pairs where "
+                  f"{agent_label(reference)} scores higher (ties count half), averaged over tasks; "
+                  "a baseline without a teacher stands in at every error rate.", "", _markdown(pm), ""]
+    else:
+        parts += [f"Not computed: no runs of the reference agent {reference!r} "
+                  "(choose another with --reference).", ""]
+    parts += ["## Notes", "", *[f"- {n}" for n in notes], ""]
+    paths["md"].write_text("\n".join(parts))
+    return list(paths.values())
