@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run bench-learning clean
+.PHONY: venv test test-slow run bench-learning paper-figures report clean
 
 venv: $(STAMP)
 
@@ -34,6 +34,18 @@ run: $(STAMP)
 bench-learning: $(STAMP)
 	$(PY) -m studies.bench_learning --agents ppmp pmp ddpg ddpg-authors dcoach --seeds 0 1 2 --episodes 60 \
 		--at 10 20 30 60
+
+# The main job: run (or resume: finished cells are skipped) studies/$(PROFILE).yaml into ./mlflow.db, then
+# write the figures and summary.md to $(FIGURES). PROFILE=paper: studies/paper.yaml, experiment `paper`.
+PROFILE ?= quick
+FIGURES ?= reports/figures
+paper-figures: $(STAMP)
+	$(PPMP) grid studies/$(PROFILE).yaml --experiment $(PROFILE)
+	$(PPMP) report --experiment $(PROFILE) --out $(FIGURES)
+
+# The figures again from the runs already in the store (no training).
+report: $(STAMP)
+	$(PPMP) report --experiment $(PROFILE) --out $(FIGURES)
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -80,9 +80,17 @@ class RunRecord:
             "teacher": t.get("teacher", ""),
             "cell_key": t.get("cell_key", ""),
             "participant": t.get("participant", ""),
-            "episodes_planned": int(p["episodes"]) if p.get("episodes", "").isdigit() else -1,
+            "episodes_planned": _planned_episodes(t, p),
             "max_episode_steps": int(p["max_episode_steps"]) if p.get("max_episode_steps", "").isdigit() else -1,
         }
+
+
+def _planned_episodes(tags: dict[str, str], params: dict[str, str]) -> int:
+    """The episodes a finished run must have: a session ended early on purpose says how many it did."""
+    for value in (tags.get("episodes_finished", ""), params.get("episodes", "")):
+        if value.isdigit():
+            return int(value)
+    return -1
 
 
 @dataclass
@@ -330,9 +338,10 @@ SENSITIVITY_METRIC = "objective"
 def load_sensitivity(uri: str, experiment: str = "sensitivity") -> pd.DataFrame | None:
     """Finished trial runs with params n_q, n_p and metric ``objective``; None when there are none.
 
-    Schema (the sensitivity study): one run per Optuna trial, params ``n_q``
-    and ``n_p``, metric ``objective`` = mean return over the first 15000 env
-    steps; the ``env`` tag or param when present.
+    Schema (studies/sensitivity.py): one run per Optuna trial (tag kind=trial,
+    optuna.state), params ``n_q`` and ``n_p``, metric ``objective`` = mean
+    training return over the first 15000 env steps, averaged over the trial's
+    seeds; its seed runs are nested under it (they have no ``objective``).
     """
     from harness.tracking import get_client
 
@@ -344,6 +353,8 @@ def load_sensitivity(uri: str, experiment: str = "sensitivity") -> pd.DataFrame 
     for run in search_all_runs(client, exp.experiment_id):
         if run.info.status != "FINISHED" or SENSITIVITY_METRIC not in run.data.metrics:
             continue
+        if run.data.tags.get("optuna.state", "COMPLETE") != "COMPLETE":  # pruned or failed trials
+            continue
         params, values = run.data.params, {}
         for col, names in SENSITIVITY_PARAMS.items():
             found = next((params[n] for n in names if n in params), None)
@@ -354,20 +365,30 @@ def load_sensitivity(uri: str, experiment: str = "sensitivity") -> pd.DataFrame 
         if values["n_q"] is None or values["n_p"] is None:
             continue
         env = run.data.tags.get("env") or params.get("env") or ""
+        budget = params.get("budget_steps", "")
         rows.append({"run_id": run.info.run_id, "env": env, **values,
+                     "budget_steps": int(budget) if budget.isdigit() else -1,
                      "objective": float(run.data.metrics[SENSITIVITY_METRIC])})
     return pd.DataFrame(rows) if rows else None
 
 
 def load_human(uri: str, experiment: str = "human", cache_dir: Path | None = None,
                workers: int = 8) -> pd.DataFrame | None:
-    """The human sessions (runs tagged teacher=human) as a tidy frame; None when there are none."""
+    """The human sessions as a tidy frame; None when there are none.
+
+    Schema (harness/teach.py): runs tagged teacher=human and participant, phase
+    ``recorded``; a session the participant ended early is FINISHED with the
+    tag episodes_finished. Replays of a session (tag replay_of) are not sessions.
+    """
     from harness.tracking import get_client
 
     client = get_client(uri)
     exp = client.get_experiment_by_name(experiment)
     if exp is None or exp.lifecycle_stage == "deleted":
         return None
-    loaded = load_frame(uri, experiment, cache_dir, workers, where=lambda t: t.get("teacher") == "human",
-                        dedupe=False)
+    def is_session(tags: dict[str, str]) -> bool:
+        return (tags.get("teacher") == "human" and not tags.get("replay_of")
+                and tags.get("phase", "recorded") == "recorded")
+
+    loaded = load_frame(uri, experiment, cache_dir, workers, where=is_session, dedupe=False)
     return loaded.frame if len(loaded.frame) else None

@@ -105,23 +105,32 @@ def _band(ax, cur: pd.DataFrame, color: str, x: str = "episode", scale: float = 
                     color=color, capsize=3, ls="none")
 
 
+def cap_note(frame: pd.DataFrame) -> str:
+    """' (episodes cut at N steps)' when the runs were capped below the env's own limit, else ''."""
+    caps = sorted(set(int(c) for c in frame["max_episode_steps"].unique() if int(c) > 0))
+    if not caps:
+        return ""
+    return f" (episodes cut at {caps[0]} steps)" if len(caps) == 1 else \
+        f" (episodes cut at {caps[0]}-{caps[-1]} steps)"
+
+
 def _episode_axis(ax, label: bool = True) -> None:
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     if label:
         ax.set_xlabel("episode")
 
 
-def _n_label(counts: set[int]) -> str:
+def _n_label(counts: set[int], unit: str = "run") -> str:
     lo, hi = min(counts), max(counts)
-    unit = "run" if hi == 1 else "runs"
-    return f"{lo} {unit}" if lo == hi else f"{lo}-{hi} runs"
+    units = unit if hi == 1 else unit + "s"
+    return f"{lo} {units}" if lo == hi else f"{lo}-{hi} {units}"
 
 
 def _legend(fig: Figure, counts: dict[str, set[int]], extra: list | None = None, note: str = STATS_NOTE,
-            free: set[str] | None = None) -> None:
+            free: set[str] | None = None, unit: str = "run") -> None:
     """One legend for the whole figure, below the panels."""
     handles = [Line2D([], [], color=agent_color(a), ls="--" if a in (free or set()) else "-",
-                      label=f"{agent_label(a)} ({_n_label(counts[a])})") for a in sort_agents(counts)]
+                      label=f"{agent_label(a)} ({_n_label(counts[a], unit)})") for a in sort_agents(counts)]
     handles += extra or []
     fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4), title=note,
                title_fontsize="small", fontsize="small")
@@ -187,7 +196,7 @@ def sample_efficiency(data: FigureData) -> Figure:
     axes[0, 0].set_ylabel(f"training return\n({M.SMOOTHING_WINDOW}-episode moving avg.)")
     axes[1, 0].set_ylabel("greedy eval return\n(no noise, no feedback)")
     axes[2, 0].set_ylabel("feedback\n(% of steps)")
-    fig.suptitle("Sample efficiency")
+    fig.suptitle("Sample efficiency" + cap_note(main))
     _legend(fig, counts, free=free, note=STATS_NOTE + "; dashed: no teacher")
     return fig
 
@@ -225,7 +234,7 @@ def robustness_curves(data: FigureData) -> Figure:
             ax.set_title(f"{env} · error rate {percent(err)}")
             _episode_axis(ax, label=i == len(envs) - 1)
         axes[i, 0].set_ylabel("greedy eval return")
-    fig.suptitle("Robustness to erroneous feedback: learning curves")
+    fig.suptitle("Robustness to erroneous feedback: learning curves" + cap_note(main))
     _legend(fig, counts, free=free, note=STATS_NOTE + "; dashed: no teacher (same in every column)")
     return fig
 
@@ -271,7 +280,7 @@ def robustness_final(data: FigureData) -> Figure:
         ax.set_title(f"{env} · final return vs error rate")
         ax.set_xlabel("erroneous feedback (% of signals)")
     axes[0, 0].set_ylabel(f"{label}\n(last {M.FINAL_FRACTION:.0%} of episodes)")
-    fig.suptitle("Robustness to erroneous feedback: final performance")
+    fig.suptitle("Robustness to erroneous feedback: final performance" + cap_note(main_runs(data.frame)))
     _legend(fig, counts, free=free, note=STATS_NOTE + "; dashed line and band: no teacher")
     return fig
 
@@ -326,7 +335,7 @@ def feedback_efficiency(data: FigureData) -> Figure:
         ax.invert_yaxis()
         ax.margins(x=0.25)
         ax.set_xlabel(f"feedback until greedy return ≥ {threshold:g}\n(not reached: all feedback given)")
-    fig.suptitle("Feedback efficiency")
+    fig.suptitle("Feedback efficiency" + cap_note(main))
     _legend(fig, counts)
     return fig
 
@@ -366,18 +375,17 @@ def partial_oracle(data: FigureData) -> Figure:
                 ax.axhline(est.value, color=agent_color(who), ls=":" if who == "oracle" else "--", lw=1.6)
                 ax.axhspan(est.low, est.high, color=agent_color(who), alpha=0.08, lw=0)
         err = float(runs_env["error_rate"].min())
-        cap_text = f", episodes cut at {cap} steps" if cap else ""
-        axes[i, 0].set_title(f"{env} · error rate {percent(err)}: training return "
-                             f"({M.SMOOTHING_WINDOW}-ep. moving avg.)")
-        axes[i, 1].set_title(f"{env} · error rate {percent(err)}: greedy eval return")
-        axes[i, 0].set_ylabel("return")
+        axes[i, 0].set_title(f"training return ({M.SMOOTHING_WINDOW}-episode moving avg.)")
+        axes[i, 1].set_title("greedy eval return")
+        axes[i, 0].set_ylabel(f"{env}\nerror rate {percent(err)}\nreturn" if len(envs) > 1 else "return")
         for ax in axes[i]:
             _episode_axis(ax)
         if i == 0:
             for who in refs:
                 extra.append(Line2D([], [], color=agent_color(who), ls=":" if who == "oracle" else "--",
-                                    label=f"{agent_label(who)}: {len(refs[who])} rollouts{cap_text}"))
-    fig.suptitle("Partial oracle: the teacher can fly but cannot land (teacher=partial)")
+                                    label=f"{agent_label(who)}, {len(refs[who])} rollouts"))
+    where = f"{envs[0]} · error rate {percent(float(part['error_rate'].min()))}" if len(envs) == 1 else ""
+    fig.suptitle(f"Partial oracle: the teacher can fly but cannot land\n{where}{cap_note(part)}")
     _legend(fig, counts, extra=extra)
     return fig
 
@@ -389,20 +397,32 @@ def sensitivity(data: FigureData) -> Figure:
     trials = data.sensitivity
     if trials is None or trials.empty:
         raise Skipped("no finished trials with params n_q, n_p and metric objective in the sensitivity experiment")
-    fig, axes = _new_figure(1, 3, sharex=False, extra_height=0.5)
-    ax = axes[0, 0]
-    points = ax.scatter(trials["n_q"], trials["n_p"], c=trials["objective"], cmap="viridis", s=36,
+    trials = trials.copy()
+    for col in ("n_q", "n_p"):
+        if np.all(np.mod(trials[col], 1) == 0):
+            trials[col] = trials[col].astype(int)
+    budgets = sorted(set(trials["budget_steps"]) - {-1}) if "budget_steps" in trials else []
+    what = (f"mean training return,\nfirst {budgets[0]} env steps" if len(budgets) == 1
+            else "objective (mean training return)")
+    fig = Figure(figsize=(3 * PANEL_W, PANEL_H + 1.0), layout="constrained")
+    left, right = fig.subfigures(1, 2, width_ratios=[1, 2])
+    ax = left.subplots()
+    points = ax.scatter(trials["n_q"], trials["n_p"], c=trials["objective"], cmap="viridis", s=40,
                         edgecolor="0.3", lw=0.4)
-    ax.scatter([4000], [1500], marker="*", s=160, facecolor="none", edgecolor="black", lw=1.0,
-               label="paper's values")
-    ax.legend(loc="best", fontsize="x-small", frameon=True)
-    fig.colorbar(points, ax=ax, label="objective (return)")
+    paper = (4000, 1500)
+    inside = (trials["n_q"].min() <= paper[0] <= trials["n_q"].max()
+              and trials["n_p"].min() <= paper[1] <= trials["n_p"].max())
+    if inside:  # only where it does not stretch the axes away from the trials
+        ax.scatter([paper[0]], [paper[1]], marker="*", s=160, facecolor="none", edgecolor="black", lw=1.0,
+                   label="paper's values")
+        ax.legend(loc="best", fontsize="x-small", frameon=True)
+    left.colorbar(points, ax=ax, label=what)
     ax.set_xlabel("$N_Q$ (samples before the Q-filter)")
     ax.set_ylabel("$N_P$ (samples before the predictor)")
     ax.set_title(f"{len(trials)} trials")
-    for ax, col, name in ((axes[0, 1], "n_q", "$N_Q$"), (axes[0, 2], "n_p", "$N_P$")):
-        distinct = trials[col].nunique()
-        if distinct <= 8:  # a grid: one box per value, as in the paper
+    axes = right.subplots(1, 2, sharey=True)
+    for ax, col, name in ((axes[0], "n_q", "$N_Q$"), (axes[1], "n_p", "$N_P$")):
+        if trials[col].nunique() <= 8:  # a grid: one box per value, as in the paper
             order = sorted(trials[col].unique())
             sns.boxplot(data=trials, x=col, y="objective", order=order, ax=ax, color=agent_color("ppmp"),
                         fill=False, width=0.5, fliersize=0)
@@ -410,10 +430,10 @@ def sensitivity(data: FigureData) -> Figure:
         else:
             sns.scatterplot(data=trials, x=col, y="objective", ax=ax, color=agent_color("ppmp"), s=20)
         ax.set_xlabel(name)
-        ax.set_ylabel("mean return, first 15000 env steps")
         ax.set_title(f"objective vs {name}")
-    env = trials["env"].iloc[0] if "env" in trials and trials["env"].nunique() == 1 else "PPMP"
-    fig.suptitle(f"Sensitivity of PPMP to $N_Q$ and $N_P$ · {env}")
+    axes[0].set_ylabel(what)
+    envs = sorted(set(trials["env"]) - {""}) if "env" in trials else []
+    fig.suptitle("Sensitivity of PPMP to $N_Q$ and $N_P$" + (f" · {', '.join(envs)}" if envs else ""))
     return fig
 
 
@@ -442,8 +462,8 @@ def human_sessions(data: FigureData) -> Figure:
         axes[1, j].set_ylim(bottom=0)
     axes[0, 0].set_ylabel(f"training return\n({M.SMOOTHING_WINDOW}-episode moving avg.)")
     axes[1, 0].set_ylabel("feedback\n(% of steps)")
-    fig.suptitle("Learning from human feedback")
-    _legend(fig, counts, note=STATS_NOTE + " (runs = sessions)")
+    fig.suptitle("Learning from human feedback" + cap_note(frame))
+    _legend(fig, counts, note=STATS_NOTE.replace("runs (seeds)", "sessions"), unit="session")
     return fig
 
 

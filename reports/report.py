@@ -149,6 +149,12 @@ def _notes(cfg: ReportConfig, loaded: RunFrame, skipped: dict[str, str],
     envs = sorted(set(loaded.frame["env"]))
     notes.append("Return thresholds: " + ", ".join(
         f"{e} {thresholds[e]:g}" if e in thresholds else f"{e} none" for e in envs) + " (--threshold ENV=VALUE).")
+    capped = loaded.frame.loc[loaded.frame["max_episode_steps"] > 0, "max_episode_steps"]
+    if len(capped):
+        notes.append(f"Episodes were cut at {int(capped.min())}"
+                     + (f"-{int(capped.max())}" if capped.max() != capped.min() else "")
+                     + " steps (max_episode_steps): returns, and how they compare with the thresholds, "
+                       "are for the shortened episodes.")
     if "partial_oracle" not in skipped:
         notes.append(f"Partial-oracle reference lines: the partial teacher and the full oracle flown on their own "
                      f"for {cfg.teacher_episodes} episodes from reset seeds 0..{cfg.teacher_episodes - 1}, "

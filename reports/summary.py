@@ -18,6 +18,8 @@ HEADLINE: dict[str, str] = {
     "feedback_to_threshold": "feedback to threshold",
     "total_feedback": "total feedback",
 }
+#: Metrics that mean nothing for runs without a teacher.
+FEEDBACK_METRICS = {"feedback_to_threshold", "total_feedback"}
 #: Metrics where a run that never reaches the threshold counts as its whole budget.
 CENSORED = {"episodes_to_threshold", "env_steps_to_threshold", "feedback_to_threshold"}
 
@@ -26,7 +28,10 @@ def _num(x: float) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "-"
     ax = abs(x)
-    text = f"{x:,.0f}" if ax >= 100 else f"{x:.1f}" if ax >= 1 else f"{x:.2f}"
+    if float(x).is_integer() and ax < 100:
+        text = f"{x:.0f}"
+    else:
+        text = f"{x:.0f}" if ax >= 100 else f"{x:.1f}" if ax >= 1 else f"{x:.2f}"
     return text.replace("-", "−")
 
 
@@ -45,7 +50,7 @@ def headline_table(agg: pd.DataFrame, metrics: Sequence[str] = tuple(HEADLINE)) 
         by_metric = group.set_index("metric")
         row["runs"] = int(group["runs"].iloc[0])
         for metric in metrics:
-            if metric not in by_metric.index:
+            if metric not in by_metric.index or (row["teacher"] == "none" and metric in FEEDBACK_METRICS):
                 row[HEADLINE.get(metric, metric)] = "-"
                 continue
             r = by_metric.loc[metric]
@@ -73,7 +78,8 @@ def _pretty(table: pd.DataFrame) -> pd.DataFrame:
     if "agent" in out:
         out["agent"] = out["agent"].map(agent_label)
     if "error_rate" in out:
-        out["error_rate"] = out["error_rate"].map(lambda e: "" if pd.isna(e) else percent(float(e)))
+        rates = out["error_rate"].map(lambda e: "" if pd.isna(e) else percent(float(e)))
+        out["error_rate"] = rates.where(out.get("teacher", "") != "none", "–")  # no teacher, no error rate
     return out.rename(columns={"error_rate": "error rate"})
 
 

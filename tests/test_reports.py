@@ -12,7 +12,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from reports import metrics as M
-from reports.data import ReportDataError, load_frame, load_sensitivity
+from reports.data import ReportDataError, load_frame, load_human, load_sensitivity
 from reports.style import AGENT_COLORS, SPARE_COLORS, agent_color
 from tests.conftest import TINY, run_cli
 from tests.tiny_grid import Budget, Cell, build_grid, tiny_cells
@@ -214,7 +214,15 @@ def test_every_agent_has_one_colour_and_unknown_agents_a_stable_spare_one():
 
 # -- ppmp report -------------------------------------------------------------------------------------
 
-def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, tmp_path):
+def report_in_process(capsys, *args: str) -> tuple[int, str]:
+    """``ppmp report`` through the CLI's main() in this process (no interpreter start-up per call)."""
+    from harness.cli import main
+
+    status = main(["report", *args])
+    return status, capsys.readouterr().err
+
+
+def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, tmp_path, capsys):
     out = tmp_path / "figures"
     res = run_cli("report", "--experiment", EXPERIMENT, "--tracking-uri", grid["uri"], "--out", str(out),
                   "--reps", "500")
@@ -248,14 +256,14 @@ def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, t
     logged = {a.path for a in client.list_artifacts(reports[0].info.run_id, "figures")}
     assert {f"figures/{s}.png" for s in FIGURE_STEMS} <= logged
 
-    again = run_cli("report", "--experiment", EXPERIMENT, "--tracking-uri", grid["uri"], "--out", str(out),
-                    "--formats", "png", "--no-log")
-    assert again.returncode == 0, again.stderr
-    assert "read from cache" in again.stderr
+    status, err = report_in_process(capsys, "--experiment", EXPERIMENT, "--tracking-uri", grid["uri"],
+                                    "--out", str(out), "--formats", "png", "--no-log")
+    assert status == 0, err
+    assert "read from cache" in err
     assert len(client.search_runs([exp.experiment_id], "tags.`ppmp.kind` = 'report'")) == 1
 
 
-def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_path):
+def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_path, capsys):
     from harness.config import RunConfig
     from harness.loop import Streams, train
     from harness.teachers import OracleTeacher, RateSchedule
@@ -263,17 +271,21 @@ def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_pa
     from harness.tracking import MlflowTracker
 
     uri = copy_store(grid, tmp_path)
-    # Sensitivity trials as the study logs them: params n_q, n_p, metric objective.
+    # Sensitivity trials as studies/sensitivity.py logs them: params n_q, n_p, metric objective;
+    # the last one was pruned (it does not count even with a value).
     study = MlflowTracker(uri, "sensitivity")
-    for n_q, n_p in ((0, 0), (20, 0), (0, 20), (20, 20)):
+    for n_q, n_p, state in ((0, 0, "COMPLETE"), (20, 0, "COMPLETE"), (0, 20, "COMPLETE"), (20, 20, "COMPLETE"),
+                            (40, 40, "PRUNED")):
         cfg = RunConfig("Pendulum-v1", "ppmp", seed=0, episodes=2, eval_every=0, max_episode_steps=20,
                         checkpoint=False, agent_overrides={**TINY, "n_q": n_q, "n_p": n_p})
-        with study.run(f"trial n_q={n_q} n_p={n_p}", tags={"env": "Pendulum-v1"}) as run:
+        tags = {"env": "Pendulum-v1", "kind": "trial", "optuna.state": state}
+        with study.run(f"trial n_q={n_q} n_p={n_p}", tags=tags) as run:
             result = train(cfg)
-            run.log_params({"n_q": n_q, "n_p": n_p})
+            run.log_params({"n_q": n_q, "n_p": n_p, "budget_steps": 40})
             run.log_metrics({"objective": float(np.mean(result.train_returns))}, step=0)
     trials = load_sensitivity(uri)
     assert sorted(zip(trials["n_q"], trials["n_p"])) == [(0, 0), (0, 20), (20, 0), (20, 20)]
+    assert (trials["budget_steps"] == 40).all()
     # Human sessions: a teacher named "human" (here the oracle stands in for the person) and a participant tag.
     human = MlflowTracker(uri, "human")
     for participant in ("p1", "p2"):
@@ -281,24 +293,23 @@ def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_pa
                         checkpoint=False, agent_overrides=dict(TINY))
         person = OracleTeacher(pendulum_expert, 0.5, RateSchedule(0.5, 50, 40), 0.0, "vector",
                                Streams.from_seed(1).teacher, act_dim=1, name="human")
-        with human.run(f"session {participant}", tags={"participant": participant}) as run:
+        with human.run(f"session {participant}", tags={"participant": participant, "phase": "recorded"}) as run:
             train(cfg, run, teacher=person)
+    # A replay of a session is not another session.
+    replay = OracleTeacher(pendulum_expert, 0.5, RateSchedule(0.5, 50, 40), 0.0, "vector",
+                           Streams.from_seed(1).teacher, act_dim=1, name="human")
+    with human.run("replay p1", tags={"participant": "p1", "replay_of": run.run_id}) as run:
+        train(cfg, run, teacher=replay)
+    sessions = load_human(uri)
+    assert sessions["participant"].value_counts().to_dict() == {"p1": 3, "p2": 3}  # 3 episodes each
 
     out = tmp_path / "out"
-    res = run_cli("report", "--experiment", EXPERIMENT, "--tracking-uri", uri, "--out", str(out),
-                  "--formats", "png", "--no-log", "--reps", "300")
-    assert res.returncode == 0, res.stderr
+    status, err = report_in_process(capsys, "--experiment", EXPERIMENT, "--tracking-uri", uri, "--out", str(out),
+                                    "--formats", "png", "--no-log", "--reps", "300")
+    assert status == 0, err
     for stem in ("sensitivity", "human"):
         assert (out / f"{stem}.png").stat().st_size > 5000
     assert "skipped" not in (out / "summary.md").read_text()
-
-
-def report_in_process(capsys, *args: str) -> tuple[int, str]:
-    """``ppmp report`` through the CLI's main() in this process (no interpreter start-up per call)."""
-    from harness.cli import main
-
-    status = main(["report", *args])
-    return status, capsys.readouterr().err
 
 
 def test_unknown_or_empty_experiment_says_so_in_one_line(grid, tmp_path, capsys):
