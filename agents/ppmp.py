@@ -17,11 +17,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-import torch.nn.functional as F
 
+from agents import losses
 from agents.actor_critic import ActorCriticAgent, ActorCriticConfig
 from agents.base import Proposal, Transition
-from agents.networks import Predictor, make_generator
+from agents.networks import Predictor, adam, make_generator
 from agents.replay import ReplayBuffer
 from agents.selector import correction_matrix, corrected, policy_covariance, selector_gain
 
@@ -82,7 +82,7 @@ class PPMP(ActorCriticAgent):
         self.sigma_hh = c.sigma_hh * np.eye(self.act_dim)
         self.predictor_std = c.predictor_sigma * span
         self.predictor = Predictor(self.obs_dim, self.act_dim, self.low, self.high, make_generator(rng), c.hidden)
-        self.predictor_opt = torch.optim.Adam(self.predictor.parameters(), lr=c.lr_predictor)
+        self.predictor_opt = adam(self.predictor.parameters(), c.lr_predictor)
         self.corrections = ReplayBuffer(c.buffer_corrections, self.obs_dim, self.act_dim)
         self.samples = 0
         self.uncorrected = 0
@@ -148,16 +148,18 @@ class PPMP(ActorCriticAgent):
         self.samples += 1
         self.uncorrected += transition.feedback is None
 
+    def predictor_ready(self) -> bool:
+        return self.config.use_predictor and len(self.corrections) > self.config.batch_size
+
     def update(self) -> dict[str, float]:
-        losses = super().update()
-        if self.config.use_predictor and len(self.corrections) > self.config.batch_size:
-            losses["loss/predictor"] = self._predictor_step()
-        return losses
+        out = super().update()
+        if self.predictor_ready():
+            out["loss/predictor"] = self._predictor_step()
+        return out
 
     def _predictor_step(self) -> float:
-        """J^P = mean (P(s) - a)^2 over a minibatch of B_c."""
         batch = self.corrections.sample(self.config.batch_size, self.rng)
-        loss = F.mse_loss(self.predictor(batch["obs"]), batch["action"])
+        loss = losses.predictor_loss(self.predictor, batch)
         self.predictor_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.predictor_opt.step()

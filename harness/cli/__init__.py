@@ -19,6 +19,8 @@ from harness.cli.common import CliError, OneLineParser
 COMMANDS = [
     "harness.cli.run",
     "harness.cli.agents",
+    "harness.cli.bench",
+    "harness.cli.teach",
     "harness.cli.report",
 ]
 
