@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run teach bench bench-learning paper-figures report clean
+.PHONY: venv test test-slow run teach bench bench-learning clean
 
 venv: $(STAMP)
 
@@ -50,6 +50,7 @@ bench-learning: $(STAMP)
 
 # The main job: run (or resume: finished cells are skipped) studies/$(PROFILE).yaml into ./mlflow.db, then
 # write the figures and summary.md to $(FIGURES). PROFILE=paper: studies/paper.yaml, experiment `paper`.
+.PHONY: paper-figures report
 PROFILE ?= quick
 FIGURES ?= reports/figures
 paper-figures: $(STAMP)
