@@ -50,12 +50,13 @@ bench-learning: $(STAMP)
 
 # The main job: run (or resume: finished cells are skipped) studies/$(PROFILE).yaml into ./mlflow.db, then
 # write the figures and summary.md to $(FIGURES). PROFILE=paper: studies/paper.yaml, experiment `paper`.
+# A grid with failed cells still gets its report (of the cells that finished); make then fails with the grid's status.
 .PHONY: paper-figures report
 PROFILE ?= quick
 FIGURES ?= reports/figures
 paper-figures: $(STAMP)
-	$(PPMP) grid studies/$(PROFILE).yaml --experiment $(PROFILE)
-	$(PPMP) report --experiment $(PROFILE) --out $(FIGURES)
+	$(PPMP) grid studies/$(PROFILE).yaml --experiment $(PROFILE); status=$$?; \
+		$(PPMP) report --experiment $(PROFILE) --out $(FIGURES) && exit $$status
 
 # The figures again from the runs already in the store (no training).
 report: $(STAMP)

@@ -107,7 +107,7 @@ def write_summary(out: Path, agg: pd.DataFrame, poi: pd.DataFrame, runs: pd.Data
     parts = ["# Report", "", *header, ""]
     table = headline_table(agg)
     parts += ["## Headline numbers", "",
-              "IQM over runs (seeds) with a stratified-bootstrap 95% CI in brackets. "
+              "IQM over runs (seeds) with a bootstrap 95% CI over those runs in brackets. "
               "*final return*: greedy eval return over the last 10% of the episodes; "
               "*eval AUC*: area under the greedy-eval curve divided by its span (the curve's mean height); "
               "*to threshold*: the first evaluation at or above the env's threshold (a run that never gets "
