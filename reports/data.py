@@ -181,6 +181,11 @@ def select_runs(client, experiment: str, uri: str,
             continue
         rec = RunRecord(info.run_id, dict(run.data.tags), dict(run.data.params), info.status,
                         info.end_time, info.start_time)
+        try:
+            rec.row()
+        except ValueError:  # e.g. a hand-made run tagged seed=abc
+            skip("tags seed or error_rate that are not numbers")
+            continue
         key = rec.tags.get("cell_key") if dedupe else None
         key = key or rec.run_id
         old = by_cell.get(key)

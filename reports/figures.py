@@ -153,6 +153,13 @@ def _no_data(ax, text: str) -> None:
     ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize="small", color="0.4")
 
 
+def return_curve(frame: pd.DataFrame) -> tuple[str, int | None, str]:
+    """(column, smoothing, y label): the greedy-eval return, or the smoothed training return without evals."""
+    if frame["eval_return"].notna().any():
+        return "eval_return", None, "greedy eval return"
+    return "train_return", M.SMOOTHING_WINDOW, f"training return\n({M.SMOOTHING_WINDOW}-episode moving avg.)"
+
+
 def _eval_metric(summaries: pd.DataFrame) -> tuple[str, str]:
     if np.isfinite(summaries["final_eval_return"].to_numpy(np.float64)).any():
         return "final_eval_return", "final greedy eval return"
@@ -188,6 +195,8 @@ def sample_efficiency(data: FigureData) -> Figure:
             if runs["feedback_count"].sum() > 0:
                 any_feedback = True
                 _band(axes[2, j], M.curve(runs, "feedback_rate", data.reps, data.seed), color, scale=100.0)
+        if in_env["eval_return"].isna().all():
+            _no_data(axes[1, j], "no greedy evaluations (eval_every = 0)")
         axes[0, j].set_title(f"{env} · error rate {percent(err)}")
         _episode_axis(axes[2, j])
         axes[2, j].set_ylim(bottom=0)
@@ -211,6 +220,7 @@ def robustness_curves(data: FigureData) -> Figure:
         raise Skipped("no runs with a teacher, so no error rates to compare")
     envs = ordered_envs(taught)
     rates = sorted(taught["error_rate"].unique())
+    column, smooth, ylabel = return_curve(main)
     fig, axes = _new_figure(len(envs), len(rates), sharex="all", sharey="row")
     counts: dict[str, set[int]] = {}
     free: set[str] = set()
@@ -229,11 +239,11 @@ def robustness_curves(data: FigureData) -> Figure:
                     runs, ls = refs[refs["agent"] == agent], "--"
                     free.add(agent)
                 _count(counts, agent, runs)
-                _band(ax, M.curve(runs, "eval_return", data.reps, data.seed), agent_color(agent), ls=ls,
-                      marker=".")
+                _band(ax, M.curve(runs, column, data.reps, data.seed, smooth=smooth), agent_color(agent), ls=ls,
+                      marker="." if smooth is None else None)
             ax.set_title(f"{env} · error rate {percent(err)}")
             _episode_axis(ax, label=i == len(envs) - 1)
-        axes[i, 0].set_ylabel("greedy eval return")
+        axes[i, 0].set_ylabel(ylabel)
     fig.suptitle("Robustness to erroneous feedback: learning curves" + cap_note(main))
     _legend(fig, counts, free=free, note=STATS_NOTE + "; dashed: no teacher (same in every column)")
     return fig
@@ -294,6 +304,7 @@ def feedback_efficiency(data: FigureData) -> Figure:
     if taught.empty:
         raise Skipped("no runs in which a teacher gave feedback")
     envs = ordered_envs(taught)
+    column, smooth, ylabel = return_curve(main)
     fig, axes = _new_figure(2, len(envs), height_ratios=[3, 2], sharex=False)
     counts: dict[str, set[int]] = {}
     summaries = main_runs(data.summaries)
@@ -306,13 +317,13 @@ def feedback_efficiency(data: FigureData) -> Figure:
         for agent in agents:
             runs = cell[cell["agent"] == agent]
             _count(counts, agent, runs)
-            ret = M.curve(runs, "eval_return", data.reps, data.seed)
+            ret = M.curve(runs, column, data.reps, data.seed, smooth=smooth)
             fed = M.curve(runs, "feedback_cumulative", data.reps, data.seed)[["episode", "iqm"]]
             joined = ret.merge(fed.rename(columns={"iqm": "feedback"}), on="episode")
             _band(ax, joined, agent_color(agent), x="feedback", marker=".")
         ax.set_title(f"{env} · error rate {percent(err)}")
         ax.set_xlabel("cumulative feedback (steps with h ≠ 0)")
-        ax.set_ylabel("greedy eval return" if j == 0 else "")
+        ax.set_ylabel(ylabel if j == 0 else "")
         # The feedback needed to reach the threshold, per agent.
         ax = axes[1, j]
         threshold = data.thresholds.get(env)
@@ -334,7 +345,8 @@ def feedback_efficiency(data: FigureData) -> Figure:
         ax.set_ylim(-0.6, len(agg) - 0.4)
         ax.invert_yaxis()
         ax.margins(x=0.25)
-        ax.set_xlabel(f"feedback until greedy return ≥ {threshold:g}\n(not reached: all feedback given)")
+        signal = "greedy return" if (s["threshold_signal"] == "eval").all() else "return"
+        ax.set_xlabel(f"feedback until {signal} ≥ {threshold:g}\n(not reached: all feedback given)")
     fig.suptitle("Feedback efficiency" + cap_note(main))
     _legend(fig, counts)
     return fig

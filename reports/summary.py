@@ -50,6 +50,11 @@ def headline_table(agg: pd.DataFrame, metrics: Sequence[str] = tuple(HEADLINE)) 
         by_metric = group.set_index("metric")
         row["runs"] = int(group["runs"].iloc[0])
         for metric in metrics:
+            if metric == "final_eval_return" and metric not in by_metric.index \
+                    and "final_train_return" in by_metric.index:  # runs without greedy evaluations
+                r = by_metric.loc["final_train_return"]
+                row[HEADLINE[metric]] = format_estimate(r["iqm"], r["ci_low"], r["ci_high"]) + " (training)"
+                continue
             if metric not in by_metric.index or (row["teacher"] == "none" and metric in FEEDBACK_METRICS):
                 row[HEADLINE.get(metric, metric)] = "-"
                 continue
