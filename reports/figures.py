@@ -115,7 +115,7 @@ def cap_note(frame: pd.DataFrame) -> str:
 
 
 def _episode_axis(ax, label: bool = True) -> None:
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))  # lands on eval_every = 5
     if label:
         ax.set_xlabel("episode")
 
@@ -337,8 +337,9 @@ def feedback_efficiency(data: FigureData) -> Figure:
         ys = np.arange(len(agg))
         for y, (agent, r) in zip(ys, agg.iterrows()):
             color = agent_color(agent)
+            censored = r["reached"] < r["runs"]  # hollow: some runs never got there (a lower bound)
             ax.errorbar([r["iqm"]], [y], xerr=[[r["iqm"] - r["ci_low"]], [r["ci_high"] - r["iqm"]]],
-                        color=color, marker="o", capsize=3, ls="none")
+                        color=color, marker="o", capsize=3, ls="none", mfc="white" if censored else color)
             ax.annotate(f"{int(r['reached'])}/{int(r['runs'])} reached", (r["ci_high"], y), xytext=(6, 0),
                         textcoords="offset points", va="center", fontsize="x-small")
         ax.set_yticks(ys, [agent_label(a) for a in agg.index])
@@ -346,7 +347,8 @@ def feedback_efficiency(data: FigureData) -> Figure:
         ax.invert_yaxis()
         ax.margins(x=0.25)
         signal = "greedy return" if (s["threshold_signal"] == "eval").all() else "return"
-        ax.set_xlabel(f"feedback until {signal} ≥ {threshold:g}\n(not reached: all feedback given)")
+        ax.set_xlabel(f"feedback until {signal} ≥ {threshold:g}\n(hollow: not every run got there; "
+                      "those count all their feedback)")
     fig.suptitle("Feedback efficiency" + cap_note(main))
     _legend(fig, counts)
     return fig
