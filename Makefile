@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run teach bench bench-learning clean
+.PHONY: venv test test-slow run teach bench bench-learning study clean
 
 venv: $(STAMP)
 
@@ -29,6 +29,12 @@ EPISODES ?= 20
 SEED ?= 0
 run: $(STAMP)
 	$(PPMP) run --agent $(AGENT) --env $(ENV) --episodes $(EPISODES) --seed $(SEED)
+
+# Browse the runs: the MLflow UI on ./mlflow.db (TRACKING_URI=... for another store); Ctrl-C stops it.
+.PHONY: ui
+UI_PORT ?= 5000
+ui: $(STAMP)
+	$(PPMP) ui --port $(UI_PORT) $(if $(TRACKING_URI),--tracking-uri $(TRACKING_URI))
 
 # A human teaching session with the paper's protocol (demo, practice, 4 recorded runs); needs a display.
 # make teach PARTICIPANT=P01 [TEACH_AGENT=pmp] [ENV=MountainCarContinuous-v0]
@@ -61,6 +67,11 @@ paper-figures: $(STAMP)
 # The figures again from the runs already in the store (no training).
 report: $(STAMP)
 	$(PPMP) report --experiment $(PROFILE) --out $(FIGURES)
+
+# Optuna sensitivity study of PPMP's N_Q x N_P (paper Fig. 5, top right), the small default: 3 x 3 grid,
+# 2 seeds, 6,000-step budget, 2 worker processes on ./optuna.db; figures in reports/figures/sensitivity/.
+study: $(STAMP)
+	$(PPMP) study --config studies/sensitivity.yaml -j 2
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -19,8 +19,10 @@ from harness.cli.common import CliError, OneLineParser
 COMMANDS = [
     "harness.cli.run",
     "harness.cli.agents",
+    "harness.cli.ui",
     "harness.cli.bench",
     "harness.cli.teach",
+    "harness.cli.study",
     "harness.cli.report",
 ]
 
