@@ -54,6 +54,20 @@ bench-learning: $(STAMP)
 	$(PY) -m studies.bench_learning --agents ppmp pmp ddpg ddpg-authors dcoach --seeds 0 1 2 --episodes 60 \
 		--at 10 20 30 60
 
+# The main job: run (or resume: finished cells are skipped) studies/$(PROFILE).yaml into ./mlflow.db, then
+# write the figures and summary.md to $(FIGURES). PROFILE=paper: studies/paper.yaml, experiment `paper`.
+# A grid with failed cells still gets its report (of the cells that finished); make then fails with the grid's status.
+.PHONY: paper-figures report
+PROFILE ?= quick
+FIGURES ?= reports/figures
+paper-figures: $(STAMP)
+	$(PPMP) grid studies/$(PROFILE).yaml --experiment $(PROFILE); status=$$?; \
+		$(PPMP) report --experiment $(PROFILE) --out $(FIGURES) && exit $$status
+
+# The figures again from the runs already in the store (no training).
+report: $(STAMP)
+	$(PPMP) report --experiment $(PROFILE) --out $(FIGURES)
+
 # Optuna sensitivity study of PPMP's N_Q x N_P (paper Fig. 5, top right), the small default: 3 x 3 grid,
 # 2 seeds, 6,000-step budget, 2 worker processes on ./optuna.db; figures in reports/figures/sensitivity/.
 study: $(STAMP)

@@ -23,6 +23,7 @@ COMMANDS = [
     "harness.cli.bench",
     "harness.cli.teach",
     "harness.cli.study",
+    "harness.cli.report",
 ]
 
 
