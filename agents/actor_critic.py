@@ -72,6 +72,10 @@ class ActorCriticAgent(Agent):
         self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.critic_init)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        # Parameter lists fetched once: walking the modules every step is measurable overhead.
+        self._critic_params = list(self.critic.parameters())
+        self._pairs = [(list(self.critic_target.parameters()), self._critic_params),
+                       (list(self.actor_target.parameters()), list(self.actor.parameters()))]
         self.actor_opt = adam(self.actor.parameters(), c.lr_actor)
         self.critic_opt = adam(self.critic.parameters(), c.lr_critic)
         self.buffer = ReplayBuffer(c.buffer_size, self.obs_dim, self.act_dim)
@@ -114,8 +118,8 @@ class ActorCriticAgent(Agent):
         batch = self.buffer.sample(self.config.batch_size, self.rng)
         critic_loss = self._critic_step(batch)
         actor_loss = self._actor_step(batch["obs"])
-        soft_update(self.critic_target, self.critic, self.config.tau)
-        soft_update(self.actor_target, self.actor, self.config.tau)
+        for target, source in self._pairs:
+            soft_update(target, source, self.config.tau)
         self.updates += 1
         return {"loss/critic": critic_loss, "loss/actor": actor_loss}
 
@@ -130,14 +134,16 @@ class ActorCriticAgent(Agent):
         return float(loss.detach())
 
     def _actor_step(self, obs: torch.Tensor) -> float:
-        self.critic.requires_grad_(False)  # the actor step must not accumulate critic gradients
+        for p in self._critic_params:  # the actor step must not accumulate critic gradients
+            p.requires_grad_(False)
         try:
             loss = losses.actor_loss(self.actor, self.critic.state_features, self.critic.q_many, obs)
             self.actor_opt.zero_grad(set_to_none=True)
             loss.backward()
             self.actor_opt.step()
         finally:
-            self.critic.requires_grad_(True)
+            for p in self._critic_params:
+                p.requires_grad_(True)
         return float(loss.detach()) / self.config.heads
 
     # -- checkpoints ----------------------------------------------------------

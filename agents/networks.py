@@ -125,13 +125,10 @@ class Predictor(MultiHeadActor):
         return super().forward(obs)[..., 0, :]
 
 
-def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """theta' <- tau theta + (1 - tau) theta' for parameters (buffers are copied)."""
+def soft_update(target: list[torch.Tensor], source: list[torch.Tensor], tau: float) -> None:
+    """theta' <- tau theta + (1 - tau) theta' over matching parameter lists (one fused pass)."""
     with torch.no_grad():
-        tp = list(target.parameters())
-        sp = list(source.parameters())
-        torch._foreach_mul_(tp, 1.0 - tau)
-        torch._foreach_add_(tp, sp, alpha=tau)
+        torch._foreach_lerp_(target, source, tau)
 
 
 def adam(params, lr: float) -> torch.optim.Adam:

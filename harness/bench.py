@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from agents.actor_critic import ActorCriticAgent
 from harness.config import RunConfig
 from harness.loop import EpisodeRecord, train
 
@@ -30,9 +31,10 @@ class BenchResult:
     env: str
     loop_steps_per_s: float
     """Env steps per second of ``harness.loop.train`` after the warm-up steps."""
-    update_limit_per_s: float
-    """``agent.update()`` calls per second in a tight loop (buffers filled)."""
-    ratio: float
+    update_limit_per_s: float | None
+    """``agent.update()`` calls per second in a tight loop (buffers filled); None for agents
+    such as D-COACH that learn only when a correction arrives (no per-step update to time)."""
+    ratio: float | None
     """loop / limit: 1.0 means the loop costs nothing beyond the learning update."""
     steps: int
     """Steps timed in the loop (after warm-up)."""
@@ -57,6 +59,8 @@ def bench_agent(agent: str, env_id: str, steps: int = 2000, warmup: int = 800, u
     start = next(i for i, (s, _) in enumerate(marks) if s >= warmup)
     (s0, t0), (s1, t1) = marks[start], marks[-1]
     loop_rate = (s1 - s0) / (t1 - t0)
+    if not isinstance(result.agent, ActorCriticAgent):
+        return BenchResult(agent, env_id, loop_rate, None, None, s1 - s0)
     limit = update_limit(result.agent.update, updates)
     return BenchResult(agent, env_id, loop_rate, limit, loop_rate / limit, s1 - s0)
 

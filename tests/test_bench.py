@@ -17,8 +17,11 @@ def test_bench_json_shape(tmp_path):
     assert [(r["agent"], r["env"]) for r in rows] == [("ddpg", "Pendulum-v1"), ("dcoach", "Pendulum-v1")]
     for r in rows:
         assert set(r) == {"agent", "env", "loop_steps_per_s", "update_limit_per_s", "ratio", "steps"}
-        assert r["loop_steps_per_s"] > 0 and r["update_limit_per_s"] > 0 and r["steps"] >= 60
-        assert abs(r["ratio"] - r["loop_steps_per_s"] / r["update_limit_per_s"]) < 1e-9
+        assert r["loop_steps_per_s"] > 0 and r["steps"] >= 60
+    ddpg, dcoach = rows
+    assert ddpg["update_limit_per_s"] > 0
+    assert abs(ddpg["ratio"] - ddpg["loop_steps_per_s"] / ddpg["update_limit_per_s"]) < 1e-9
+    assert dcoach["update_limit_per_s"] is None and dcoach["ratio"] is None  # learns only on corrections
     sb3 = data["sb3_ddpg"]
     assert sb3["env"] == "Pendulum-v1" and sb3["steps_per_s"] > 0 and sb3["ppmp_over_sb3"] is None  # no ppmp row
 

@@ -54,7 +54,9 @@ def handle(args: argparse.Namespace) -> int:
     for col in ("agent", "env", "loop steps/s", "update limit /s", "loop / limit"):
         table.add_column(col, justify="right")
     for r in results:
-        table.add_row(r.agent, r.env, f"{r.loop_steps_per_s:.1f}", f"{r.update_limit_per_s:.1f}", f"{r.ratio:.2f}")
+        limit = "-" if r.update_limit_per_s is None else f"{r.update_limit_per_s:.1f}"
+        ratio = "-" if r.ratio is None else f"{r.ratio:.2f}"
+        table.add_row(r.agent, r.env, f"{r.loop_steps_per_s:.1f}", limit, ratio)
     console = Console(stderr=True)
     console.print(table)
     data = as_dict(results, sb3)
