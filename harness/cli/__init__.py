@@ -19,6 +19,7 @@ from harness.cli.common import CliError, OneLineParser
 COMMANDS = [
     "harness.cli.run",
     "harness.cli.agents",
+    "harness.cli.grid",
 ]
 
 

@@ -1,0 +1,207 @@
+"""``ppmp grid``: run a YAML grid (agents x envs x error rates x seeds) in parallel, tracked and resumable."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections import deque
+from pathlib import Path
+
+from harness.cli.common import CliError, add_store_options, positive_int
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "grid", help="run a grid of cells (agents x envs x error rates x seeds), resumable, into MLflow",
+        description="Expand a grid file (studies/*.yaml) to cells and run them in parallel processes or on "
+                    "Ray, one MLflow child run per cell under one parent run. Started again, it skips the "
+                    "cells that already have a FINISHED run. Exit status: the number of failed cells "
+                    "(at most 100); 2 for bad input.")
+    p.add_argument("file", help="grid file, e.g. studies/quick.yaml")
+    p.add_argument("-j", "--jobs", type=positive_int, default=None,
+                   help="parallel workers (default: the CPU count; ray: the cluster's CPUs)")
+    p.add_argument("--executor", choices=["local", "ray"], default="local",
+                   help="local: worker processes on this machine; ray: Ray tasks (pip install '.[ray]')")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster to use, e.g. ray://head:10001 or auto (default: start a local Ray)")
+    p.add_argument("--dry-run", action="store_true", help="print the cells and which are done; run nothing")
+    add_store_options(p, "the grid file's name, e.g. quick")
+    p.set_defaults(handler=handle, experiment=None)
+
+
+def handle(args: argparse.Namespace) -> int:
+    from harness.grid import load_grid
+    from harness.orchestrator import plan, read_state, run_grid
+    from harness.tracking import check_tracking_uri, resolve_tracking_uri
+
+    if args.ray_address and args.executor != "ray":
+        raise CliError("--ray-address needs --executor ray")
+    grid = load_grid(args.file)
+    experiment = args.experiment or Path(args.file).stem
+    uri = resolve_tracking_uri(args.tracking_uri)
+    check_tracking_uri(uri)
+    if args.dry_run:
+        _print_plan(plan(grid, read_state(uri, experiment)), experiment, uri)
+        return 0
+
+    from harness.executors import make_executor
+
+    executor = make_executor(args.executor, args.jobs, args.ray_address)
+    # A polite `kill` gets the same clean ending as Ctrl-C: open cells KILLED, the parent run noted.
+    signal.signal(signal.SIGTERM, _interrupt)
+    with GridProgress() as progress:
+        outcome = run_grid(grid, executor, uri, experiment, progress)
+    err = sys.stderr
+    ran = outcome.finished + len(outcome.failed)
+    rate = f", {ran / outcome.wall_seconds * 3600:.1f} cells/h" if ran and outcome.wall_seconds > 0 else ""
+    print(f"grid {grid.path.name}: {outcome.total} cells, {outcome.skipped} already done, {outcome.finished} "
+          f"finished, {len(outcome.failed)} failed in {outcome.wall_seconds:.0f}s{rate}; experiment "
+          f"{experiment!r} (parent run {outcome.parent_run_id}), store {outcome.tracking_uri}", file=err)
+    for cell in outcome.failed:
+        print(f"  failed: {cell.name} (cell {cell.key}); its traceback.txt says why; run the grid again to "
+              "retry", file=err)
+    print(f"open it: ppmp ui --tracking-uri {outcome.tracking_uri}  (or: mlflow ui --backend-store-uri "
+          f"{outcome.tracking_uri}), then #/experiments/{outcome.experiment_id}", file=err)
+    return min(len(outcome.failed), 100)
+
+
+def _interrupt(signum, frame):  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
+def _print_plan(rows, experiment: str, uri: str) -> None:
+    header = ["#", "status", "agent", "env", "teacher", "error_rate", "seed", "episodes", "cell_key"]
+    table = [header]
+    for i, (cell, status) in enumerate(rows, 1):
+        c, t = cell.config, cell.config.resolved_teacher()
+        table.append([str(i), status, c.agent, c.env_id, t.kind, f"{t.error_rate:g}", str(c.seed),
+                      str(c.episodes), cell.key])
+    widths = [max(len(r[i]) for r in table) for i in range(len(header))]
+    for r in table:
+        print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
+    counts = {s: sum(1 for _, st in rows if st == s) for s in ("done", "failed", "new")}
+    print(f"{len(rows)} cells: {counts['done']} done, {counts['failed']} failed or killed before, "
+          f"{counts['failed'] + counts['new']} to run (experiment {experiment!r}, store {uri})")
+
+
+class Throughput:
+    """Env steps per second over a sliding window, and an ETA from the cells' step budgets.
+
+    A cell's budget (episodes x step limit) overstates envs whose episodes end
+    early (MountainCar reaching the flag); the ETA scales the remaining budget
+    by the share of budget that finished cells actually used.
+    """
+
+    def __init__(self, window: float = 60.0) -> None:
+        self.window = window
+        self.samples: deque[tuple[float, int]] = deque()
+        self.used = self.budget_done = 0
+
+    def sample(self, now: float, steps_total: int) -> None:
+        self.samples.append((now, steps_total))
+        while len(self.samples) > 2 and now - self.samples[0][0] > self.window:
+            self.samples.popleft()
+
+    def rate(self) -> float:
+        if len(self.samples) < 2:
+            return 0.0
+        (t0, s0), (t1, s1) = self.samples[0], self.samples[-1]
+        return (s1 - s0) / (t1 - t0) if t1 > t0 else 0.0
+
+    def finished(self, steps: int, budget: int) -> None:
+        self.used += steps
+        self.budget_done += budget
+
+    def eta(self, remaining_budget: int) -> float | None:
+        rate = self.rate()
+        if rate <= 0:
+            return None
+        share = self.used / self.budget_done if self.budget_done else 1.0
+        return remaining_budget * share / rate
+
+
+class GridProgress:
+    """The live display: cells done / running / failed, env steps per second, ETA, one bar per running cell."""
+
+    def __init__(self) -> None:
+        from rich.console import Console, Group
+        from rich.live import Live
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.console = Console(stderr=True)
+        self.overall = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TimeElapsedColumn(), TextColumn("{task.fields[status]}"), console=self.console)
+        self.cells = Progress(TextColumn("  {task.description}"), BarColumn(bar_width=20),
+                              TextColumn("episode {task.completed:.0f}/{task.total:.0f}"),
+                              TextColumn("[dim]{task.fields[worker]}"), console=self.console)
+        self.live = Live(Group(self.overall, self.cells), console=self.console, refresh_per_second=4,
+                         transient=False)
+        self.throughput = Throughput()
+        self.task = None
+        self.running: dict[str, tuple[int, object]] = {}  # cell key -> (steps, rich task id)
+        self.budget: dict[str, int] = {}
+        self.queued_budget = 0
+        self.steps_done = 0
+        self.failed = 0
+
+    def __enter__(self) -> "GridProgress":
+        self.live.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.tick()
+        self.live.stop()
+
+    def grid_started(self, grid, todo, skipped, workers) -> None:
+        self.queued_budget = sum(c.budget_steps for c in todo)
+        self.task = self.overall.add_task(f"grid {grid.path.name}", total=len(todo), status="")
+        self.console.print(f"grid {grid.path.name}: {len(grid.cells)} cells, {skipped} already done, "
+                           f"{len(todo)} to run on {workers} workers")
+
+    def cell_started(self, cell, worker) -> None:
+        self.queued_budget -= cell.budget_steps
+        tid = self.cells.add_task(cell.name, total=cell.config.episodes, worker=worker)
+        self.running[cell.key] = (0, tid)
+        self.budget[cell.key] = cell.budget_steps
+
+    def cell_progress(self, cell, episode, env_steps) -> None:
+        steps, tid = self.running.get(cell.key, (0, None))
+        if tid is None:
+            return
+        self.running[cell.key] = (env_steps, tid)
+        self.cells.update(tid, completed=episode)
+
+    def cell_done(self, cell, error, seconds) -> None:
+        steps, tid = self.running.pop(cell.key, (0, None))
+        if tid is not None:
+            self.cells.remove_task(tid)
+        self.steps_done += steps
+        if error is None:
+            self.throughput.finished(steps, cell.budget_steps)
+            self.console.print(f"[green]done[/]   {cell.name}  ({seconds:.0f}s, {steps} env steps)")
+        else:
+            self.failed += 1
+            last = next((ln for ln in reversed(error.strip().splitlines()) if ln.strip()), "")
+            self.console.print(f"[red]FAILED[/] {cell.name}  ({seconds:.0f}s): {last}")
+        self.overall.advance(self.task, 1)
+        self.tick()
+
+    def tick(self) -> None:
+        if self.task is None:
+            return
+        now = time.monotonic()
+        total = self.steps_done + sum(s for s, _ in self.running.values())
+        self.throughput.sample(now, total)
+        remaining = self.queued_budget + sum(max(self.budget[k] - s, 0) for k, (s, _) in self.running.items())
+        eta = self.throughput.eta(remaining)
+        eta_text = "-" if eta is None else _clock(eta)
+        self.overall.update(self.task, status=f"running {len(self.running)} · failed {self.failed} · "
+                                              f"{self.throughput.rate():,.0f} env steps/s · ETA {eta_text}")
+
+
+def _clock(seconds: float) -> str:
+    m, s = divmod(int(seconds), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{s:02d}"

@@ -1,0 +1,460 @@
+"""Executors: where a grid's cells run (local worker processes, or Ray tasks).
+
+Workers never touch the tracking store. A worker runs a *task* (a tuple of
+cells; one cell today, several seeds of one cell once seeds are vectorised)
+and reports everything as events (``Started``, ``Log``, ``Progress``,
+``Done``) that the executor hands, in order per cell, to the grid process,
+which is the only writer of the store (see harness/orchestrator.py). So
+SQLite's "database is locked" cannot lose a metric however many workers run.
+
+A cell that raises is reported ``Done(error=traceback)``; a worker that dies
+(segfault, OOM kill) is noticed by the executor, which reports the cell it
+was running as failed and runs the rest of that task elsewhere.
+"""
+
+from __future__ import annotations
+
+import abc
+import importlib
+import logging
+import os
+import queue as queue_mod
+import signal
+import socket
+import sys
+import time
+import traceback
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from harness.grid import Cell
+
+log = logging.getLogger(__name__)
+
+# -- the protocol between workers and the grid process ---------------------------------------------
+
+
+@dataclass(frozen=True)
+class Task:
+    """What one worker runs in one go: cells in order, after importing ``imports``."""
+
+    cells: tuple[Cell, ...]
+    """The cells (one today; a list so that a task can later train several seeds at once)."""
+    imports: tuple[str, ...] = ()
+    """Modules that register custom envs or agents (the grid's ``imports``)."""
+
+
+@dataclass(frozen=True)
+class Started:
+    key: str
+    """The cell's cell_key."""
+    worker: str
+    """host:pid of the worker that runs it."""
+
+
+@dataclass(frozen=True)
+class Log:
+    """One Tracker call of a running cell, replayed by the grid process onto the cell's MLflow run."""
+
+    key: str
+    method: str
+    """set_tags, log_params, log_metrics, log_text or log_bytes (a file's name, content, folder)."""
+    args: tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class Progress:
+    key: str
+    episode: int
+    env_steps: int
+    """Training env steps of this cell so far."""
+
+
+@dataclass(frozen=True)
+class Done:
+    key: str
+    error: str | None
+    """None: finished; else the traceback (or why the worker died)."""
+    seconds: float
+
+
+Event = Started | Log | Progress | Done
+EventSink = Callable[[Event], None]
+
+
+class EventTracker:
+    """The Tracker protocol, as events: what a worker hands to ``harness.loop.train``."""
+
+    def __init__(self, key: str, emit: EventSink) -> None:
+        self.key, self.emit = key, emit
+
+    def set_tags(self, tags: dict[str, str]) -> None:
+        self.emit(Log(self.key, "set_tags", (dict(tags),)))
+
+    def log_params(self, params: dict[str, Any]) -> None:
+        self.emit(Log(self.key, "log_params", (dict(params),)))
+
+    def log_metrics(self, metrics: dict[str, float], step: int) -> None:
+        self.emit(Log(self.key, "log_metrics", ({k: float(v) for k, v in metrics.items()}, int(step))))
+
+    def log_text(self, text: str, artifact_file: str) -> None:
+        self.emit(Log(self.key, "log_text", (text, artifact_file)))
+
+    def log_file(self, path: Path, artifact_path: str | None = None) -> None:
+        # The loop deletes its temporary file right after this call: send the bytes.
+        self.emit(Log(self.key, "log_bytes", (Path(path).name, Path(path).read_bytes(), artifact_path)))
+
+
+class ParentGone(BaseException):
+    """The grid process died; a worker stops rather than train for nobody (not an Exception: not a cell failure)."""
+
+
+def worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def init_worker() -> None:
+    """One torch thread per worker: at these network sizes more threads only contend for the cores."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_task(task: Task, emit: EventSink, alive: Callable[[], bool] = lambda: True) -> None:
+    """Run a task's cells one after the other, reporting through ``emit``; never raises for a cell."""
+    from harness.loop import train
+
+    import_error = None
+    try:
+        for module in task.imports:
+            importlib.import_module(module)
+    except Exception:
+        import_error = traceback.format_exc()
+    for cell in task.cells:
+        start = time.perf_counter()
+        emit(Started(cell.key, worker_id()))
+        if import_error:
+            emit(Done(cell.key, import_error, 0.0))
+            continue
+
+        def on_episode(record, key=cell.key) -> None:
+            emit(Progress(key, record.episode, record.env_steps))
+            if not alive():
+                raise ParentGone
+
+        try:
+            train(cell.config, EventTracker(cell.key, emit), on_episode=on_episode)
+        except Exception:
+            emit(Done(cell.key, traceback.format_exc(), time.perf_counter() - start))
+        else:
+            emit(Done(cell.key, None, time.perf_counter() - start))
+
+
+class ExecutorError(RuntimeError):
+    """The executor cannot start (Ray missing, cluster unreachable); one line."""
+
+
+class Executor(abc.ABC):
+    """Runs tasks on ``workers`` parallel workers and streams their events to the caller."""
+
+    workers: int
+    kind: str = ""
+    """local or ray (recorded on the parent run)."""
+
+    @abc.abstractmethod
+    def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
+        """Run every task; call ``on_event`` in this thread for each event (in order per cell) and
+        ``on_tick`` about twice a second. A cell whose worker died gets a ``Done`` with the reason.
+        On KeyboardInterrupt the workers are stopped and the interrupt re-raised."""
+
+
+class _Ledger:
+    """Which cells of which tasks have started and finished: what to report when a worker dies."""
+
+    def __init__(self) -> None:
+        self.started: dict[str, float] = {}
+        self.done: set[str] = set()
+
+    def see(self, event: Event) -> None:
+        if isinstance(event, Started):
+            self.started[event.key] = time.perf_counter()
+        elif isinstance(event, Done):
+            self.done.add(event.key)
+
+    def salvage(self, task: Task, why: str, on_event: EventSink) -> Task | None:
+        """Fail the cell that was running, return the cells that never started (to run elsewhere)."""
+        left = []
+        for cell in task.cells:
+            if cell.key in self.done:
+                continue
+            if cell.key in self.started:
+                done = Done(cell.key, why, time.perf_counter() - self.started[cell.key])
+                self.see(done)
+                on_event(done)
+            else:
+                left.append(cell)
+        return Task(tuple(left), task.imports) if left else None
+
+
+# -- local processes --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _TaskDone:
+    slot: int
+
+
+def _worker_main(slot: int, inbox, events, parent_pid: int) -> None:
+    # Ctrl-C goes to the whole process group; the grid process decides what happens to the workers.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    init_worker()
+    alive = lambda: os.getppid() == parent_pid  # noqa: E731
+    while True:
+        try:
+            task = inbox.get(timeout=1.0)
+        except queue_mod.Empty:
+            if not alive():
+                return
+            continue
+        if task is None:
+            return
+        try:
+            run_task(task, events.put, alive)
+        except ParentGone:
+            return
+        events.put(_TaskDone(slot))
+
+
+@dataclass
+class _Slot:
+    process: Any
+    inbox: Any
+    task: Task | None = None
+
+
+class LocalExecutor(Executor):
+    """A pool of spawned worker processes on this machine, each with its own inbox.
+
+    Its own pool rather than ProcessPoolExecutor: when one worker dies the
+    standard pool breaks and takes the other workers' cells with it; here only
+    the dead worker's cell fails and a fresh worker takes its place.
+    """
+
+    kind = "local"
+
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise ExecutorError(f"-j must be at least 1, got {workers}")
+        self.workers = workers
+
+    def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
+        import multiprocessing as mp
+
+        # spawn, not fork: the grid process holds a store connection and threads (same on every OS).
+        ctx = mp.get_context("spawn")
+        events = ctx.Queue()
+        pending = deque(tasks)
+        slots: dict[int, _Slot] = {}
+        ledger = _Ledger()
+        next_slot = 0
+
+        def start_worker() -> int:
+            nonlocal next_slot
+            slot, next_slot = next_slot, next_slot + 1
+            inbox = ctx.Queue()
+            proc = ctx.Process(target=_worker_main, args=(slot, inbox, events, os.getpid()),
+                               name=f"ppmp-grid-worker-{slot}", daemon=True)
+            proc.start()
+            slots[slot] = _Slot(proc, inbox)
+            return slot
+
+        def assign(slot: int) -> None:
+            s = slots[slot]
+            s.task = pending.popleft() if pending else None
+            s.inbox.put(s.task)  # None: stop
+            if s.task is None:
+                del slots[slot]
+
+        def handle(event: Any) -> None:
+            if isinstance(event, _TaskDone):
+                s = slots.get(event.slot)
+                if s is not None:
+                    s.task = None
+                    if s.process.is_alive():
+                        assign(event.slot)
+                return
+            ledger.see(event)
+            on_event(event)
+
+        def drain(timeout: float) -> None:
+            try:
+                handle(events.get(timeout=timeout))
+                while True:
+                    handle(events.get_nowait())
+            except queue_mod.Empty:
+                pass
+
+        try:
+            for _ in range(min(self.workers, len(pending))):
+                assign(start_worker())
+            last_tick = 0.0
+            while slots:
+                drain(0.2)
+                for slot, s in list(slots.items()):
+                    if s.process.is_alive():
+                        continue
+                    drain(0.2)  # what it sent before dying
+                    if slot not in slots:
+                        continue
+                    del slots[slot]
+                    if s.task is not None:
+                        code = s.process.exitcode
+                        signame = f", killed by {signal.Signals(-code).name}" if code and code < 0 else ""
+                        why = (f"worker process {s.process.pid} died (exit code {code}{signame}) "
+                               "while running this cell")
+                        log.warning("%s", why)
+                        rest = ledger.salvage(s.task, why, on_event)
+                        if rest is not None:
+                            pending.appendleft(rest)
+                    if pending:
+                        assign(start_worker())
+                if time.monotonic() - last_tick >= 0.5:
+                    on_tick()
+                    last_tick = time.monotonic()
+        finally:
+            for s in slots.values():
+                if s.process.is_alive():
+                    s.process.terminate()
+            for s in slots.values():
+                s.process.join(timeout=5)
+                if s.process.is_alive():
+                    s.process.kill()
+            events.close()
+
+
+# -- Ray ----------------------------------------------------------------------------------------------
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise ExecutorError("the ray executor needs Ray, which is not installed: pip install '.[ray]' "
+                            "(or pip install 'ray[default]')") from None
+    return ray
+
+
+def _ray_task(task: Task, events) -> None:
+    init_worker()
+    # ray.util.queue.Queue.put waits for the queue actor, so a task's events are all there when it returns.
+    run_task(task, events.put)
+
+
+class RayExecutor(Executor):
+    """Each task is a Ray task (one CPU) on an existing cluster, or on a local Ray started for this grid."""
+
+    kind = "ray"
+
+    def __init__(self, workers: int | None, address: str | None = None) -> None:
+        self.ray = _import_ray()
+        if workers is not None and workers < 1:
+            raise ExecutorError(f"-j must be at least 1, got {workers}")
+        self.address = address
+        self.workers = workers or 0  # 0: the cluster's CPU count, known once connected
+
+    def _connect(self) -> bool:
+        """Connect (or start a local Ray); True if this call started it and must shut it down."""
+        ray = self.ray
+        if ray.is_initialized():
+            return False
+        quiet = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
+                     configure_logging=True)
+        # Local workers import the harness from wherever this process does.
+        runtime_env = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p),
+                                    "OMP_NUM_THREADS": "1"}}
+        try:
+            if self.address:
+                ray.init(address=self.address, **quiet)
+            else:
+                ray.init(num_cpus=self.workers or os.cpu_count() or 1, runtime_env=runtime_env, **quiet)
+        except Exception as exc:
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            where = f"the Ray cluster at {self.address}" if self.address else "a local Ray"
+            raise ExecutorError(f"cannot start {where}: {first}") from None
+        return True
+
+    def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
+        ray = self.ray
+        shutdown = self._connect()
+        inflight: dict[Any, Task] = {}
+        events = None
+        try:
+            from ray.util.queue import Empty, Queue
+
+            if not self.workers:
+                self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+            events = Queue(actor_options={"num_cpus": 0})
+            remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+            pending = deque(tasks)
+            ledger = _Ledger()
+
+            def drain(timeout: float) -> None:
+                try:
+                    batch = [events.get(timeout=timeout)] if timeout else []
+                except Empty:
+                    batch = []
+                size = events.size()
+                if size:
+                    batch += events.get_nowait_batch(size)
+                for event in batch:
+                    ledger.see(event)
+                    on_event(event)
+
+            last_tick = 0.0
+            while pending or inflight:
+                while pending and len(inflight) < self.workers:
+                    task = pending.popleft()
+                    inflight[remote.remote(task, events)] = task
+                drain(0.2)
+                ready, _ = ray.wait(list(inflight), num_returns=len(inflight), timeout=0)
+                if ready:
+                    drain(0)
+                for ref in ready:
+                    task = inflight.pop(ref)
+                    try:
+                        ray.get(ref)
+                    except Exception as exc:  # the worker died (a cell's own exception is an event)
+                        why = f"Ray worker failed while running this cell: {str(exc).splitlines()[0]}"
+                        rest = ledger.salvage(task, why, on_event)
+                        if rest is not None:
+                            pending.appendleft(rest)
+                if time.monotonic() - last_tick >= 0.5:
+                    on_tick()
+                    last_tick = time.monotonic()
+        finally:
+            for ref in inflight:
+                ray.cancel(ref, force=True)
+            if events is not None:
+                events.shutdown()
+            if shutdown:
+                ray.shutdown()
+
+
+def make_executor(kind: str, workers: int | None, ray_address: str | None = None) -> Executor:
+    if kind == "local":
+        return LocalExecutor(workers or default_workers())
+    if kind == "ray":
+        return RayExecutor(workers, ray_address)
+    raise ExecutorError(f"unknown executor {kind!r}; expected local or ray")
+
+
+def default_workers() -> int:
+    """The CPUs this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS
+        return os.cpu_count() or 1

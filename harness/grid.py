@@ -1,0 +1,462 @@
+"""Grid files: YAML -> a validated GridSpec -> cells, each one RunConfig.
+
+A grid names agents, envs, error rates and seeds; it expands to the cross
+product, except that an agent that takes no feedback (DDPG) runs once per env
+and seed with no teacher. ``partial`` adds cells with the partial oracle
+(LunarLander: can fly, cannot land). ``overrides`` change agent config
+fields per agent and run settings per env. Everything is checked before
+anything runs; a problem is one line naming the file, the key path and what
+was expected (``GridError``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+
+from harness.config import ConfigError, RunConfig
+
+# -- schema ----------------------------------------------------------------------------------------
+
+
+def _probability(value: float) -> float:
+    if not 0.0 <= value <= 1.0:
+        raise ValueError("a number in [0, 1]")
+    return float(value)
+
+
+Probability = Annotated[float, AfterValidator(_probability)]
+Seed = Annotated[int, Field(ge=0)]
+
+
+class _Strict(BaseModel):
+    # strict: YAML gives native types, so "3" for an integer or true for a number is a mistake.
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class EnvOverrides(_Strict):
+    """Run settings for every cell of one env (they replace the grid's top-level values)."""
+
+    max_episode_steps: Annotated[int, Field(gt=0)] | None = None
+    """Cut training and evaluation episodes at this many steps."""
+    eval_every: Annotated[int, Field(ge=0)] | None = None
+    """Greedy evaluation after every this many training episodes (0: never)."""
+    eval_episodes: Annotated[int, Field(ge=0)] | None = None
+    """Episodes per greedy evaluation."""
+
+
+class PartialSpec(_Strict):
+    """Extra cells taught by the partial oracle (``TeacherConfig(kind="partial")``)."""
+
+    envs: list[str] = Field(min_length=1)
+    """Envs with a partial oracle (LunarLanderContinuous-v3); each must be one of the grid's envs."""
+    agents: list[str] = Field(min_length=1)
+    """Agents that take feedback."""
+    error_rates: list[Probability] = Field(default=[0.0], min_length=1)
+    """Error rates of the partial oracle (default: none, the study is about a limited teacher)."""
+    seeds: list[Seed] | None = None
+    """Seeds (default: the grid's seeds)."""
+
+
+class GridSpec(_Strict):
+    """A grid file, validated for structure and types (names are checked by ``load_grid``)."""
+
+    agents: list[str] = Field(min_length=1)
+    """Registered agent names."""
+    envs: list[str] = Field(min_length=1)
+    """Gymnasium ids with a continuous action space."""
+    error_rates: list[Probability] = Field(min_length=1)
+    """Erroneous-feedback rates of the oracle; agents without feedback ignore them."""
+    seeds: list[Seed] = Field(min_length=1)
+    """Master seeds, one cell each."""
+    episodes: Any
+    """Training episodes: one number, or a map with an entry for every env (checked by ``expand``)."""
+    overrides: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    """Per agent name: agent config fields; per env id: run settings (EnvOverrides)."""
+    eval_every: Annotated[int, Field(ge=0)] = 5
+    """Greedy evaluation after every this many training episodes (0: never)."""
+    eval_episodes: Annotated[int, Field(ge=0)] = 3
+    """Episodes per greedy evaluation."""
+    max_episode_steps: Annotated[int, Field(gt=0)] | None = None
+    """Cut episodes shorter than the env's own limit (tests, quick looks)."""
+    error_model: Literal["vector", "per_dim"] = "vector"
+    """How an erroneous signal is made: negate the whole h (vector) or flip components (per_dim)."""
+    checkpoint: bool = True
+    """Save each cell's final networks as an artifact."""
+    imports: list[str] = Field(default_factory=list)
+    """Modules imported before validation and in every worker (register custom envs or agents)."""
+    partial: PartialSpec | None = None
+    """Extra partial-oracle cells."""
+
+
+class GridError(ConfigError):
+    """A grid file that cannot run: ``FILE: key.path: what was wrong; what was expected``."""
+
+
+# -- cells -----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of a grid: a run configuration and its identity."""
+
+    config: RunConfig
+    """The run."""
+    key: str
+    """``config.cell_key()``: the stable hash that makes a grid resumable."""
+    budget_steps: int
+    """Upper bound on its training env steps (episodes x step limit), for the ETA."""
+
+    @property
+    def name(self) -> str:
+        from harness.loop import run_name
+
+        return run_name(self.config)
+
+    def tags(self) -> dict[str, str]:
+        from harness.loop import run_tags
+
+        return run_tags(self.config)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A loaded grid file."""
+
+    path: Path
+    text: str
+    spec: GridSpec
+    cells: tuple[Cell, ...]
+
+    @property
+    def imports(self) -> tuple[str, ...]:
+        return tuple(self.spec.imports)
+
+
+# -- loading ---------------------------------------------------------------------------------------
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML 1.2 floats: PyYAML reads ``1e-4`` (no dot) as a string."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                  |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                  |\.[0-9_]+(?:[eE][-+][0-9]+)?
+                  |[-+]?\.(?:inf|Inf|INF)
+                  |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def load_grid(path: str | Path) -> Grid:
+    """Read, validate and expand a grid file; any problem is a one-line GridError."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise GridError(f"{path}: no such grid file") from None
+    except OSError as exc:
+        raise GridError(f"{path}: cannot read ({exc.strerror})") from None
+    return parse_grid(text, path)
+
+
+def parse_grid(text: str, path: Path) -> Grid:
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise GridError(f"{path}: not valid YAML{where}: {problem}") from None
+    if not isinstance(data, dict):
+        got = "an empty file" if data is None else f"a {type(data).__name__}"
+        raise GridError(f"{path}: expected a mapping with the keys {', '.join(_required(GridSpec))}, got {got}")
+    try:
+        spec = GridSpec.model_validate(data)
+    except ValidationError as exc:
+        raise GridError(f"{path}: {_describe(exc)}") from None
+    try:
+        cells = expand(spec)
+    except _PathError as exc:
+        raise GridError(f"{path}: {exc.path}: {exc.message}") from None
+    return Grid(path, text, spec, tuple(cells))
+
+
+def _required(model: type[BaseModel]) -> list[str]:
+    return [n for n, f in model.model_fields.items() if f.is_required()]
+
+
+_EXPECTED = {
+    "int_type": "an integer", "float_type": "a number", "bool_type": "true or false",
+    "string_type": "a string", "list_type": "a list", "dict_type": "a mapping",
+    "model_type": "a mapping", "too_short": "a non-empty list",
+}
+
+
+def _format_path(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += f".{part}" if out else str(part)
+    return out or "(top level)"
+
+
+def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
+    model: Any = GridSpec
+    for part in loc:
+        if isinstance(part, int) or model is None:
+            continue
+        field = model.model_fields.get(part)
+        if field is None:
+            return None
+        ann = field.annotation
+        model = next((a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type)
+                      and issubclass(a, BaseModel)), None)
+    return model
+
+
+def _describe(exc: ValidationError) -> str:
+    """The first pydantic error as ``key.path: what was wrong; what was expected``."""
+    errors = exc.errors()
+    err = errors[0]
+    loc = tuple(err["loc"])
+    path = _format_path(loc)
+    kind, value = err["type"], err.get("input")
+    more = f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
+    if kind == "extra_forbidden":
+        model = _model_at(loc[:-1])
+        allowed = ", ".join(model.model_fields) if model else "see the docs"
+        return f"{path}: unknown key; expected one of: {allowed}{more}"
+    if kind == "missing":
+        model = _model_at(loc[:-1]) or GridSpec
+        doc = _field_doc(model, str(loc[-1]))
+        return f"{path}: missing; expected {doc}{more}"
+    if kind == "value_error":
+        expected = str(err["ctx"]["error"])
+    elif kind == "literal_error":
+        expected = err["msg"].removeprefix("Input should be ")
+    elif kind in ("greater_than", "greater_than_equal"):
+        bound = err["ctx"].get("gt", err["ctx"].get("ge"))
+        op = ">" if kind == "greater_than" else ">="
+        expected = "a positive integer" if (op, bound) == (">", 0) else f"an integer {op} {bound}"
+    else:
+        expected = _EXPECTED.get(kind, err["msg"])
+    return f"{path}: expected {expected}, got {value!r}{more}"
+
+
+def _field_doc(model: type[BaseModel], name: str) -> str:
+    docs = {
+        "agents": "a list of agent names", "envs": "a list of gymnasium env ids",
+        "error_rates": "a list of error rates in [0, 1]", "seeds": "a list of integer seeds",
+        "episodes": "a number of episodes, or a map from env id to a number",
+    }
+    return docs.get(name, f"the key {name!r} of {model.__name__}")
+
+
+class _PathError(Exception):
+    def __init__(self, path: str, message: str) -> None:
+        super().__init__(message)
+        self.path, self.message = path, message
+
+
+def expand(spec: GridSpec) -> list[Cell]:
+    """Check names against the registries and expand the spec to its cells (in a fixed order)."""
+    from agents.registry import get_entry
+    from harness.envs import check_env_id
+    from harness.teachers.experts import PARTIAL_EXPERTS
+    from harness.teachers.factory import TeacherConfig
+
+    for i, module in enumerate(spec.imports):
+        try:
+            importlib.import_module(module)
+        except Exception as exc:  # ImportError or anything the module raises on import
+            raise _PathError(f"imports[{i}]", f"cannot import {module!r} ({type(exc).__name__}: "
+                             f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+
+    def names(values: list[str], where: str, check) -> None:
+        seen = set()
+        for i, name in enumerate(values):
+            if name in seen:
+                raise _PathError(where, f"{name!r} is listed twice")
+            seen.add(name)
+            try:
+                check(name)
+            except ValueError as exc:
+                raise _PathError(f"{where}[{i}]", str(exc)) from None
+
+    names(spec.agents, "agents", get_entry)
+    names(spec.envs, "envs", check_env_id)
+    _no_duplicates(spec.error_rates, "error_rates")
+    _no_duplicates(spec.seeds, "seeds")
+
+    episodes = _episodes(spec)
+    partial = spec.partial
+    if partial is not None:
+        names(partial.agents, "partial.agents", get_entry)
+        for i, agent in enumerate(partial.agents):
+            if not get_entry(agent).cls.takes_feedback:
+                raise _PathError(f"partial.agents[{i}]", f"{agent} takes no feedback; expected an agent "
+                                 "that learns from a teacher")
+        for i, env_id in enumerate(partial.envs):
+            if env_id not in PARTIAL_EXPERTS:
+                raise _PathError(f"partial.envs[{i}]", f"no partial oracle for {env_id!r}; it exists for: "
+                                 f"{', '.join(PARTIAL_EXPERTS)}")
+            if env_id not in spec.envs:
+                raise _PathError(f"partial.envs[{i}]", f"{env_id!r} is not one of the grid's envs "
+                                 f"({', '.join(spec.envs)})")
+        _no_duplicates(partial.envs, "partial.envs")
+        _no_duplicates(partial.error_rates, "partial.error_rates")
+        _no_duplicates(partial.seeds or [], "partial.seeds")
+
+    all_agents = list(dict.fromkeys([*spec.agents, *(partial.agents if partial else [])]))
+    agent_overrides, env_overrides = _overrides(spec, all_agents)
+
+    def cell(env_id: str, agent: str, seed: int, teacher) -> Cell:
+        env_over = env_overrides.get(env_id, EnvOverrides())
+        pick = lambda name: getattr(env_over, name) if getattr(env_over, name) is not None \
+            else getattr(spec, name)  # noqa: E731
+        config = RunConfig(env_id=env_id, agent=agent, seed=seed, episodes=episodes[env_id], teacher=teacher,
+                           agent_overrides=dict(agent_overrides.get(agent, {})), eval_every=pick("eval_every"),
+                           eval_episodes=pick("eval_episodes"), max_episode_steps=pick("max_episode_steps"),
+                           checkpoint=spec.checkpoint)
+        try:
+            config.validate()
+        except ConfigError as exc:
+            raise _PathError(f"cell {agent} x {env_id} x seed {seed}", str(exc)) from None
+        return Cell(config, config.cell_key(), episodes[env_id] * _step_limit(env_id, config.max_episode_steps))
+
+    cells: list[Cell] = []
+    for env_id in spec.envs:
+        for agent in spec.agents:
+            feedback = get_entry(agent).cls.takes_feedback
+            rates = spec.error_rates if feedback else [None]
+            for rate in rates:
+                for seed in spec.seeds:
+                    teacher = (TeacherConfig(kind="oracle", error_rate=rate, error_model=spec.error_model)
+                               if feedback else TeacherConfig(kind="none"))
+                    cells.append(cell(env_id, agent, seed, teacher))
+    if partial is not None:
+        for env_id in partial.envs:
+            for agent in partial.agents:
+                for rate in partial.error_rates:
+                    for seed in partial.seeds or spec.seeds:
+                        cells.append(cell(env_id, agent, seed, TeacherConfig(
+                            kind="partial", error_rate=rate, error_model=spec.error_model)))
+    keys: dict[str, Cell] = {}
+    for c in cells:
+        if c.key in keys:  # cannot happen with distinct names and values; guard the resume logic anyway
+            raise _PathError("(cells)", f"two cells resolve to the same configuration: {c.name}")
+        keys[c.key] = c
+    return cells
+
+
+def _no_duplicates(values: list[Any], where: str) -> None:
+    seen = set()
+    for v in values:
+        if v in seen:
+            raise _PathError(where, f"{v!r} is listed twice")
+        seen.add(v)
+
+
+def _episodes(spec: GridSpec) -> dict[str, int]:
+    def positive(value: Any, where: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+            raise _PathError(where, f"expected a positive integer, got {value!r}")
+        return value
+
+    if not isinstance(spec.episodes, dict):
+        if not isinstance(spec.episodes, int) or isinstance(spec.episodes, bool):
+            raise _PathError("episodes", f"expected a positive integer or a map from env id to one, "
+                             f"got {spec.episodes!r}")
+        return {e: positive(spec.episodes, "episodes") for e in spec.envs}
+    for env_id, value in spec.episodes.items():
+        positive(value, f"episodes.{env_id}")
+    for env_id in spec.episodes:
+        if env_id not in spec.envs:
+            raise _PathError(f"episodes.{env_id}", f"not one of the grid's envs; expected keys: {', '.join(spec.envs)}")
+    missing = [e for e in spec.envs if e not in spec.episodes]
+    if missing:
+        raise _PathError("episodes", f"no entry for {', '.join(missing)}; expected a number for every env")
+    return dict(spec.episodes)
+
+
+def _overrides(spec: GridSpec, agents: list[str]) -> tuple[dict[str, dict[str, Any]], dict[str, EnvOverrides]]:
+    from agents.registry import resolve_config
+
+    agent_over: dict[str, dict[str, Any]] = {}
+    env_over: dict[str, EnvOverrides] = {}
+    for key, values in spec.overrides.items():
+        where = f"overrides.{key}"
+        if key in agents:
+            normalised = {name: _field_value(key, name, value, f"{where}.{name}") for name, value in values.items()}
+            try:
+                resolve_config(key, normalised)
+            except (ValueError, TypeError) as exc:
+                raise _PathError(where, str(exc)) from None
+            agent_over[key] = normalised
+        elif key in spec.envs:
+            try:
+                env_over[key] = EnvOverrides.model_validate(values)
+            except ValidationError as exc:
+                err = exc.errors()[0]
+                sub = ".".join(str(p) for p in err["loc"])
+                if err["type"] == "extra_forbidden":
+                    msg = f"unknown key; expected one of: {', '.join(EnvOverrides.model_fields)}"
+                else:
+                    msg = _describe(exc).split(": ", 1)[1]
+                raise _PathError(f"{where}.{sub}", msg) from None
+        else:
+            raise _PathError(where, f"not an agent or env of this grid; expected one of: {', '.join(agents + spec.envs)}")
+    return agent_over, env_over
+
+
+def _field_value(agent: str, name: str, value: Any, where: str) -> Any:
+    """An agent override with the type of its dataclass default (ints to floats, so cell keys are stable)."""
+    from agents.registry import get_entry
+
+    fields = {f.name: f for f in dataclasses.fields(get_entry(agent).cls.config_cls)}  # type: ignore[attr-defined]
+    if name not in fields:
+        return value  # resolve_config names the unknown field
+    default = fields[name].default
+
+    def bad(expected: str):
+        return _PathError(where, f"expected {expected}, got {value!r}")
+
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise bad("true or false")
+    elif isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad("an integer")
+    elif isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad("a number")
+        return float(value)
+    elif isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise bad("a list")
+        kinds = {type(x) for x in default}
+        if kinds <= {int} and not all(isinstance(x, int) and not isinstance(x, bool) for x in value):
+            raise bad("a list of integers")
+        return list(value)
+    elif isinstance(default, str) and not isinstance(value, str):
+        raise bad("a string")
+    return value
+
+
+def _step_limit(env_id: str, max_episode_steps: int | None) -> int:
+    import gymnasium as gym
+
+    limit = gym.spec(env_id).max_episode_steps or 1000
+    return min(limit, max_episode_steps) if max_episode_steps else limit

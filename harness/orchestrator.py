@@ -1,0 +1,392 @@
+"""Running a grid: resume from the store, one parent run, and the single writer of the cell runs.
+
+The grid process is the only process that writes to the tracking store.
+Workers (harness/executors.py) send their Tracker calls as events; this
+module replays them onto each cell's MLflow run (``MlflowRun`` batches
+metrics and retries a busy SQLite). With one writer, "database is locked"
+cannot cost a metric at any ``-j``, and the same holds for Ray workers on
+other machines.
+
+Resume: a cell whose ``cell_key`` has a FINISHED run in the experiment is
+skipped. A RUNNING cell run whose grid process is gone (killed) is marked
+KILLED at the next start, with its grid's parent run, so it never counts as
+done and the cell runs again.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import os
+import socket
+import sys
+import tempfile
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from harness.executors import Done, Event, Executor, Log, Progress, Started, Task
+from harness.grid import Cell, Grid
+from harness.tracking import MlflowRun, MlflowTracker, resolve_tracking_uri, sqlite_path, with_retry
+
+log = logging.getLogger(__name__)
+
+HEARTBEAT_SECONDS = 60.0
+"""How often a running grid stamps its parent run; a grid on another host is presumed dead after 3 of these."""
+
+
+class GridBusyError(RuntimeError):
+    """Another grid is running in this experiment (it would run the same cells twice)."""
+
+
+# -- what the store already holds ----------------------------------------------------------------
+
+
+@dataclass
+class StoreState:
+    """The runs of an experiment, as far as a grid cares."""
+
+    finished: dict[str, str] = field(default_factory=dict)
+    """cell_key -> id of a FINISHED run."""
+    unfinished: set[str] = field(default_factory=set)
+    """cell_keys with FAILED or KILLED runs and none FINISHED."""
+    stale_children: list[Any] = field(default_factory=list)
+    """RUNNING cell runs of grids whose process is gone."""
+    stale_parents: list[Any] = field(default_factory=list)
+    """RUNNING parent runs of grids whose process is gone."""
+    live_grids: list[Any] = field(default_factory=list)
+    """RUNNING parent runs of grids that are still running."""
+
+    def status(self, key: str) -> str:
+        if key in self.finished:
+            return "done"
+        if key in self.unfinished or any(r.data.tags.get("cell_key") == key for r in self.stale_children):
+            return "failed"
+        return "new"
+
+
+def _all_runs(client, experiment_id: str) -> list[Any]:
+    runs, token = [], None
+    while True:
+        page = with_retry(lambda: client.search_runs([experiment_id], max_results=1000, page_token=token),
+                          "search runs")
+        runs.extend(page)
+        token = page.token
+        if not token:
+            return runs
+
+
+def scan(client, experiment_id: str) -> StoreState:
+    state = StoreState()
+    runs = _all_runs(client, experiment_id)
+    grids = {r.info.run_id: r for r in runs if "grid_file" in r.data.tags}
+    live = {rid for rid, r in grids.items() if r.info.status == "RUNNING" and _grid_alive(r.data.tags)}
+    state.live_grids = [grids[rid] for rid in live]
+    state.stale_parents = [r for rid, r in grids.items() if r.info.status == "RUNNING" and rid not in live]
+    for r in runs:
+        key = r.data.tags.get("cell_key")
+        if not key:
+            continue
+        status = r.info.status
+        if status == "FINISHED":
+            state.finished.setdefault(key, r.info.run_id)
+        elif status == "RUNNING":
+            parent = r.data.tags.get("mlflow.parentRunId")
+            if parent and parent not in live:
+                state.stale_children.append(r)
+        elif status in ("FAILED", "KILLED"):
+            state.unfinished.add(key)
+    state.unfinished -= set(state.finished)
+    return state
+
+
+def read_state(tracking_uri: str | None, experiment: str) -> StoreState:
+    """The store's state without creating anything (for --dry-run)."""
+    from harness.tracking import get_client
+
+    uri = resolve_tracking_uri(tracking_uri)
+    if uri.startswith("sqlite:///") and not sqlite_path(uri).exists():
+        return StoreState()
+    client = get_client(uri)
+    exp = with_retry(lambda: client.get_experiment_by_name(experiment), "get experiment")
+    if exp is None:
+        return StoreState()
+    return scan(client, exp.experiment_id)
+
+
+# -- is a grid process alive? -------------------------------------------------------------------
+
+
+def _process_token(pid: int) -> str:
+    """pid plus its start time where /proc has it, so a recycled pid is not taken for the grid."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return f"{pid}:{stat.rsplit(')', 1)[1].split()[19]}"
+    except (OSError, IndexError):
+        return str(pid)
+
+
+def _grid_alive(tags: dict[str, str]) -> bool:
+    host, token = tags.get("grid_host"), tags.get("grid_pid", "")
+    if host != socket.gethostname():
+        beat = float(tags.get("grid_heartbeat", "0") or 0)
+        return time.time() - beat < 3 * HEARTBEAT_SECONDS
+    pid = int(token.split(":")[0] or 0)
+    if pid <= 0 or pid == os.getpid():
+        return False
+    if ":" in token:
+        return _process_token(pid) == token
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+# -- progress -------------------------------------------------------------------------------------
+
+
+class Observer(Protocol):
+    """What a progress display hears; every call comes from the grid process's main thread."""
+
+    def grid_started(self, grid: Grid, todo: list[Cell], skipped: int, workers: int) -> None: ...
+    def cell_started(self, cell: Cell, worker: str) -> None: ...
+    def cell_progress(self, cell: Cell, episode: int, env_steps: int) -> None: ...
+    def cell_done(self, cell: Cell, error: str | None, seconds: float) -> None: ...
+    def tick(self) -> None: ...
+
+
+class NullObserver:
+    def grid_started(self, grid, todo, skipped, workers) -> None: ...
+    def cell_started(self, cell, worker) -> None: ...
+    def cell_progress(self, cell, episode, env_steps) -> None: ...
+    def cell_done(self, cell, error, seconds) -> None: ...
+    def tick(self) -> None: ...
+
+
+# -- the writer -----------------------------------------------------------------------------------
+
+
+class CellWriter:
+    """Replays workers' events onto one MLflow child run per cell (the store's only writer)."""
+
+    def __init__(self, tracker: MlflowTracker, parent_run_id: str, cells: dict[str, Cell]) -> None:
+        self.tracker, self.parent_run_id, self.cells = tracker, parent_run_id, cells
+        self.runs: dict[str, MlflowRun] = {}
+        self.finished: list[Cell] = []
+        self.failed: list[Cell] = []
+
+    def _open(self, cell: Cell, worker: str) -> MlflowRun:
+        run = self.tracker.start_run(cell.name, {**cell.tags(), "grid_worker": worker}, self.parent_run_id)
+        self.runs[cell.key] = run
+        return run
+
+    def handle(self, event: Event) -> None:
+        cell = self.cells[event.key]
+        if isinstance(event, Started):
+            self._open(cell, event.worker)
+        elif isinstance(event, Log):
+            self._apply(self.runs[event.key], event)
+        elif isinstance(event, Done):
+            run = self.runs.pop(event.key, None) or self._open(cell, "unknown")
+            if event.error is None:
+                run.end("FINISHED")
+                self.finished.append(cell)
+            else:
+                run.flush()
+                run.log_text(event.error, "traceback.txt")
+                run.end("FAILED")
+                self.failed.append(cell)
+
+    @staticmethod
+    def _apply(run: MlflowRun, event: Log) -> None:
+        if event.method == "log_bytes":
+            name, data, artifact_path = event.args
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / name
+                path.write_bytes(data)
+                run.log_file(path, artifact_path)
+        elif event.method in ("set_tags", "log_params", "log_metrics", "log_text"):
+            getattr(run, event.method)(*event.args)
+        else:
+            raise ValueError(f"unknown tracker call {event.method!r} from a worker")
+
+    def kill_open(self) -> int:
+        """End every open cell run KILLED (an interrupted grid); returns how many."""
+        n = 0
+        for key, run in list(self.runs.items()):
+            try:
+                run.end("KILLED")
+                n += 1
+            except Exception as exc:  # the store itself may be what failed
+                log.warning("could not mark cell %s KILLED: %s", key, exc)
+            del self.runs[key]
+        return n
+
+
+# -- one grid invocation ---------------------------------------------------------------------------
+
+
+@dataclass
+class GridOutcome:
+    parent_run_id: str
+    experiment_id: str
+    tracking_uri: str
+    total: int
+    skipped: int
+    finished: int
+    failed: list[Cell]
+    wall_seconds: float
+
+    @property
+    def done(self) -> int:
+        return self.skipped + self.finished
+
+
+def plan(grid: Grid, state: StoreState) -> list[tuple[Cell, str]]:
+    """Each cell with its status in the store: done, failed (a previous try) or new."""
+    return [(c, state.status(c.key)) for c in grid.cells]
+
+
+def tasks_for(cells: Iterable[Cell], imports: tuple[str, ...]) -> list[Task]:
+    """One cell per task (a later option may group the seeds of a cell into one task)."""
+    return [Task((c,), imports) for c in cells]
+
+
+def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experiment: str,
+             observer: Observer | None = None, command: str | None = None) -> GridOutcome:
+    """Run the cells of ``grid`` that the store does not hold FINISHED; returns what happened."""
+    observer = observer or NullObserver()
+    started = time.time()
+    tracker = MlflowTracker(tracking_uri, experiment)
+    client = tracker.client
+    state = scan(client, tracker.experiment_id)
+    if state.live_grids:
+        other = state.live_grids[0].data.tags
+        raise GridBusyError(
+            f"experiment {experiment!r} has a grid running ({other.get('grid_file')}, pid "
+            f"{other.get('grid_pid', '?').split(':')[0]} on {other.get('grid_host')}); wait for it, stop it, "
+            "or use another --experiment")
+    _bury(client, state)
+
+    todo = [c for c in grid.cells if c.key not in state.finished]
+    skipped = len(grid.cells) - len(todo)
+    command = command or " ".join(["ppmp", *sys.argv[1:]])
+    tags = {
+        "grid_file": str(grid.path), "cells_total": str(len(grid.cells)), "cells_done": str(skipped),
+        "cells_failed": "0", "cells_skipped": str(skipped), "grid_host": socket.gethostname(),
+        "grid_pid": _process_token(os.getpid()), "grid_heartbeat": f"{time.time():.0f}",
+        "executor": executor.kind, "workers": str(executor.workers),
+    }
+    head = _describe_start(grid, command, executor, skipped, len(todo), started)
+    parent = tracker.start_run(f"grid {grid.path.name}", tags, description=head + "\n\nEnded: still running.")
+    parent.log_text(grid.text, "grid.yaml")
+    parent.log_text(_cells_csv(plan(grid, state)), "cells.csv")
+
+    writer = CellWriter(tracker, parent.run_id, {c.key: c for c in grid.cells})
+    by_key = {c.key: c for c in grid.cells}
+    last_beat = time.monotonic()
+
+    def on_event(event: Event) -> None:
+        if isinstance(event, Progress):
+            observer.cell_progress(by_key[event.key], event.episode, event.env_steps)
+            return
+        writer.handle(event)
+        if isinstance(event, Started):
+            observer.cell_started(by_key[event.key], event.worker)
+        elif isinstance(event, Done):
+            parent.set_tags({"cells_done": str(skipped + len(writer.finished)),
+                             "cells_failed": str(len(writer.failed))})
+            observer.cell_done(by_key[event.key], event.error, event.seconds)
+
+    def on_tick() -> None:
+        nonlocal last_beat
+        if time.monotonic() - last_beat >= HEARTBEAT_SECONDS:
+            parent.set_tags({"grid_heartbeat": f"{time.time():.0f}"})
+            last_beat = time.monotonic()
+        observer.tick()
+
+    observer.grid_started(grid, todo, skipped, executor.workers)
+    ending = "killed (interrupted)"
+    try:
+        executor.run(tasks_for(todo, grid.imports), on_event, on_tick)
+        ending = "finished" if not writer.failed else f"{len(writer.failed)} cell(s) failed"
+    except BaseException as exc:
+        killed = writer.kill_open()
+        if not isinstance(exc, KeyboardInterrupt):
+            ending = f"failed ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+        _end_parent(parent, head, ending, started, skipped, writer, killed,
+                    "KILLED" if isinstance(exc, KeyboardInterrupt) else "FAILED")
+        raise
+    _end_parent(parent, head, ending, started, skipped, writer, 0, "FINISHED" if not writer.failed else "FAILED")
+    wall = time.time() - started
+    return GridOutcome(parent.run_id, tracker.experiment_id, tracker.uri, len(grid.cells), skipped,
+                       len(writer.finished), list(writer.failed), wall)
+
+
+def _bury(client, state: StoreState) -> None:
+    """Mark what killed grids left RUNNING as KILLED, so it neither counts as done nor stays RUNNING."""
+    now = time.strftime("%Y-%m-%d %H:%M:%S")
+    for run in state.stale_children:
+        with_retry(lambda: client.set_terminated(run.info.run_id, status="KILLED"), "mark killed")
+    for run in state.stale_parents:
+        note = run.data.tags.get("mlflow.note.content", "")
+        note = note.replace("Ended: still running.", "") + \
+            f"\n\nEnded: killed (its process was gone when a later grid started, {now})."
+        with_retry(lambda: client.set_tag(run.info.run_id, "mlflow.note.content", note.strip()), "note")
+        with_retry(lambda: client.set_terminated(run.info.run_id, status="KILLED"), "mark killed")
+
+
+def _describe_start(grid: Grid, command: str, executor: Executor, skipped: int, todo: int,
+                    started: float) -> str:
+    s = grid.spec
+    axes = (f"{', '.join(s.agents)} x {', '.join(s.envs)} x error rates {', '.join(f'{e:g}' for e in s.error_rates)}"
+            f" x seeds {', '.join(map(str, s.seeds))}")
+    if s.partial:
+        axes += f", plus partial-oracle cells ({', '.join(s.partial.agents)} on {', '.join(s.partial.envs)})"
+    return (f"Grid `{grid.path}`: {len(grid.cells)} cells ({axes}).\n\n"
+            f"Started {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(started))} on {socket.gethostname()}: "
+            f"`{command}` ({executor.kind} executor, {executor.workers} workers).\n\n"
+            f"At start: {skipped} cells already finished (skipped), {todo} to run.")
+
+
+def _end_parent(parent: MlflowRun, head: str, ending: str, started: float, skipped: int,
+                writer: CellWriter, killed: int, status: str) -> None:
+    wall = time.time() - started
+    ran = len(writer.finished) + len(writer.failed)
+    tail = (f"Ended: {ending} after {_duration(wall)}, {time.strftime('%Y-%m-%d %H:%M:%S')}: "
+            f"{len(writer.finished)} finished, {len(writer.failed)} failed"
+            f"{f', {killed} killed' if killed else ''} here; "
+            f"{skipped + len(writer.finished)} of the grid's cells are done.")
+    if writer.failed:
+        tail += "\n\nFailed: " + "; ".join(c.name for c in writer.failed) + " (see each run's traceback.txt)."
+    try:
+        parent.set_tags({"mlflow.note.content": f"{head}\n\n{tail}",
+                         "cells_done": str(skipped + len(writer.finished)), "cells_failed": str(len(writer.failed))})
+        if ran and wall > 0:
+            parent.log_metrics({"grid/cells_per_hour": ran / wall * 3600, "grid/wall_seconds": wall}, step=0)
+        parent.end(status)
+    except Exception as exc:
+        log.warning("could not close the grid's parent run: %s", exc)
+
+
+def _duration(seconds: float) -> str:
+    m, s = divmod(int(round(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}h {m:02d}m {s:02d}s" if h else f"{m}m {s:02d}s"
+
+
+def _cells_csv(rows: list[tuple[Cell, str]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["cell_key", "agent", "env", "teacher", "error_rate", "seed", "episodes", "status_at_start"])
+    for cell, status in rows:
+        t = cell.config.resolved_teacher()
+        w.writerow([cell.key, cell.config.agent, cell.config.env_id, t.kind, t.error_rate, cell.config.seed,
+                    cell.config.episodes, status])
+    return buf.getvalue()
