@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run bench-learning clean
+.PHONY: venv test test-slow run grid bench-learning clean
 
 venv: $(STAMP)
 
@@ -29,6 +29,12 @@ EPISODES ?= 20
 SEED ?= 0
 run: $(STAMP)
 	$(PPMP) run --agent $(AGENT) --env $(ENV) --episodes $(EPISODES) --seed $(SEED)
+
+# A grid into ./mlflow.db (experiment = the file's name); resumable. E.g. make grid GRID=studies/paper.yaml JOBS=16
+GRID ?= studies/quick.yaml
+JOBS ?=
+grid: $(STAMP)
+	$(PPMP) grid $(GRID) $(if $(JOBS),-j $(JOBS))
 
 # PPMP, PMP, DDPG (both settings) and D-COACH on Pendulum-v1 with the oracle (error 0): 3 seeds x 60 episodes.
 bench-learning: $(STAMP)

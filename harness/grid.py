@@ -319,8 +319,7 @@ def expand(spec: GridSpec) -> list[Cell]:
         _no_duplicates(partial.error_rates, "partial.error_rates")
         _no_duplicates(partial.seeds or [], "partial.seeds")
 
-    all_agents = list(dict.fromkeys([*spec.agents, *(partial.agents if partial else [])]))
-    agent_overrides, env_overrides = _overrides(spec, all_agents)
+    agent_overrides, env_overrides = _overrides(spec)
 
     def cell(env_id: str, agent: str, seed: int, teacher) -> Cell:
         env_over = env_overrides.get(env_id, EnvOverrides())
@@ -391,33 +390,43 @@ def _episodes(spec: GridSpec) -> dict[str, int]:
     return dict(spec.episodes)
 
 
-def _overrides(spec: GridSpec, agents: list[str]) -> tuple[dict[str, dict[str, Any]], dict[str, EnvOverrides]]:
-    from agents.registry import resolve_config
+def _overrides(spec: GridSpec) -> tuple[dict[str, dict[str, Any]], dict[str, EnvOverrides]]:
+    """Split ``overrides`` into agent fields and env settings, each checked.
+
+    A key may name any registered agent or valid env id, in the grid or not (so a
+    trimmed copy of a grid still loads); it is checked either way and applies where
+    it matches a cell.
+    """
+    from agents.registry import agent_names, resolve_config
+    from harness.envs import check_env_id
 
     agent_over: dict[str, dict[str, Any]] = {}
     env_over: dict[str, EnvOverrides] = {}
     for key, values in spec.overrides.items():
         where = f"overrides.{key}"
-        if key in agents:
+        if key in agent_names():
             normalised = {name: _field_value(key, name, value, f"{where}.{name}") for name, value in values.items()}
             try:
                 resolve_config(key, normalised)
             except (ValueError, TypeError) as exc:
                 raise _PathError(where, str(exc)) from None
             agent_over[key] = normalised
-        elif key in spec.envs:
-            try:
-                env_over[key] = EnvOverrides.model_validate(values)
-            except ValidationError as exc:
-                err = exc.errors()[0]
-                sub = ".".join(str(p) for p in err["loc"])
-                if err["type"] == "extra_forbidden":
-                    msg = f"unknown key; expected one of: {', '.join(EnvOverrides.model_fields)}"
-                else:
-                    msg = _describe(exc).split(": ", 1)[1]
-                raise _PathError(f"{where}.{sub}", msg) from None
-        else:
-            raise _PathError(where, f"not an agent or env of this grid; expected one of: {', '.join(agents + spec.envs)}")
+            continue
+        try:
+            check_env_id(key)
+        except ValueError:
+            raise _PathError(where, f"not an agent or an env; expected an agent ({', '.join(agent_names())}) "
+                             f"or an env id such as {', '.join(spec.envs)}") from None
+        try:
+            env_over[key] = EnvOverrides.model_validate(values)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            sub = ".".join(str(p) for p in err["loc"])
+            if err["type"] == "extra_forbidden":
+                msg = f"unknown key; expected one of: {', '.join(EnvOverrides.model_fields)}"
+            else:
+                msg = _describe(exc).split(": ", 1)[1]
+            raise _PathError(f"{where}.{sub}", msg) from None
     return agent_over, env_over
 
 

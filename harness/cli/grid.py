@@ -136,8 +136,10 @@ class GridProgress:
         self.cells = Progress(TextColumn("  {task.description}"), BarColumn(bar_width=20),
                               TextColumn("episode {task.completed:.0f}/{task.total:.0f}"),
                               TextColumn("[dim]{task.fields[worker]}"), console=self.console)
+        # Not a terminal (CI, a log file): no live redraws, a status line now and then instead.
         self.live = Live(Group(self.overall, self.cells), console=self.console, refresh_per_second=4,
-                         transient=False)
+                         transient=False) if self.console.is_terminal else None
+        self.last_line = time.monotonic()
         self.throughput = Throughput()
         self.task = None
         self.running: dict[str, tuple[int, object]] = {}  # cell key -> (steps, rich task id)
@@ -147,12 +149,14 @@ class GridProgress:
         self.failed = 0
 
     def __enter__(self) -> "GridProgress":
-        self.live.start()
+        if self.live is not None:
+            self.live.start()
         return self
 
     def __exit__(self, *exc) -> None:
         self.tick()
-        self.live.stop()
+        if self.live is not None:
+            self.live.stop()
 
     def grid_started(self, grid, todo, skipped, workers) -> None:
         self.queued_budget = sum(c.budget_steps for c in todo)
@@ -197,8 +201,13 @@ class GridProgress:
         remaining = self.queued_budget + sum(max(self.budget[k] - s, 0) for k, (s, _) in self.running.items())
         eta = self.throughput.eta(remaining)
         eta_text = "-" if eta is None else _clock(eta)
-        self.overall.update(self.task, status=f"running {len(self.running)} · failed {self.failed} · "
-                                              f"{self.throughput.rate():,.0f} env steps/s · ETA {eta_text}")
+        status = (f"running {len(self.running)} · failed {self.failed} · "
+                  f"{self.throughput.rate():,.0f} env steps/s · ETA {eta_text}")
+        self.overall.update(self.task, status=status)
+        if self.live is None and now - self.last_line >= 60:
+            task = self.overall.tasks[0]
+            self.console.print(f"{task.completed:.0f}/{task.total:.0f} cells · {status}")
+            self.last_line = now
 
 
 def _clock(seconds: float) -> str:

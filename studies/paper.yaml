@@ -1,0 +1,41 @@
+# The paper's grid (Scholten, Wout, Celemin, Kober: PPMP), 420 cells:
+#   ppmp, pmp, dcoach x 3 envs x error rates 0, 0.1, 0.2, 0.3 x 10 seeds = 360 cells
+#   ddpg (takes no feedback: once per env and seed, no teacher)  x 3 envs x 10 seeds = 30 cells
+#   partial oracle (can fly, cannot land) on LunarLander, error rate 0 x 10 seeds x 3 agents = 30 cells
+# Episodes as in the paper: 200 for Pendulum and Mountain Car, 500 for Lunar Lander.
+# This is days of CPU time (estimate in the README); run it on many cores or a Ray cluster:
+#   ppmp grid studies/paper.yaml -j 16
+#   ppmp grid studies/paper.yaml --executor ray --ray-address auto --tracking-uri http://mlflow:5000
+# It is resumable: started again, it skips every cell that already has a FINISHED run.
+#
+# Keys (every one is validated before anything runs):
+#   agents, envs, error_rates, seeds   the axes; an agent that takes no feedback ignores error_rates
+#   episodes                           one number, or a map with an entry for every env
+#   eval_every, eval_episodes          greedy evaluation cadence (defaults 5 and 3)
+#   max_episode_steps                  cut episodes shorter than the env's limit (default: the env's)
+#   error_model                        vector (negate h, the reference code) or per_dim (default vector)
+#   checkpoint                         save each cell's final networks (default true)
+#   overrides                          per agent name: agent config fields (see `ppmp agents`), e.g.
+#                                        ppmp: {n_q: 2000}
+#                                      per env id: max_episode_steps, eval_every, eval_episodes, e.g.
+#                                        MountainCarContinuous-v0: {eval_every: 10}
+#   partial                            extra cells taught by the partial oracle: envs (each one of the
+#                                      grid's envs, with a partial oracle), agents (that take feedback),
+#                                      error_rates (default [0.0]), seeds (default the grid's)
+#   imports                            modules to import first (they may register custom envs/agents)
+agents: [ppmp, pmp, ddpg, dcoach]
+envs: [Pendulum-v1, MountainCarContinuous-v0, LunarLanderContinuous-v3]
+error_rates: [0.0, 0.1, 0.2, 0.3]
+seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+episodes:
+  Pendulum-v1: 200
+  MountainCarContinuous-v0: 200
+  LunarLanderContinuous-v3: 500
+# Greedy evaluations (no noise, no feedback) every 5 training episodes, 3 episodes each.
+eval_every: 5
+eval_episodes: 3
+# "PPMP learns to land, and thereby outperforms the oracle that only knows how to fly."
+partial:
+  envs: [LunarLanderContinuous-v3]
+  agents: [ppmp, pmp, dcoach]
+  error_rates: [0.0]

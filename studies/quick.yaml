@@ -1,0 +1,15 @@
+# A first grid for a laptop: 14 cells on Pendulum-v1, each 30 episodes.
+#   ppmp, pmp, dcoach: 2 error rates x 2 seeds = 12 cells; ddpg (takes no feedback): 2 seeds = 2 cells.
+# It shows the paper's two claims in miniature (PPMP/PMP learn Pendulum in a few dozen episodes where DDPG
+# does not yet; D-COACH suffers from 20 % wrong feedback, PPMP hardly) in minutes, not days:
+#   make grid                      # = ppmp grid studies/quick.yaml (experiment "quick", ./mlflow.db)
+#   ppmp grid studies/quick.yaml -j 2 --dry-run
+# Measured times are in the README. Started again, the grid only runs the cells that have not FINISHED.
+agents: [ppmp, pmp, ddpg, dcoach]
+envs: [Pendulum-v1]
+error_rates: [0.0, 0.2]
+seeds: [0, 1]
+episodes: 30
+# greedy evaluation (no noise, no feedback) every 5 training episodes, 3 episodes each
+eval_every: 5
+eval_episodes: 3
