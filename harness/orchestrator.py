@@ -23,7 +23,7 @@ import socket
 import sys
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -259,8 +259,13 @@ def tasks_for(cells: Iterable[Cell], imports: tuple[str, ...]) -> list[Task]:
 
 
 def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experiment: str,
-             observer: Observer | None = None, command: str | None = None) -> GridOutcome:
-    """Run the cells of ``grid`` that the store does not hold FINISHED; returns what happened."""
+             observer: Observer | None = None, command: str | None = None,
+             stop_requested: Callable[[], bool] = lambda: False) -> GridOutcome:
+    """Run the cells of ``grid`` that the store does not hold FINISHED; returns what happened.
+
+    ``stop_requested`` is polled between events (a signal handler sets it), so that an
+    interrupt never lands in the middle of a store write; the grid then ends as if by Ctrl-C.
+    """
     observer = observer or NullObserver()
     started = time.time()
     tracker = MlflowTracker(tracking_uri, experiment)
@@ -306,6 +311,8 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
 
     def on_tick() -> None:
         nonlocal last_beat
+        if stop_requested():
+            raise KeyboardInterrupt
         if time.monotonic() - last_beat >= HEARTBEAT_SECONDS:
             parent.set_tags({"grid_heartbeat": f"{time.time():.0f}"})
             last_beat = time.monotonic()

@@ -49,10 +49,9 @@ def handle(args: argparse.Namespace) -> int:
     from harness.executors import make_executor
 
     executor = make_executor(args.executor, args.jobs, args.ray_address)
-    # A polite `kill` gets the same clean ending as Ctrl-C: open cells KILLED, the parent run noted.
-    signal.signal(signal.SIGTERM, _interrupt)
+    stop = _StopFlag()
     with GridProgress() as progress:
-        outcome = run_grid(grid, executor, uri, experiment, progress)
+        outcome = run_grid(grid, executor, uri, experiment, progress, stop_requested=stop)
     err = sys.stderr
     ran = outcome.finished + len(outcome.failed)
     rate = f", {ran / outcome.wall_seconds * 3600:.1f} cells/h" if ran and outcome.wall_seconds > 0 else ""
@@ -67,8 +66,22 @@ def handle(args: argparse.Namespace) -> int:
     return min(len(outcome.failed), 100)
 
 
-def _interrupt(signum, frame):  # noqa: ARG001
-    raise KeyboardInterrupt
+class _StopFlag:
+    """Ctrl-C or a polite `kill` asks the grid to stop at its next safe point (never inside a store
+    write): open cells end KILLED and the parent run says so. A second Ctrl-C interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame) -> None:  # noqa: ARG002
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __call__(self) -> bool:
+        return self.requested
 
 
 def _print_plan(rows, experiment: str, uri: str) -> None:
