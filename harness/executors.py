@@ -18,7 +18,6 @@ import abc
 import importlib
 import logging
 import os
-import queue as queue_mod
 import signal
 import socket
 import sys
@@ -205,43 +204,44 @@ class _Ledger:
 
 @dataclass(frozen=True)
 class _TaskDone:
-    slot: int
+    """A worker's last word on a task: send the next one."""
 
 
-def _worker_main(slot: int, inbox, events, parent_pid: int) -> None:
+def _worker_main(conn, parent_pid: int) -> None:
     # Ctrl-C goes to the whole process group; the grid process decides what happens to the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     init_worker()
     alive = lambda: os.getppid() == parent_pid  # noqa: E731
-    while True:
-        try:
-            task = inbox.get(timeout=1.0)
-        except queue_mod.Empty:
-            if not alive():
+    try:
+        while True:
+            if not conn.poll(1.0):
+                if not alive():
+                    return
+                continue
+            task = conn.recv()
+            if task is None:
                 return
-            continue
-        if task is None:
-            return
-        try:
-            run_task(task, events.put, alive)
-        except ParentGone:
-            return
-        events.put(_TaskDone(slot))
+            run_task(task, conn.send, alive)
+            conn.send(_TaskDone())
+    except (ParentGone, EOFError, BrokenPipeError):
+        return
 
 
 @dataclass
 class _Slot:
     process: Any
-    inbox: Any
+    conn: Any
     task: Task | None = None
 
 
 class LocalExecutor(Executor):
-    """A pool of spawned worker processes on this machine, each with its own inbox.
+    """A pool of spawned worker processes on this machine, each with its own pipe.
 
     Its own pool rather than ProcessPoolExecutor: when one worker dies the
     standard pool breaks and takes the other workers' cells with it; here only
-    the dead worker's cell fails and a fresh worker takes its place.
+    the dead worker's cell fails and a fresh worker takes its place. One pipe
+    per worker (not a shared queue) so that a worker killed in the middle of a
+    message garbles only its own channel.
     """
 
     kind = "local"
@@ -253,87 +253,93 @@ class LocalExecutor(Executor):
 
     def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
         import multiprocessing as mp
+        from multiprocessing.connection import wait
 
         # spawn, not fork: the grid process holds a store connection and threads (same on every OS).
         ctx = mp.get_context("spawn")
-        events = ctx.Queue()
         pending = deque(tasks)
-        slots: dict[int, _Slot] = {}
+        slots: list[_Slot] = []
         ledger = _Ledger()
-        next_slot = 0
 
-        def start_worker() -> int:
-            nonlocal next_slot
-            slot, next_slot = next_slot, next_slot + 1
-            inbox = ctx.Queue()
-            proc = ctx.Process(target=_worker_main, args=(slot, inbox, events, os.getpid()),
-                               name=f"ppmp-grid-worker-{slot}", daemon=True)
+        def start_worker() -> None:
+            mine, theirs = ctx.Pipe(duplex=True)
+            proc = ctx.Process(target=_worker_main, args=(theirs, os.getpid()),
+                               name=f"ppmp-grid-worker-{len(slots)}", daemon=True)
             proc.start()
-            slots[slot] = _Slot(proc, inbox)
-            return slot
+            theirs.close()
+            slot = _Slot(proc, mine)
+            slots.append(slot)
+            assign(slot)
 
-        def assign(slot: int) -> None:
-            s = slots[slot]
-            s.task = pending.popleft() if pending else None
-            s.inbox.put(s.task)  # None: stop
-            if s.task is None:
-                del slots[slot]
+        def assign(slot: _Slot) -> None:
+            slot.task = pending.popleft() if pending else None
+            slot.conn.send(slot.task)  # None: stop
+            if slot.task is None:
+                retire(slot)
 
-        def handle(event: Any) -> None:
-            if isinstance(event, _TaskDone):
-                s = slots.get(event.slot)
-                if s is not None:
-                    s.task = None
-                    if s.process.is_alive():
-                        assign(event.slot)
+        def retire(slot: _Slot) -> None:
+            slots.remove(slot)
+            slot.conn.close()
+
+        def died(slot: _Slot) -> None:
+            slot.process.join(timeout=5)
+            retire(slot)
+            if slot.task is None:
                 return
-            ledger.see(event)
-            on_event(event)
+            code = slot.process.exitcode
+            signame = f", killed by {signal.Signals(-code).name}" if code and code < 0 else ""
+            why = f"worker process {slot.process.pid} died (exit code {code}{signame}) while running this cell"
+            log.info("%s", why)
+            rest = ledger.salvage(slot.task, why, on_event)
+            if rest is not None:
+                pending.appendleft(rest)
+            if pending:
+                start_worker()
 
-        def drain(timeout: float) -> None:
-            try:
-                handle(events.get(timeout=timeout))
-                while True:
-                    handle(events.get_nowait())
-            except queue_mod.Empty:
-                pass
+        def read(slot: _Slot) -> None:
+            """Everything the worker has sent; its death if the pipe is closed or garbled."""
+            while slot in slots and slot.conn.poll():
+                try:
+                    event = slot.conn.recv()
+                except Exception:  # EOF, or a message cut off by the worker's death
+                    died(slot)
+                    return
+                if isinstance(event, _TaskDone):
+                    slot.task = None
+                    assign(slot)
+                else:
+                    ledger.see(event)
+                    on_event(event)
 
         try:
             for _ in range(min(self.workers, len(pending))):
-                assign(start_worker())
+                start_worker()
             last_tick = 0.0
             while slots:
-                drain(0.2)
-                for slot, s in list(slots.items()):
-                    if s.process.is_alive():
-                        continue
-                    drain(0.2)  # what it sent before dying
+                by_handle = {}
+                for slot in slots:
+                    by_handle[slot.conn] = slot
+                    by_handle[slot.process.sentinel] = slot
+                for ready in wait(list(by_handle), timeout=0.2):
+                    slot = by_handle[ready]
                     if slot not in slots:
                         continue
-                    del slots[slot]
-                    if s.task is not None:
-                        code = s.process.exitcode
-                        signame = f", killed by {signal.Signals(-code).name}" if code and code < 0 else ""
-                        why = (f"worker process {s.process.pid} died (exit code {code}{signame}) "
-                               "while running this cell")
-                        log.warning("%s", why)
-                        rest = ledger.salvage(s.task, why, on_event)
-                        if rest is not None:
-                            pending.appendleft(rest)
-                    if pending:
-                        assign(start_worker())
+                    read(slot)
+                    if slot in slots and not slot.process.is_alive():
+                        read(slot)  # what it sent before it died
+                        if slot in slots:
+                            died(slot)
                 if time.monotonic() - last_tick >= 0.5:
                     on_tick()
                     last_tick = time.monotonic()
         finally:
-            for s in slots.values():
-                if s.process.is_alive():
-                    s.process.terminate()
-            for s in slots.values():
-                s.process.join(timeout=5)
-                if s.process.is_alive():
-                    s.process.kill()
-            events.close()
+            for slot in slots:
+                if slot.process.is_alive():
+                    slot.process.terminate()
+            for slot in slots:
+                slot.process.join(timeout=5)
+                if slot.process.is_alive():
+                    slot.process.kill()
 
 
 # -- Ray ----------------------------------------------------------------------------------------------
@@ -364,7 +370,8 @@ class RayExecutor(Executor):
         if workers is not None and workers < 1:
             raise ExecutorError(f"-j must be at least 1, got {workers}")
         self.address = address
-        self.workers = workers or 0  # 0: the cluster's CPU count, known once connected
+        # With an address: 0 = the cluster's CPU count, known once connected.
+        self.workers = workers or (0 if address else default_workers())
 
     def _connect(self) -> bool:
         """Connect (or start a local Ray); True if this call started it and must shut it down."""
@@ -380,7 +387,7 @@ class RayExecutor(Executor):
             if self.address:
                 ray.init(address=self.address, **quiet)
             else:
-                ray.init(num_cpus=self.workers or os.cpu_count() or 1, runtime_env=runtime_env, **quiet)
+                ray.init(num_cpus=self.workers, runtime_env=runtime_env, **quiet)
         except Exception as exc:
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             where = f"the Ray cluster at {self.address}" if self.address else "a local Ray"

@@ -286,7 +286,7 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
         "grid_file": str(grid.path), "cells_total": str(len(grid.cells)), "cells_done": str(skipped),
         "cells_failed": "0", "cells_skipped": str(skipped), "grid_host": socket.gethostname(),
         "grid_pid": _process_token(os.getpid()), "grid_heartbeat": f"{time.time():.0f}",
-        "executor": executor.kind, "workers": str(executor.workers),
+        "executor": executor.kind, "workers": str(executor.workers or "cluster CPUs"),
     }
     head = _describe_start(grid, command, executor, skipped, len(todo), started)
     parent = tracker.start_run(f"grid {grid.path.name}", tags, description=head + "\n\nEnded: still running.")
@@ -321,7 +321,8 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
     observer.grid_started(grid, todo, skipped, executor.workers)
     ending = "killed (interrupted)"
     try:
-        executor.run(tasks_for(todo, grid.imports), on_event, on_tick)
+        if todo:  # nothing to run: do not start workers (or a Ray) for nothing
+            executor.run(tasks_for(todo, grid.imports), on_event, on_tick)
         ending = "finished" if not writer.failed else f"{len(writer.failed)} cell(s) failed"
     except BaseException as exc:
         killed = writer.kill_open()
@@ -358,7 +359,7 @@ def _describe_start(grid: Grid, command: str, executor: Executor, skipped: int, 
         axes += f", plus partial-oracle cells ({', '.join(s.partial.agents)} on {', '.join(s.partial.envs)})"
     return (f"Grid `{grid.path}`: {len(grid.cells)} cells ({axes}).\n\n"
             f"Started {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(started))} on {socket.gethostname()}: "
-            f"`{command}` ({executor.kind} executor, {executor.workers} workers).\n\n"
+            f"`{command}` ({executor.kind} executor, {executor.workers or 'all cluster CPUs as'} workers).\n\n"
             f"At start: {skipped} cells already finished (skipped), {todo} to run.")
 
 

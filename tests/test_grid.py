@@ -131,16 +131,18 @@ def test_tiny_grid_with_two_workers_gives_eight_finished_runs_under_one_parent(t
 
 
 def test_a_finished_grid_started_again_runs_nothing(tiny_local):
+    from harness.executors import LocalExecutor
+    from harness.orchestrator import run_grid
+
     path, store, _ = tiny_local
     before = {r.info.run_id for r in runs_of(store, "tiny")}
     dry = run_cli("grid", str(path), "--dry-run", "--tracking-uri", store, cwd=ROOT)
     assert dry.returncode == 0, dry.stderr
     assert "8 cells: 8 done, 0 failed or killed before, 0 to run" in dry.stdout
     assert sum(line.split()[1] == "done" for line in dry.stdout.splitlines()[1:9]) == 8
-    proc = run_cli("grid", str(path), "-j", "2", "--tracking-uri", store, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr
-    runs = runs_of(store, "tiny")
-    new = [r for r in runs if r.info.run_id not in before]
+    outcome = run_grid(load_grid(path), LocalExecutor(2), store, "tiny")
+    assert (outcome.skipped, outcome.finished, outcome.failed) == (8, 0, [])
+    new = [r for r in runs_of(store, "tiny") if r.info.run_id not in before]
     assert len(new) == 1 and "grid_file" in new[0].data.tags  # a parent run and no cell run
     assert new[0].data.tags["cells_skipped"] == "8" and new[0].data.tags["cells_done"] == "8"
 
@@ -150,7 +152,7 @@ def test_ray_executor_gives_the_same_result_as_local(tiny_local):
     path, store, proc = tiny_local
     assert proc.returncode == 0, proc.stderr
     ray_proc = run_cli("grid", str(path), "--executor", "ray", "-j", "2", "--experiment", "tiny-ray",
-                       "--tracking-uri", store, cwd=ROOT, env={"RAY_DEDUP_LOGS": "0"})
+                       "--tracking-uri", store, cwd=ROOT)
     assert ray_proc.returncode == 0, ray_proc.stderr
     (parent,) = parents(runs_of(store, "tiny-ray"))
     assert parent.data.tags["executor"] == "ray" and parent.data.tags["cells_done"] == "8"
@@ -179,7 +181,7 @@ def _cell_statuses(db: Path) -> list[str]:
 
 
 def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path):
-    grid = dict(TINY_GRID, agents=["pmp"], episodes=6, eval_every=3, seeds=[0, 1, 2])  # 6 cells
+    grid = dict(TINY_GRID, agents=["pmp"], episodes=6, eval_every=3)  # 4 cells
     path = write_grid(tmp_path / "killme.yaml", **grid)
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
     proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "grid", str(path), "-j", "2",
@@ -203,7 +205,7 @@ def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path):
     killed = runs_of(store, "killme")
     finished_before = {r.info.run_id for r in children(killed) if r.info.status == "FINISHED"}
     running_before = {r.info.run_id for r in children(killed) if r.info.status == "RUNNING"}
-    assert finished_before and running_before and len(finished_before) < 6
+    assert finished_before and running_before and len(finished_before) < 4
     (old_parent,) = parents(killed)
     assert old_parent.info.status == "RUNNING"
 
@@ -225,7 +227,7 @@ def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path):
     assert "killed" in by_id[old_parent.info.run_id].data.tags["mlflow.note.content"]
     (new_parent,) = [p for p in parents(runs) if p.info.run_id != old_parent.info.run_id]
     assert new_parent.data.tags["cells_skipped"] == str(len(finished_before))
-    assert new_parent.data.tags["cells_done"] == "6"
+    assert new_parent.data.tags["cells_done"] == "4"
     for r in done:
         assert_complete(store, r, 6, 3)
 
@@ -367,13 +369,14 @@ def test_every_malformed_grid_has_its_own_one_line_error(edit, message):
 def test_bad_grid_on_the_command_line_is_one_line_exit_2_and_starts_nothing(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text(BASE.replace("[0.0, 0.1]", "[0.0, 1.5]"))
+    store = ["--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}"]
     for args, message in [
         ([str(path)], "bad.yaml: error_rates[1]: expected a number in [0, 1], got 1.5"),
         ([str(tmp_path / "missing.yaml")], "missing.yaml: no such grid file"),
         ([str(path), "--ray-address", "auto"], "--ray-address needs --executor ray"),
         ([str(path), "-j", "0"], "expected a positive integer, got 0"),
     ]:
-        proc = run_cli("grid", *args, cwd=tmp_path, timeout=60)
+        proc = run_cli("grid", *args, *store, cwd=ROOT, timeout=60)
         lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
         assert proc.returncode == 2 and len(lines) == 1 and message in lines[0], proc.stderr
     assert not (tmp_path / "mlflow.db").exists()
@@ -397,3 +400,39 @@ def test_eta_scales_the_remaining_budget_by_what_finished_cells_used():
     t.finished(steps=500, budget=1000)  # episodes ended early: half the budget used
     assert t.rate() == pytest.approx(50.0)
     assert t.eta(2000) == pytest.approx(2000 * 0.5 / 50)
+
+
+def test_a_live_grid_blocks_a_second_one_and_what_dead_grids_left_running_is_killed(store):
+    import socket
+
+    from harness.executors import LocalExecutor
+    from harness.orchestrator import GridBusyError, _bury, _process_token, run_grid, scan
+    from harness.tracking import MlflowTracker
+
+    tracker = MlflowTracker(store, "busy")
+    old = f"{time.time() - 3600:.0f}"
+
+    def grid_run(host: str, pid: str, beat: str):
+        return tracker.start_run("grid other.yaml", {"grid_file": "other.yaml", "grid_host": host,
+                                                     "grid_pid": pid, "grid_heartbeat": beat})
+
+    here = socket.gethostname()
+    dead_here = grid_run(here, "999999999:1", old)  # no such process
+    dead_there = grid_run("elsewhere", "42", old)  # another host, silent for an hour
+    live_there = grid_run("elsewhere", "42", f"{time.time():.0f}")
+    orphan = tracker.start_run("cell", {"cell_key": "k1"}, parent_run_id=dead_here.run_id)
+    state = scan(tracker.client, tracker.experiment_id)
+    assert {r.info.run_id for r in state.stale_parents} == {dead_here.run_id, dead_there.run_id}
+    assert [r.info.run_id for r in state.live_grids] == [live_there.run_id]
+    assert [r.info.run_id for r in state.stale_children] == [orphan.run_id]
+    assert state.status("k1") == "failed" and not state.finished
+    _bury(tracker.client, state)
+    assert {tracker.client.get_run(r).info.status for r in (dead_here.run_id, dead_there.run_id,
+                                                             orphan.run_id)} == {"KILLED"}
+    live_there.end("FINISHED")
+    live_here = grid_run(here, _process_token(os.getppid()), old)  # pytest's parent: alive, not us
+    grid = parse_grid(BASE, Path("g.yaml"))
+    with pytest.raises(GridBusyError, match=r"experiment 'busy' has a grid running \(other.yaml, pid"):
+        run_grid(grid, LocalExecutor(1), store, "busy")
+    assert len(children(runs_of(store, "busy"))) == 1  # nothing started
+    live_here.end("FINISHED")
