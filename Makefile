@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run grid bench-learning clean
+.PHONY: venv test test-slow run grid teach bench bench-learning clean
 
 venv: $(STAMP)
 
@@ -35,6 +35,19 @@ GRID ?= studies/quick.yaml
 JOBS ?=
 grid: $(STAMP)
 	$(PPMP) grid $(GRID) $(if $(JOBS),-j $(JOBS))
+
+# A human teaching session with the paper's protocol (demo, practice, 4 recorded runs); needs a display.
+# make teach PARTICIPANT=P01 [TEACH_AGENT=pmp] [ENV=MountainCarContinuous-v0]
+PARTICIPANT ?=
+TEACH_AGENT ?= ppmp
+teach: $(STAMP)
+	$(PPMP) teach --agent $(TEACH_AGENT) --env $(ENV) --participant "$(PARTICIPANT)" --protocol paper --seed $(SEED)
+
+# Loop steps/s vs the update limit per agent, and SB3's DDPG, measured in one run (writes bench/throughput.json).
+bench: $(STAMP)
+	mkdir -p bench
+	$(PPMP) bench --agents ppmp pmp ddpg dcoach --envs Pendulum-v1 MountainCarContinuous-v0 LunarLanderContinuous-v3 \
+		--json bench/throughput.json
 
 # PPMP, PMP, DDPG (both settings) and D-COACH on Pendulum-v1 with the oracle (error 0): 3 seeds x 60 episodes.
 bench-learning: $(STAMP)
