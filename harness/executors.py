@@ -44,6 +44,8 @@ class Task:
     """The cells (one today; a list so that a task can later train several seeds at once)."""
     imports: tuple[str, ...] = ()
     """Modules that register custom envs or agents (the grid's ``imports``)."""
+    vectorized: bool = False
+    """Train the cells (seeds of one cell) together in lockstep, their updates batched."""
 
 
 @dataclass(frozen=True)
@@ -124,8 +126,8 @@ def init_worker() -> None:
 
 
 def run_task(task: Task, emit: EventSink, alive: Callable[[], bool] = lambda: True) -> None:
-    """Run a task's cells one after the other, reporting through ``emit``; never raises for a cell."""
-    from harness.loop import train
+    """Run a task's cells, reporting through ``emit``; never raises for a cell."""
+    from harness.loop import train, train_seeds
 
     import_error = None
     try:
@@ -133,6 +135,29 @@ def run_task(task: Task, emit: EventSink, alive: Callable[[], bool] = lambda: Tr
             importlib.import_module(module)
     except Exception:
         import_error = traceback.format_exc()
+    if task.vectorized and len(task.cells) > 1 and not import_error:
+        keys = [cell.key for cell in task.cells]
+        start = time.perf_counter()
+        for key in keys:
+            emit(Started(key, worker_id()))
+
+        def on_seed_episode(i: int, record) -> None:
+            emit(Progress(keys[i], record.episode, record.env_steps))
+            if not alive():
+                raise ParentGone
+
+        # One process trains the seeds together: an error in one fails them all.
+        try:
+            train_seeds([cell.config for cell in task.cells], [EventTracker(k, emit) for k in keys],
+                        on_episode=on_seed_episode)
+        except Exception:
+            error = traceback.format_exc()
+            for key in keys:
+                emit(Done(key, error, time.perf_counter() - start))
+        else:
+            for key in keys:
+                emit(Done(key, None, time.perf_counter() - start))
+        return
     for cell in task.cells:
         start = time.perf_counter()
         emit(Started(cell.key, worker_id()))
@@ -196,7 +221,7 @@ class _Ledger:
                 on_event(done)
             else:
                 left.append(cell)
-        return Task(tuple(left), task.imports) if left else None
+        return Task(tuple(left), task.imports, task.vectorized) if left else None
 
 
 # -- local processes --------------------------------------------------------------------------------

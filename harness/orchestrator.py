@@ -15,6 +15,8 @@ done and the cell runs again.
 
 from __future__ import annotations
 
+import dataclasses
+
 import csv
 import io
 import logging
@@ -253,15 +255,25 @@ def plan(grid: Grid, state: StoreState) -> list[tuple[Cell, str]]:
     return [(c, state.status(c.key)) for c in grid.cells]
 
 
-def tasks_for(cells: Iterable[Cell], imports: tuple[str, ...]) -> list[Task]:
-    """One cell per task (a later option may group the seeds of a cell into one task)."""
-    return [Task((c,), imports) for c in cells]
+def tasks_for(cells: Iterable[Cell], imports: tuple[str, ...], seeds_per_task: int = 1) -> list[Task]:
+    """One cell per task, or, with ``seeds_per_task`` > 1, up to that many seeds of one cell per
+    task, trained in lockstep in one process (``harness.loop.train_seeds``)."""
+    if seeds_per_task <= 1:
+        return [Task((c,), imports) for c in cells]
+    groups: dict[str, list[Cell]] = {}
+    for c in cells:
+        groups.setdefault(dataclasses.replace(c.config, seed=0).cell_key(), []).append(c)
+    return [Task(tuple(g[i:i + seeds_per_task]), imports, vectorized=True)
+            for g in groups.values() for i in range(0, len(g), seeds_per_task)]
 
 
 def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experiment: str,
              observer: Observer | None = None, command: str | None = None,
-             stop_requested: Callable[[], bool] = lambda: False) -> GridOutcome:
+             stop_requested: Callable[[], bool] = lambda: False, seeds_per_task: int = 1) -> GridOutcome:
     """Run the cells of ``grid`` that the store does not hold FINISHED; returns what happened.
+
+    ``seeds_per_task`` > 1 trains up to that many seeds of a cell together in one worker
+    (``--vectorize-seeds``); every seed is still its own child run.
 
     ``stop_requested`` is polled between events (a signal handler sets it), so that an
     interrupt never lands in the middle of a store write; the grid then ends as if by Ctrl-C.
@@ -322,7 +334,7 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
     ending = "killed (interrupted)"
     try:
         if todo:  # nothing to run: do not start workers (or a Ray) for nothing
-            executor.run(tasks_for(todo, grid.imports), on_event, on_tick)
+            executor.run(tasks_for(todo, grid.imports, seeds_per_task), on_event, on_tick)
         ending = "finished" if not writer.failed else f"{len(writer.failed)} cell(s) failed"
     except BaseException as exc:
         killed = writer.kill_open()

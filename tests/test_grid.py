@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from mlflow.tracking import MlflowClient
@@ -160,6 +161,29 @@ def test_ray_executor_gives_the_same_result_as_local(tiny_local):
     assert len(local) == 8 and remote == local
     for r in children(runs_of(store, "tiny-ray")):
         assert_complete(store, r, EPISODES, EVAL_EVERY)
+
+
+def test_vectorised_seeds_log_every_seed_as_its_own_complete_run(tiny_local):
+    """--vectorize-seeds 2: the two seeds of each cell train together; the store looks the same."""
+    from harness.executors import LocalExecutor
+    from harness.orchestrator import run_grid, tasks_for
+
+    path, store, proc = tiny_local
+    assert proc.returncode == 0, proc.stderr
+    grid = load_grid(path)
+    tasks = tasks_for(grid.cells, grid.imports, seeds_per_task=2)
+    assert len(tasks) == 4 and all(t.vectorized and len(t.cells) == 2 for t in tasks)
+    assert all(len({c.config.seed for c in t.cells}) == 2 for t in tasks)
+    outcome = run_grid(grid, LocalExecutor(2), store, "tiny-vec", seeds_per_task=2)
+    assert (outcome.finished, outcome.failed) == (8, [])
+    cells = children(runs_of(store, "tiny-vec"))
+    assert len(cells) == 8 and all(r.info.status == "FINISHED" for r in cells)
+    for r in cells:
+        assert_complete(store, r, EPISODES, EVAL_EVERY)
+    local, vec = returns_by_cell(store, "tiny"), returns_by_cell(store, "tiny-vec")
+    assert set(vec) == set(local)
+    for key in local:  # batched matmuls round differently: equal up to float drift
+        np.testing.assert_allclose(vec[key], local[key], rtol=1e-3, atol=1e-2)
 
 
 # -- resume after SIGKILL --------------------------------------------------------------------------

@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ray-address", default=None,
                    help="Ray cluster to use, e.g. ray://head:10001 or auto (default: start a local Ray)")
     p.add_argument("--dry-run", action="store_true", help="print the cells and which are done; run nothing")
+    p.add_argument("--vectorize-seeds", type=positive_int, default=1, metavar="S",
+                   help="train up to S seeds of a cell together in one worker, their updates batched "
+                        "(each seed still its own run; default 1: off, as on CPUs it does not pay, see README)")
     add_store_options(p, "the grid file's name, e.g. quick")
     p.set_defaults(handler=handle, experiment=None)
 
@@ -51,7 +54,8 @@ def handle(args: argparse.Namespace) -> int:
     executor = make_executor(args.executor, args.jobs, args.ray_address)
     stop = _StopFlag()
     with GridProgress() as progress:
-        outcome = run_grid(grid, executor, uri, experiment, progress, stop_requested=stop)
+        outcome = run_grid(grid, executor, uri, experiment, progress, stop_requested=stop,
+                           seeds_per_task=args.vectorize_seeds)
     err = sys.stderr
     ran = outcome.finished + len(outcome.failed)
     rate = f", {ran / outcome.wall_seconds * 3600:.1f} cells/h" if ran and outcome.wall_seconds > 0 else ""
