@@ -32,24 +32,24 @@ def add_store_options(p: argparse.ArgumentParser, experiment: str | None) -> Non
                    help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///./mlflow.db)")
 
 
-def probability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
-    return value
+def bounded(cast: type, low: float | None, high: float | None, expected: str):
+    """An argparse type: ``cast(text)`` within [low, high], else "expected <expected>, got ..."."""
+
+    def convert(text: str):
+        try:
+            value = cast(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+        if (low is not None and value < low) or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {value}")
+        return value
+
+    return convert
 
 
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+probability = bounded(float, 0.0, 1.0, "a number in [0, 1]")
+positive_int = bounded(int, 1, None, "a positive integer")
+port_number = bounded(int, 1, 65535, "a port number in 1-65535")
 
 
 def one_torch_thread() -> None:

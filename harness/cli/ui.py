@@ -9,17 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from harness.cli.common import CliError, add_store_options
-
-
-def port_number(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a port number in 1-65535, got {text!r}") from None
-    if not 1 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"expected a port number in 1-65535, got {value}")
-    return value
+from harness.cli.common import CliError, add_store_options, port_number
 
 
 def register(sub: argparse._SubParsersAction) -> None:
