@@ -15,7 +15,7 @@ from reports import metrics as M
 from reports.data import ReportDataError, load_frame, load_human, load_sensitivity
 from reports.style import AGENT_COLORS, SPARE_COLORS, agent_color
 from tests.conftest import TINY, run_cli
-from tests.tiny_grid import Budget, Cell, build_grid, tiny_cells
+from tests.tiny_grid import Budget, Cell, build_grid, rerun_cell, tiny_cells
 
 EXPERIMENT = "grid"
 EPISODES = 4
@@ -25,15 +25,13 @@ FIGURE_STEMS = ["sample_efficiency", "robustness_curves", "robustness_final", "f
 
 @pytest.fixture(scope="session")
 def grid(tmp_path_factory) -> dict:
-    """A tiny real grid: every agent at two seeds, two error rates, and a partial-teacher LunarLander cell.
-
-    Swap ``build_grid`` for the grid orchestrator (``ppmp grid``) once it lands.
-    """
+    """A tiny real grid: every agent at two seeds, two error rates, and PPMP on LunarLander with the
+    partial and the full oracle; run by the grid orchestrator (one grid file per env)."""
     root = tmp_path_factory.mktemp("reports")
     uri = f"sqlite:///{root / 'mlflow.db'}"
     cells = tiny_cells(seeds=(0, 1), error_rates=(0.0, 0.2))
-    parent, children = build_grid(uri, EXPERIMENT, cells, Budget(episodes=EPISODES, agent_overrides=dict(TINY)))
-    return {"uri": uri, "root": root, "parent": parent, "children": children, "cells": cells}
+    parents, children = build_grid(uri, EXPERIMENT, cells, Budget(episodes=EPISODES, agent_overrides=dict(TINY)))
+    return {"uri": uri, "root": root, "parents": parents, "children": children, "cells": cells}
 
 
 def copy_store(grid: dict, dest: Path) -> str:
@@ -82,10 +80,11 @@ def test_cache_is_keyed_by_the_run_set_and_runs_that_did_not_finish_are_left_out
     assert not first.from_cache and again.from_cache
     pd.testing.assert_frame_equal(first.frame, again.frame)
 
-    # A second grid invocation: one new cell, the same cell again (newer), one failed and one running run.
+    # A second grid: one new cell; the first cell again (newer, from outside a grid: a grid skips it);
+    # one failed and one running run.
     tracker = MlflowTracker(uri, "c")
-    _, (new_id, rerun_id) = build_grid(uri, "c", [Cell("Pendulum-v1", "ddpg", 1, teacher="none"),
-                                                  Cell("Pendulum-v1", "ddpg", 0, teacher="none")], budget)
+    _, (new_id,) = build_grid(uri, "c", [Cell("Pendulum-v1", "ddpg", 1, teacher="none")], budget)
+    rerun_id = rerun_cell(uri, "c", Cell("Pendulum-v1", "ddpg", 0, teacher="none"), budget)
     with pytest.raises(RuntimeError):
         with tracker.run("broken", tags={"agent": "ddpg", "env": "Pendulum-v1", "seed": "5"}) as run:
             run.log_metrics({"train/return": -1.0}, step=1)

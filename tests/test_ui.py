@@ -24,12 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+import yaml
 
 from harness.cli import main
 from harness.config import RunConfig
-from harness.loop import run_name, run_tags, train
-from harness.teachers.factory import TeacherConfig
-from harness.tracking import MlflowTracker
+from harness.loop import run_name, run_tags
 from harness.ui import UiConfig, check_port, free_port
 from tests.browser import BrowserError, Chromium, chromium_path
 from tests.conftest import ROOT, TINY
@@ -55,30 +54,30 @@ class GridStore:
 
 
 def make_tiny_grid_store(root: Path) -> GridStore:
-    """A store as a tiny grid leaves it: a parent run with a description, one real child run per cell.
+    """A store made by a tiny real grid: ``tiny.yaml`` run by the grid orchestrator (as ``ppmp grid``
+    does, in this process), then the parent run and its children read back from the store."""
+    from mlflow.tracking import MlflowClient
 
-    Built with the library the grid orchestrator uses (MlflowTracker, harness.loop.train); when
-    ``ppmp grid`` lands this one function becomes ``ppmp grid`` on a tiny YAML plus a REST lookup.
-    """
+    from harness.executors import make_executor
+    from harness.grid import load_grid
+    from harness.orchestrator import run_grid
+
     uri = f"sqlite:///{root / 'mlflow.db'}"
-    tracker = MlflowTracker(uri, EXPERIMENT)
-    parent_name = "grid tiny.yaml"
-    parent = tracker.start_run(parent_name, tags={"grid": "tiny.yaml"},
-                               description=f"Grid `tiny.yaml`: {AGENT} x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1")
-    children = {}
-    for error_rate, seed in CELLS:
-        config = RunConfig(env_id="Pendulum-v1", agent=AGENT, seed=seed, episodes=2, eval_every=1,
-                           eval_episodes=1, max_episode_steps=30, agent_overrides=TINY,
-                           teacher=TeacherConfig(kind="oracle", error_rate=error_rate))
-        with tracker.run(run_name(config), parent_run_id=parent.run_id) as run:
-            train(config, run)
-        children[run.run_id] = config
-    description = (f"Grid `tiny.yaml`: {len(CELLS)} cells, {len(CELLS)} finished, 0 failed "
-                   f"({AGENT} x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1)")
-    parent.set_tags({"mlflow.note.content": description})
-    parent.end("FINISHED")
-    return GridStore(uri, root / "mlflow.db", tracker.experiment_id, parent.run_id, parent_name, description,
-                     children)
+    path = root / "tiny.yaml"
+    path.write_text(yaml.safe_dump({
+        "agents": [AGENT], "envs": ["Pendulum-v1"], "error_rates": sorted({e for e, _ in CELLS}),
+        "seeds": sorted({s for _, s in CELLS}), "episodes": 2, "max_episode_steps": 30,
+        "eval_every": 1, "eval_episodes": 1, "overrides": {AGENT: dict(TINY)}}, sort_keys=False))
+    grid = load_grid(path)
+    outcome = run_grid(grid, make_executor("local", 1, None), uri, EXPERIMENT, command=f"ppmp grid {path}")
+    assert (outcome.finished, outcome.failed) == (len(CELLS), [])
+    client = MlflowClient(uri)
+    parent = client.get_run(outcome.parent_run_id)
+    configs = {c.key: c.config for c in grid.cells}
+    runs = client.search_runs([outcome.experiment_id], f"tags.mlflow.parentRunId = '{parent.info.run_id}'")
+    children = {r.info.run_id: configs[r.data.tags["cell_key"]] for r in runs}
+    return GridStore(uri, root / "mlflow.db", outcome.experiment_id, parent.info.run_id, parent.info.run_name,
+                     parent.data.tags["mlflow.note.content"], children)
 
 
 @pytest.fixture(scope="module")
@@ -187,8 +186,16 @@ def test_rest_api_finds_the_grid_runs_with_names_tags_and_nesting(ui: RunningUi,
 
     parent = by_id[grid.parent_id]
     parent_tags = {t["key"]: t["value"] for t in parent["data"]["tags"]}
-    assert parent["info"]["run_name"] == grid.parent_name and parent["info"]["status"] == "FINISHED"
-    assert parent_tags["mlflow.note.content"] == grid.description
+    assert parent["info"]["run_name"] == grid.parent_name == "grid tiny.yaml"
+    assert parent["info"]["status"] == "FINISHED"
+    note = parent_tags["mlflow.note.content"]
+    assert note == grid.description
+    assert note.startswith(f"Grid `{grid.path.parent / 'tiny.yaml'}`: {len(CELLS)} cells "
+                           f"({AGENT} x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1).")
+    assert f"\n\nEnded: finished after " in note and f": {len(CELLS)} finished, 0 failed here; " in note
+    assert parent_tags["grid_file"] == str(grid.path.parent / "tiny.yaml")
+    assert (parent_tags["cells_total"], parent_tags["cells_done"], parent_tags["cells_failed"]) == (
+        str(len(CELLS)), str(len(CELLS)), "0")
     assert "mlflow.parentRunId" not in parent_tags
 
     names = set()
@@ -309,9 +316,10 @@ def test_browser_shows_a_cells_run_page(ui, grid, browser, screenshots):
 
 def test_browser_shows_the_parents_description_and_children(ui, grid, browser, screenshots):
     browser.goto(ui.config.url(grid.experiment_id, grid.parent_id))
-    # the Markdown note renders as text: backticks gone
-    shown = grid.description.replace("`", "")
-    browser.wait_for_text(grid.parent_name, shown, "Child runs", *(run_name(c) for c in grid.children.values()))
+    # the Markdown note renders as text, one paragraph each: backticks gone
+    shown = [para.replace("`", "") for para in grid.description.split("\n\n")]
+    assert len(shown) == 4  # what the grid ran, how it started, what was left to do, how it ended
+    browser.wait_for_text(grid.parent_name, *shown, "Child runs", *(run_name(c) for c in grid.children.values()))
     browser.click_all(CLOSE_ASSISTANT)
     time.sleep(1.0)
     _looks_like_a_page(browser.screenshot(screenshots / "ui-parent.png"))

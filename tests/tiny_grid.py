@@ -1,10 +1,9 @@
 """A small real grid in an MLflow store, for the report tests (and a bigger one to look at figures).
 
-Stand-in for ``ppmp grid`` until the grid orchestrator lands: ``build_grid``
-is the one function to swap for it. It writes what the grid writes (DESIGN.md
-tracking schema): one parent run per invocation and one child run per cell,
-tagged agent, env, error_rate, seed, teacher, cell_key and nested through
-``mlflow.parentRunId``, each a real ``harness.loop.train`` run.
+``build_grid`` writes the cells as grid files (one per env, beside the store)
+and runs each with the grid orchestrator, as ``ppmp grid FILE`` does: one
+parent run per grid file and one child run per cell, written by
+``harness.orchestrator.run_grid`` through real worker processes.
 
     python -m tests.tiny_grid --uri sqlite:///bench/store/mlflow.db --experiment demo \\
         --agents ddpg ddpg-authors --seeds 0 1 2 --episodes 30 -j 2
@@ -15,8 +14,8 @@ from __future__ import annotations
 import argparse
 import logging
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 log = logging.getLogger(__name__)
@@ -69,6 +68,8 @@ def tiny_cells(agents: Sequence[str] | None = None, seeds: Sequence[int] = (0, 1
 
     Agents that learn from feedback: seeds x error rates with the oracle.
     Agents that do not (DDPG): seeds only, no teacher (an error rate means nothing to them).
+    LunarLander: the partial agents with the partial oracle and, beside them, with the full
+    oracle at error rate 0 (a grid's partial env is one of its envs, so it has ordinary cells too).
     """
     agents = list(agents or available_agents())
     cells = []
@@ -77,56 +78,159 @@ def tiny_cells(agents: Sequence[str] | None = None, seeds: Sequence[int] = (0, 1
             cells += [Cell(env_id, a, s, e) for e in error_rates for s in seeds]
         else:
             cells += [Cell(env_id, a, s, 0.0, "none") for s in seeds]
-    partial = list(partial_agents or [next(a for a in ("ppmp", "pmp", "ddpg") if a in agents)])
-    cells += [Cell("LunarLanderContinuous-v3", a, s, 0.0, "partial") for a in partial for s in partial_seeds]
+    if partial_seeds:
+        lunar = "LunarLanderContinuous-v3"
+        partial = list(partial_agents or [next(a for a in ("ppmp", "pmp", "dcoach") if a in agents)])
+        cells += [Cell(lunar, a, s, 0.0, "oracle") for a in partial for s in partial_seeds]
+        cells += [Cell(lunar, a, s, 0.0, "partial") for a in partial for s in partial_seeds]
     return cells
 
 
-def _config(cell: Cell, budget: Budget):
+@dataclass(frozen=True)
+class GridRun:
+    """What ``build_grid`` ran: one parent run per grid file, the child runs in the order of the cells asked for."""
+
+    parents: list[str]
+    children: list[str]
+
+    def __iter__(self):  # unpacks as (parents, children)
+        return iter((self.parents, self.children))
+
+
+def _identity(agent: str, env_id: str, seed: int, teacher: str, error_rate: float) -> tuple:
+    return agent, env_id, int(seed), teacher, float(error_rate)
+
+
+def grid_specs(cells: Sequence[Cell], budget: Budget = Budget()) -> list[dict[str, Any]]:
+    """The grid files (as data) whose cells are exactly ``cells``: one per env, in the order the envs appear.
+
+    A grid is a cross product, so each env's ordinary cells must be agents x error rates x
+    seeds (DDPG: seeds only) and its partial-teacher cells need ordinary cells beside them;
+    ``build_grid`` checks the expansion against ``cells`` and says which differ.
+    """
+    import dataclasses
+
+    from agents.registry import resolve_config
+
+    specs = []
+    for env_id in dict.fromkeys(c.env_id for c in cells):
+        main = [c for c in cells if c.env_id == env_id and c.teacher != "partial"]
+        part = [c for c in cells if c.env_id == env_id and c.teacher == "partial"]
+        if not main:
+            raise ValueError(f"{env_id}: partial-teacher cells alone are not a grid; a grid's partial env is "
+                             "also one of its envs, so add ordinary cells on it")
+        agents = list(dict.fromkeys(c.agent for c in main))
+        used = agents + [c.agent for c in part]
+        overrides = {}
+        for agent in dict.fromkeys(used):
+            fields = {f.name for f in dataclasses.fields(resolve_config(agent))}
+            chosen = {k: v for k, v in budget.agent_overrides.items() if k in fields}  # D-COACH: no learning_starts
+            if chosen:
+                overrides[agent] = chosen
+        spec: dict[str, Any] = {
+            "agents": agents, "envs": [env_id],
+            "error_rates": list(dict.fromkeys(c.error_rate for c in main if c.teacher == "oracle")) or [0.0],
+            "seeds": list(dict.fromkeys(c.seed for c in main)),
+            "episodes": budget.episodes, "eval_every": budget.eval_every, "eval_episodes": budget.eval_episodes,
+            "checkpoint": budget.checkpoint,
+        }
+        if budget.max_episode_steps is not None:
+            spec["max_episode_steps"] = budget.max_episode_steps
+        if overrides:
+            spec["overrides"] = overrides
+        if part:
+            spec["partial"] = {"envs": [env_id], "agents": list(dict.fromkeys(c.agent for c in part)),
+                               "error_rates": list(dict.fromkeys(c.error_rate for c in part)),
+                               "seeds": list(dict.fromkeys(c.seed for c in part))}
+        specs.append(spec)
+    return specs
+
+
+def _grid_file(uri: str, experiment: str, env_id: str) -> Path:
+    """A fresh file name beside a SQLite store (a temporary folder otherwise); earlier grid files stay."""
+    import tempfile
+
+    from harness.tracking import sqlite_path
+
+    folder = sqlite_path(uri).parent if uri.startswith("sqlite:///") else Path(tempfile.mkdtemp(prefix="grid-"))
+    stem = f"{experiment}-{env_id}"
+    path, n = folder / f"{stem}.yaml", 1
+    while path.exists():
+        n += 1
+        path = folder / f"{stem}-{n}.yaml"
+    return path
+
+
+def build_grid(uri: str, experiment: str, cells: Sequence[Cell], budget: Budget = Budget(),
+               jobs: int = 1) -> GridRun:
+    """Run ``cells`` with the grid orchestrator (one grid file per env) into ``experiment``.
+
+    Every cell must run here: a cell the experiment already holds FINISHED is skipped by the
+    orchestrator (that is how grids resume), which this refuses rather than return another grid's run.
+    """
+    import yaml
+    from mlflow.tracking import MlflowClient
+
+    from harness.executors import make_executor
+    from harness.grid import load_grid
+    from harness.orchestrator import run_grid
+
+    wanted = [_identity(c.agent, c.env_id, c.seed, c.teacher, c.error_rate) for c in cells]
+    if len(set(wanted)) != len(wanted):
+        raise ValueError("a grid runs each cell once; the cells list one twice")
+    key_of: dict[tuple, str] = {}
+    parents: list[str] = []
+    run_of: dict[str, str] = {}
+    client = MlflowClient(uri)
+    for spec in grid_specs(cells, budget):
+        path = _grid_file(uri, experiment, spec["envs"][0])
+        path.write_text(yaml.safe_dump(spec, sort_keys=False))
+        grid = load_grid(path)
+        for cell in grid.cells:
+            t = cell.config.resolved_teacher()
+            key_of[_identity(cell.config.agent, cell.config.env_id, cell.config.seed, t.kind, t.error_rate)] = cell.key
+        mine = {w for w in wanted if w[1] == spec["envs"][0]}
+        made = {k for k in key_of if k[1] == spec["envs"][0]}
+        if made != mine:
+            raise ValueError(f"{path}: the cells are not a grid; it would add {sorted(made - mine)} and "
+                             f"miss {sorted(mine - made)}")
+        outcome = run_grid(grid, make_executor("local", jobs, None), uri, experiment,
+                           command=f"ppmp grid {path} --experiment {experiment} -j {jobs}")
+        if outcome.failed or outcome.skipped:
+            raise RuntimeError(f"{path}: {len(outcome.failed)} cells failed, {outcome.skipped} were already "
+                               f"finished in {experiment!r}; expected every cell to run here")
+        parents.append(outcome.parent_run_id)
+        for run in client.search_runs([outcome.experiment_id],
+                                      f"tags.mlflow.parentRunId = '{outcome.parent_run_id}'", max_results=1000):
+            run_of[run.data.tags["cell_key"]] = run.info.run_id
+    return GridRun(parents, [run_of[key_of[w]] for w in wanted])
+
+
+def rerun_cell(uri: str, experiment: str, cell: Cell, budget: Budget = Budget()) -> str:
+    """One more FINISHED run of a cell, outside any grid; returns its run id.
+
+    Made by hand on purpose: the orchestrator never runs a FINISHED cell again (that is
+    how a grid resumes), so a second finished run of the same cell only comes from outside
+    a grid, e.g. ``ppmp run`` into the grid's experiment. It carries the same tags
+    (``run_tags``, cell_key included) as the grid's run of that cell.
+    """
     import dataclasses
 
     from agents.registry import resolve_config
     from harness.config import RunConfig
+    from harness.loop import run_name, train
     from harness.teachers import TeacherConfig
+    from harness.tracking import MlflowTracker
 
     fields = {f.name for f in dataclasses.fields(resolve_config(cell.agent))}
-    overrides = {k: v for k, v in budget.agent_overrides.items() if k in fields}  # D-COACH has no learning_starts
-    return RunConfig(env_id=cell.env_id, agent=cell.agent, seed=cell.seed, episodes=budget.episodes,
-                     teacher=TeacherConfig(kind=cell.teacher, error_rate=cell.error_rate),
-                     agent_overrides=overrides, eval_every=budget.eval_every,
-                     eval_episodes=budget.eval_episodes, max_episode_steps=budget.max_episode_steps,
-                     checkpoint=budget.checkpoint)
-
-
-def _run_cell(args: tuple[str, str, str, Cell, Budget]) -> str:
-    uri, experiment, parent_id, cell, budget = args
-    import torch
-
-    torch.set_num_threads(1)
-    from harness.loop import run_name, train
-    from harness.tracking import MlflowTracker
-
-    config = _config(cell, budget)
-    tracker = MlflowTracker(uri, experiment)
-    with tracker.run(run_name(config), parent_run_id=parent_id) as run:
+    config = RunConfig(env_id=cell.env_id, agent=cell.agent, seed=cell.seed, episodes=budget.episodes,
+                       teacher=TeacherConfig(kind=cell.teacher, error_rate=cell.error_rate),
+                       agent_overrides={k: v for k, v in budget.agent_overrides.items() if k in fields},
+                       eval_every=budget.eval_every, eval_episodes=budget.eval_episodes,
+                       max_episode_steps=budget.max_episode_steps, checkpoint=budget.checkpoint)
+    with MlflowTracker(uri, experiment).run(run_name(config)) as run:
         train(config, run)
     return run.run_id
-
-
-def build_grid(uri: str, experiment: str, cells: Sequence[Cell], budget: Budget = Budget(),
-               jobs: int = 1) -> tuple[str, list[str]]:
-    """Run ``cells`` as child runs of one parent run; returns (parent run id, child run ids)."""
-    from harness.tracking import MlflowTracker
-
-    tracker = MlflowTracker(uri, experiment)
-    with tracker.run(f"grid {experiment} ({len(cells)} cells)", tags={"ppmp.kind": "grid"}) as parent:
-        work = [(uri, experiment, parent.run_id, c, budget) for c in cells]
-        if jobs <= 1:
-            ids = [_run_cell(w) for w in work]
-        else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                ids = list(pool.map(_run_cell, work))
-    return parent.run_id, ids
 
 
 def main(argv: Sequence[str] | None = None) -> int:
