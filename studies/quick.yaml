@@ -1,7 +1,7 @@
 # A first grid for a laptop: 14 cells on Pendulum-v1, each 30 episodes.
 #   ppmp, pmp, dcoach: 2 error rates x 2 seeds = 12 cells; ddpg (takes no feedback): 2 seeds = 2 cells.
-# It shows the paper's two claims in miniature (PPMP/PMP learn Pendulum in a few dozen episodes where DDPG
-# does not yet; D-COACH suffers from 20 % wrong feedback, PPMP hardly) in minutes, not days:
+# Every agent, with perfect and with 20 % wrong feedback, in minutes rather than days
+# (measured: 9 min with -j 1, 6 min with -j 2 on a 2-core machine; see the README):
 #   make grid                      # = ppmp grid studies/quick.yaml (experiment "quick", ./mlflow.db)
 #   ppmp grid studies/quick.yaml -j 2 --dry-run
 # Measured times are in the README. Started again, the grid only runs the cells that have not FINISHED.

@@ -95,8 +95,10 @@ def _print_plan(rows, experiment: str, uri: str) -> None:
     for r in table:
         print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
     counts = {s: sum(1 for _, st in rows if st == s) for s in ("done", "failed", "new")}
+    budget = sum(cell.budget_steps for cell, status in rows if status != "done")
     print(f"{len(rows)} cells: {counts['done']} done, {counts['failed']} failed or killed before, "
-          f"{counts['failed'] + counts['new']} to run (experiment {experiment!r}, store {uri})")
+          f"{counts['failed'] + counts['new']} to run, at most {budget:,} training env steps "
+          f"(experiment {experiment!r}, store {uri})")
 
 
 class Throughput:
