@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench
 
-.PHONY: venv test test-slow run grid teach bench bench-learning clean
+.PHONY: venv test test-slow run grid teach bench bench-learning study clean
 
 venv: $(STAMP)
 
@@ -36,6 +36,12 @@ JOBS ?=
 grid: $(STAMP)
 	$(PPMP) grid $(GRID) $(if $(JOBS),-j $(JOBS))
 
+# Browse the runs: the MLflow UI on ./mlflow.db (TRACKING_URI=... for another store); Ctrl-C stops it.
+.PHONY: ui
+UI_PORT ?= 5000
+ui: $(STAMP)
+	$(PPMP) ui --port $(UI_PORT) $(if $(TRACKING_URI),--tracking-uri $(TRACKING_URI))
+
 # A human teaching session with the paper's protocol (demo, practice, 4 recorded runs); needs a display.
 # make teach PARTICIPANT=P01 [TEACH_AGENT=pmp] [ENV=MountainCarContinuous-v0]
 PARTICIPANT ?=
@@ -53,6 +59,25 @@ bench: $(STAMP)
 bench-learning: $(STAMP)
 	$(PY) -m studies.bench_learning --agents ppmp pmp ddpg ddpg-authors dcoach --seeds 0 1 2 --episodes 60 \
 		--at 10 20 30 60
+
+# The main job: run (or resume: finished cells are skipped) studies/$(PROFILE).yaml into ./mlflow.db, then
+# write the figures and summary.md to $(FIGURES). PROFILE=paper: studies/paper.yaml, experiment `paper`.
+# A grid with failed cells still gets its report (of the cells that finished); make then fails with the grid's status.
+.PHONY: paper-figures report
+PROFILE ?= quick
+FIGURES ?= reports/figures
+paper-figures: $(STAMP)
+	$(PPMP) grid studies/$(PROFILE).yaml --experiment $(PROFILE); status=$$?; \
+		$(PPMP) report --experiment $(PROFILE) --out $(FIGURES) && exit $$status
+
+# The figures again from the runs already in the store (no training).
+report: $(STAMP)
+	$(PPMP) report --experiment $(PROFILE) --out $(FIGURES)
+
+# Optuna sensitivity study of PPMP's N_Q x N_P (paper Fig. 5, top right), the small default: 3 x 3 grid,
+# 2 seeds, 6,000-step budget, 2 worker processes on ./optuna.db; figures in reports/figures/sensitivity/.
+study: $(STAMP)
+	$(PPMP) study --config studies/sensitivity.yaml -j 2
 
 clean:
 	rm -rf $(VENV) *.egg-info

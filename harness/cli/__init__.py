@@ -20,8 +20,11 @@ COMMANDS = [
     "harness.cli.run",
     "harness.cli.agents",
     "harness.cli.grid",
+    "harness.cli.ui",
     "harness.cli.bench",
     "harness.cli.teach",
+    "harness.cli.study",
+    "harness.cli.report",
 ]
 
 
