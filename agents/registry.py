@@ -64,12 +64,27 @@ def resolve_config(name: str, overrides: dict[str, Any] | None = None) -> Any:
     for key, value in values.items():
         default = known[key].default
         # YAML/CLI give lists where the dataclass holds tuples.
-        cleaned[key] = tuple(value) if isinstance(default, tuple) and isinstance(value, list) else value
+        value = tuple(value) if isinstance(default, tuple) and isinstance(value, list) else value
+        if not _same_kind(default, value):
+            raise ValueError(f"{name} config field {key} expects {type(default).__name__} "
+                             f"(default {default!r}), got {value!r}")
+        cleaned[key] = value
     config = config_cls(**cleaned)
     hidden = getattr(config, "hidden", (1,))
     if not hidden or not all(isinstance(h, int) and h > 0 for h in hidden):
         raise ValueError(f"{name} config field hidden must be a non-empty list of positive layer sizes, got {hidden!r}")
     return config
+
+
+def _same_kind(default: Any, value: Any) -> bool:
+    """A value fits a field if it has the default's type (an int is fine where a float is)."""
+    if default is None or isinstance(default, bool):
+        return default is None or isinstance(value, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    return isinstance(value, type(default))
 
 
 def make_agent(name: str, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,

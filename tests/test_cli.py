@@ -44,6 +44,8 @@ def test_tracking_uri_flag_overrides_the_environment(tmp_path):
     (["--agent", "ddpg", "--env", "Pendulum-v1", "--tracking-uri", "http://127.0.0.1:9"],
      "cannot reach tracking server"),
     (["--agent", "ddpg", "--env", "Pendulum-v1", "--set", "nonsense=1"], "unknown ddpg config field"),
+    (["--agent", "ppmp", "--env", "Pendulum-v1", "--set", "batch_size=big"],
+     "ppmp config field batch_size expects int (default 64), got 'big'"),
 ])
 def test_bad_input_is_one_line_and_nonzero_and_records_nothing(tmp_path, args, message):
     proc = run_cli("run", *args, cwd=tmp_path, timeout=60)
