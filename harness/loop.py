@@ -17,7 +17,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -332,7 +331,3 @@ def train_seeds(configs: Sequence[RunConfig], trackers: Sequence[Tracker | None]
         for r in runs:
             r.close()
     return [r.result() for r in runs]
-
-
-def resolved_summary(config: RunConfig) -> dict[str, Any]:
-    return flatten(config.resolved())
