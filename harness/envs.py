@@ -63,9 +63,3 @@ class KeepDisplayOnClose(gym.Wrapper):
         if getattr(inner, "screen", None) is not None:
             inner.screen = None
         super().close()
-
-
-def action_range(env: gym.Env) -> np.ndarray:
-    """high - low per action channel."""
-    space = env.action_space
-    return (np.asarray(space.high, np.float64) - np.asarray(space.low, np.float64))

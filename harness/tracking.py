@@ -228,8 +228,6 @@ class MlflowTracker:
         self.experiment = experiment
         try:
             self.experiment_id = ensure_experiment(self.client, experiment, self.uri)
-        except TrackingError:
-            raise
         except Exception as exc:
             raise TrackingError(f"cannot open tracking store {self.uri}: {str(exc).splitlines()[0]}") from None
 
