@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from harness.grid import Cell
+from harness.threads import one_torch_thread
 
 log = logging.getLogger(__name__)
 
@@ -115,14 +116,6 @@ class ParentGone(BaseException):
 
 def worker_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
-
-
-def init_worker() -> None:
-    """One torch thread per worker: at these network sizes more threads only contend for the cores."""
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    import torch
-
-    torch.set_num_threads(1)
 
 
 def run_task(task: Task, emit: EventSink, alive: Callable[[], bool] = lambda: True) -> None:
@@ -235,7 +228,7 @@ class _TaskDone:
 def _worker_main(conn, parent_pid: int) -> None:
     # Ctrl-C goes to the whole process group; the grid process decides what happens to the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    init_worker()
+    one_torch_thread()
     alive = lambda: os.getppid() == parent_pid  # noqa: E731
     try:
         while True:
@@ -380,7 +373,7 @@ def _import_ray():
 
 
 def _ray_task(task: Task, events) -> None:
-    init_worker()
+    one_torch_thread()
     # ray.util.queue.Queue.put waits for the queue actor, so a task's events are all there when it returns.
     run_task(task, events.put)
 

@@ -23,9 +23,9 @@ from scipy.stats import trim_mean
 
 def _one(args: tuple[str, str, int, int, int]) -> dict:
     agent, env_id, seed, episodes, eval_every = args
-    import torch
+    from harness.threads import one_torch_thread
 
-    torch.set_num_threads(1)
+    one_torch_thread()
     from harness.config import RunConfig
     from harness.loop import train
 

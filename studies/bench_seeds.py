@@ -17,9 +17,9 @@ from concurrent.futures import ProcessPoolExecutor
 
 def _one(args: tuple[str, str, int, int, int]) -> float:
     agent, env_id, seeds, offset, episode_steps = args
-    import torch
+    from harness.threads import one_torch_thread
 
-    torch.set_num_threads(1)
+    one_torch_thread()
     from harness.config import RunConfig
     from harness.loop import train_seeds
 

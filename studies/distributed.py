@@ -369,9 +369,9 @@ def load_study(config: StudyConfig, storage_url: str):
 def worker_process(config: StudyConfig, storage_url: str, tracking_uri: str, experiment: str,
                    errors) -> None:
     """Entry point of a spawned worker (``ppmp study -j N``): run trials, report a failure in one line."""
-    import torch
+    from harness.threads import one_torch_thread
 
-    torch.set_num_threads(1)
+    one_torch_thread()
     try:
         run_worker(config, storage_url, MlflowTracker(tracking_uri, experiment, check=False))
     except KeyboardInterrupt:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from typing import NoReturn
+
+from harness.threads import one_torch_thread  # noqa: F401 (re-exported for the subcommands)
 
 
 class CliError(Exception):
@@ -50,14 +51,6 @@ def bounded(cast: type, low: float | None, high: float | None, expected: str):
 probability = bounded(float, 0.0, 1.0, "a number in [0, 1]")
 positive_int = bounded(int, 1, None, "a positive integer")
 port_number = bounded(int, 1, 65535, "a port number in 1-65535")
-
-
-def one_torch_thread() -> None:
-    """At these network sizes extra torch threads only add contention."""
-    import torch
-
-    torch.set_num_threads(1)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def progress_bar(transient: bool = False):

@@ -1,0 +1,13 @@
+"""Process set-up shared by the CLI, grid workers, study workers and benchmarks."""
+
+from __future__ import annotations
+
+import os
+
+
+def one_torch_thread() -> None:
+    """One torch thread per process: at these network sizes more threads only contend for the cores."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
