@@ -8,7 +8,7 @@ and OU exploration. PPMP adds the Selector and the Predictor on top.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -17,7 +17,7 @@ import torch
 
 from agents import losses
 from agents.base import Agent, Proposal, Transition
-from agents.networks import Critic, MultiHeadActor, adam, make_generator, soft_update
+from agents.networks import INIT_SCHEMES, Critic, MultiHeadActor, adam, make_generator, soft_update
 from agents.noise import OrnsteinUhlenbeck
 from agents.replay import ReplayBuffer
 
@@ -55,6 +55,16 @@ class ActorCriticConfig:
     """Half-width of the uniform init of the critic's output layer (Lillicrap et al.)."""
     learning_starts: int = 64
     """Updates begin once the buffer holds this many transitions (at least a batch)."""
+    # -- fidelity switches (ARCHITECTURE.md, "Fidelity to the authors' code") ---------------------
+    # ``implicit`` is the behaviour before the field existed: a run at that value keeps its cell_key.
+    init: str = field(default="lillicrap", metadata={"implicit": "lillicrap"})
+    """Network initialisation: lillicrap (fan-in uniform, biases too) or authors (tflearn: truncated
+    normal sigma 0.02 and zero biases in hidden layers, zero output biases), for every network."""
+    ou_reset: bool = field(default=True, metadata={"implicit": True})
+    """Reset the OU noise at the start of every episode (the authors' code never reset it)."""
+    timeout_terminal: bool = field(default=False, metadata={"implicit": False})
+    """Store a time-limit end as terminal, so its target is y = r (the authors' code, through gym's
+    old done flag); the default bootstraps through it."""
 
 
 class ActorCriticAgent(Agent):
@@ -64,12 +74,14 @@ class ActorCriticAgent(Agent):
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
                  config: ActorCriticConfig, rng: np.random.Generator) -> None:
+        if config.init not in INIT_SCHEMES:
+            raise ValueError(f"init must be one of {', '.join(INIT_SCHEMES)}, got {config.init!r}")
         super().__init__(observation_space, action_space, config, rng)
         g = make_generator(rng)
         c = config
         self.actor = MultiHeadActor(self.obs_dim, self.act_dim, self.low, self.high, g,
-                                    c.hidden, c.heads, c.actor_init)
-        self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.critic_init)
+                                    c.hidden, c.heads, c.actor_init, c.init)
+        self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.critic_init, c.init)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         # Parameter lists fetched once: walking the modules every step is measurable overhead.
@@ -85,7 +97,8 @@ class ActorCriticAgent(Agent):
 
     # -- acting ---------------------------------------------------------------
     def reset_episode(self) -> None:
-        self.noise.reset()
+        if self.config.ou_reset:
+            self.noise.reset()
         self.head = int(self.rng.integers(self.config.heads))
 
     def _policy_heads(self, obs: np.ndarray) -> np.ndarray:
@@ -106,7 +119,11 @@ class ActorCriticAgent(Agent):
     # -- learning -------------------------------------------------------------
     def observe(self, transition: Transition) -> None:
         t = transition
-        self.buffer.add(t.obs, t.action, t.reward, t.next_obs, t.terminated, self.head)
+        self.buffer.add(t.obs, t.action, t.reward, t.next_obs, self.stored_terminal(t), self.head)
+
+    def stored_terminal(self, t: Transition) -> bool:
+        """The terminal flag the critic target sees (y = r where True)."""
+        return t.terminated or (self.config.timeout_terminal and t.truncated)
 
     def ready_to_update(self) -> bool:
         c = self.config

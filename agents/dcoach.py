@@ -42,6 +42,10 @@ class DCOACHConfig:
     """Half-width of the uniform init of the output layer."""
 
 
+#: DCOACHConfig fields that reproduce the cited D-COACH code (the ``authors`` preset applies them).
+AUTHORS_DCOACH: dict[str, Any] = {}
+
+
 class DCOACH(Agent):
     name = "dcoach"
     takes_feedback = True

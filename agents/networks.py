@@ -1,9 +1,16 @@
 """The paper's networks: (400, 300) ReLU MLPs with tanh outputs scaled to the bounds.
 
-Initialisation follows Lillicrap et al. (hidden layers uniform in +-1/sqrt(fan_in),
-output layers uniform in +-bound: 0.001 for the actor as in the authors' code, whose
-``initial_variance`` is that bound, 0.003 for critic and predictor), always from an
-explicit ``torch.Generator`` so the same seed gives the same networks.
+Two initialisation schemes (``INIT_SCHEMES``), always from an explicit
+``torch.Generator`` so the same seed gives the same networks:
+
+- ``lillicrap``: hidden layers uniform in +-1/sqrt(fan_in), weights and biases;
+  output layers uniform in +-bound, weights and biases.
+- ``authors``: the authors' code (tflearn's defaults): hidden weights from a normal
+  with sigma 0.02 truncated at 2 sigma, zero biases; output weights uniform in
+  +-bound, zero biases.
+
+The output bound is 0.001 for the actor (the authors' ``initial_variance``) and
+0.003 for critic and predictor in both schemes.
 """
 
 from __future__ import annotations
@@ -18,20 +25,42 @@ from torch import nn
 from torch.nn.utils import skip_init
 
 
-def init_linear(layer: nn.Linear, generator: torch.Generator, bound: float | None = None) -> None:
-    """Uniform in +-bound (output layers), else in +-1/sqrt(fan_in)."""
-    bound = bound if bound is not None else 1.0 / math.sqrt(layer.in_features)
+#: Network initialisation schemes (see the module docstring).
+INIT_SCHEMES = ("lillicrap", "authors")
+#: tflearn's default ``truncated_normal`` initialiser: sigma 0.02, redrawn beyond 2 sigma.
+AUTHORS_HIDDEN_SIGMA = 0.02
+
+
+def init_linear(layer: nn.Linear, generator: torch.Generator, bound: float | None = None,
+                scheme: str = "lillicrap") -> None:
+    """Initialise ``layer`` in place: an output layer (``bound`` given) or a hidden one.
+
+    Output layers: weights uniform in +-bound; biases too (lillicrap) or zero (authors).
+    Hidden layers: weights and biases uniform in +-1/sqrt(fan_in) (lillicrap), or weights
+    from N(0, 0.02^2) truncated at +-0.04 and zero biases (authors).
+    """
+    if scheme not in INIT_SCHEMES:
+        raise ValueError(f"unknown init {scheme!r}; expected one of: {', '.join(INIT_SCHEMES)}")
     with torch.no_grad():
+        if scheme == "authors":
+            layer.bias.zero_()
+            if bound is not None:
+                layer.weight.uniform_(-bound, bound, generator=generator)
+            else:
+                s = AUTHORS_HIDDEN_SIGMA
+                nn.init.trunc_normal_(layer.weight, 0.0, s, -2 * s, 2 * s, generator=generator)
+            return
+        bound = bound if bound is not None else 1.0 / math.sqrt(layer.in_features)
         layer.weight.uniform_(-bound, bound, generator=generator)
         layer.bias.uniform_(-bound, bound, generator=generator)
 
 
-def mlp(sizes: Sequence[int], generator: torch.Generator) -> nn.Sequential:
+def mlp(sizes: Sequence[int], generator: torch.Generator, init: str = "lillicrap") -> nn.Sequential:
     """Linear+ReLU layers through ``sizes`` (no activation after the last)."""
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
         lin = skip_init(nn.Linear, a, b)
-        init_linear(lin, generator)
+        init_linear(lin, generator, scheme=init)
         layers.append(lin)
         if i < len(sizes) - 2:
             layers.append(nn.ReLU())
@@ -60,12 +89,12 @@ class MultiHeadActor(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
                  generator: torch.Generator, hidden: Sequence[int] = (400, 300), heads: int = 1,
-                 final_init: float = 0.001) -> None:
+                 final_init: float = 0.001, init: str = "lillicrap") -> None:
         super().__init__()
         self.heads, self.act_dim = heads, act_dim
-        self.trunk = nn.Sequential(mlp([obs_dim, *hidden], generator), nn.ReLU())
+        self.trunk = nn.Sequential(mlp([obs_dim, *hidden], generator, init), nn.ReLU())
         self.out = skip_init(nn.Linear, hidden[-1], heads * act_dim)
-        init_linear(self.out, generator, final_init)
+        init_linear(self.out, generator, final_init, init)
         self.bound = BoundedOutput(low, high)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
@@ -81,13 +110,13 @@ class Critic(nn.Module):
     """
 
     def __init__(self, obs_dim: int, act_dim: int, generator: torch.Generator,
-                 hidden: Sequence[int] = (400, 300), final_init: float = 0.003) -> None:
+                 hidden: Sequence[int] = (400, 300), final_init: float = 0.003, init: str = "lillicrap") -> None:
         super().__init__()
         self.l1 = skip_init(nn.Linear, obs_dim, hidden[0])
-        init_linear(self.l1, generator)
+        init_linear(self.l1, generator, scheme=init)
         # The action joins the state features at the second layer (Lillicrap et al.).
-        self.rest = mlp([hidden[0] + act_dim, *hidden[1:], 1], generator)
-        init_linear(self.rest[-1], generator, final_init)
+        self.rest = mlp([hidden[0] + act_dim, *hidden[1:], 1], generator, init)
+        init_linear(self.rest[-1], generator, final_init, init)
 
     def state_features(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.relu(self.l1(obs))
@@ -118,8 +147,9 @@ class Predictor(MultiHeadActor):
     """P(s | phi): regresses the corrected actions of B_c (one head, same shape as the actor)."""
 
     def __init__(self, obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
-                 generator: torch.Generator, hidden: Sequence[int] = (400, 300), final_init: float = 0.003) -> None:
-        super().__init__(obs_dim, act_dim, low, high, generator, hidden, heads=1, final_init=final_init)
+                 generator: torch.Generator, hidden: Sequence[int] = (400, 300), final_init: float = 0.003,
+                 init: str = "lillicrap") -> None:
+        super().__init__(obs_dim, act_dim, low, high, generator, hidden, heads=1, final_init=final_init, init=init)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return super().forward(obs)[..., 0, :]

@@ -11,7 +11,7 @@ code path with ``use_predictor=False``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -26,6 +26,8 @@ from agents.replay import ReplayBuffer
 from agents.selector import correction_matrix, corrected, policy_covariance, selector_gain
 
 STANDBY, PREDICTOR, Q_FILTER = "standby", "predictor", "q_filter"
+PREDICTOR_NOISE = ("gaussian", "uniform")
+STANDBY_RULES = ("uncorrected", "buffers")
 
 
 @dataclass(frozen=True)
@@ -43,7 +45,8 @@ class PPMPConfig(ActorCriticConfig):
     n_q: int = 4000
     """N_Q: the Q-filter chooses between policy and predictor from this many samples on."""
     predictor_sigma: float = 0.025
-    """Std of the Gaussian noise on the predictor's action, as a fraction of the action range."""
+    """Size of the noise on the predictor's action, as a fraction of the action range: the std
+    (gaussian) or the total width (uniform) of ``predictor_noise``."""
     c_s: float = 0.5
     """Selector scale c_s, as a fraction of the action range (upper bound of the correction)."""
     resolution: float = 0.125
@@ -56,6 +59,14 @@ class PPMPConfig(ActorCriticConfig):
     """False gives PMP: no predictor, no Q-filter."""
     covariance_from_target: bool = True
     """Sigma_p from the target actor's heads, as the authors' code does (else the online actor)."""
+    # -- fidelity switches (ARCHITECTURE.md, "Fidelity to the authors' code") ---------------------
+    predictor_noise: str = field(default="gaussian", metadata={"implicit": "gaussian"})
+    """gaussian (the paper's text: N(0, sigma^2)) or uniform (the authors' code: width sigma, centred)."""
+    store_unclipped: bool = field(default=False, metadata={"implicit": False})
+    """B_c gets the corrected action before it is clipped to the bounds (the authors' code)."""
+    standby_rule: str = field(default="uncorrected", metadata={"implicit": "uncorrected"})
+    """When the predictor leaves standby: uncorrected (N_P samples without feedback seen) or buffers
+    (the authors' code: |B| - |B_c| >= N_P, with |B_c| the capped size of the correction buffer)."""
 
 
 class PPMP(ActorCriticAgent):
@@ -70,6 +81,9 @@ class PPMP(ActorCriticAgent):
                  config: PPMPConfig, rng: np.random.Generator) -> None:
         if config.offset_mode not in ("paper", "diagonal"):
             raise ValueError(f"offset_mode must be 'paper' or 'diagonal', got {config.offset_mode!r}")
+        for name, allowed in (("predictor_noise", PREDICTOR_NOISE), ("standby_rule", STANDBY_RULES)):
+            if getattr(config, name) not in allowed:
+                raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {getattr(config, name)!r}")
         if config.heads < 2:
             raise ValueError(f"PPMP needs at least 2 heads to estimate Sigma_p, got heads={config.heads}")
         super().__init__(observation_space, action_space, config, rng)
@@ -81,7 +95,8 @@ class PPMP(ActorCriticAgent):
         self.c_o = 2.0 * c.resolution * span
         self.sigma_hh = c.sigma_hh * np.eye(self.act_dim)
         self.predictor_std = c.predictor_sigma * span
-        self.predictor = Predictor(self.obs_dim, self.act_dim, self.low, self.high, make_generator(rng), c.hidden)
+        self.predictor = Predictor(self.obs_dim, self.act_dim, self.low, self.high, make_generator(rng), c.hidden,
+                                   init=c.init)
         self.predictor_opt = adam(self.predictor.parameters(), c.lr_predictor)
         self.corrections = ReplayBuffer(c.buffer_corrections, self.obs_dim, self.act_dim)
         self.samples = 0
@@ -91,9 +106,21 @@ class PPMP(ActorCriticAgent):
     # -- Algorithm 1, lines 5-7 -----------------------------------------------------------------
     def stage(self) -> str:
         """standby (first N_P uncorrected samples), predictor (until N_Q samples), q_filter."""
-        if not self.config.use_predictor or self.uncorrected < self.config.n_p:
+        if not self.config.use_predictor or self.uncorrected_count() < self.config.n_p:
             return STANDBY
         return PREDICTOR if self.samples < self.config.n_q else Q_FILTER
+
+    def uncorrected_count(self) -> int:
+        """The count the standby rule compares with N_P (see ``standby_rule``)."""
+        if self.config.standby_rule == "buffers":
+            return len(self.buffer) - len(self.corrections)
+        return self.uncorrected
+
+    def predictor_noise(self) -> np.ndarray:
+        """The exploration noise added to the predictor's action, in env units."""
+        if self.config.predictor_noise == "uniform":
+            return self.predictor_std * (self.rng.random(self.act_dim) - 0.5)
+        return self.predictor_std * self.rng.standard_normal(self.act_dim)
 
     def propose(self, obs: np.ndarray) -> Proposal:
         obs_t = torch.as_tensor(obs, dtype=torch.float32).view(1, -1)
@@ -105,7 +132,7 @@ class PPMP(ActorCriticAgent):
             source = "policy"
             if stage != STANDBY:
                 pred = self.predictor(obs_t)[0].numpy()
-                a_c = self.clip(pred + self.predictor_std * self.rng.standard_normal(self.act_dim))
+                a_c = self.clip(pred + self.predictor_noise())
                 if stage == PREDICTOR:
                     source = "predictor"
                 else:
@@ -131,13 +158,16 @@ class PPMP(ActorCriticAgent):
         return policy_covariance((heads - self.center) / self.half_range)
 
     def correct(self, proposal: Proposal, h: np.ndarray | None) -> np.ndarray:
+        gain = selector_gain(self.policy_covariance(proposal.obs), self.sigma_hh)
+        # The authors' CSV column Gain: diag(G c_s + c_o) averaged over channels and every step.
+        self._note("selector/authors_gain", float(np.mean(np.diag(gain) * self.c_s + self.c_o)))
         if h is None:
             return proposal.action
-        gain = selector_gain(self.policy_covariance(proposal.obs), self.sigma_hh)
         e_hat = correction_matrix(gain, self.c_s, self.c_o, self.config.offset_mode)  # type: ignore[arg-type]
         raw = corrected(proposal.action, h, e_hat)
         action = np.clip(raw, self.low, self.high).astype(np.float32)  # = merge(...)
-        self.corrections.add(proposal.obs, action, 0.0, proposal.obs, False)
+        stored = raw.astype(np.float32) if self.config.store_unclipped else action
+        self.corrections.add(proposal.obs, stored, 0.0, proposal.obs, False)
         self._note("selector/gain", float(np.mean(np.diag(gain))))
         self._note("selector/clipped", float(np.any(raw != action.astype(np.float64))))
         return action

@@ -10,7 +10,8 @@ from typing import Any
 
 from agents.registry import get_entry, resolve_config
 from harness.envs import check_env_id
-from harness.teachers.factory import TeacherConfig
+from harness.presets import get_preset
+from harness.teachers.factory import HUMAN_KIND, TeacherConfig
 
 
 class ConfigError(ValueError):
@@ -41,13 +42,15 @@ class RunConfig:
     """Cut episodes shorter than the env's own time limit (tests, quick looks)."""
     checkpoint: bool = True
     """Save the final networks as an artifact."""
+    preset: str | None = None
+    """A named set of fidelity switches (``authors``) under ``agent_overrides`` and the teacher's set fields."""
 
     def validate(self) -> None:
         """Raise ConfigError with a one-line reason for any bad value."""
         try:
             check_env_id(self.env_id)
             entry = get_entry(self.agent)
-            resolve_config(self.agent, self.agent_overrides)
+            resolve_config(self.agent, self.effective_agent_overrides())
             self.resolved_teacher().validate(self.env_id)
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc)) from None
@@ -59,14 +62,25 @@ class RunConfig:
             raise ConfigError(f"max_episode_steps must be positive, got {self.max_episode_steps}")
         del entry
 
+    def effective_agent_overrides(self) -> dict[str, Any]:
+        """The preset's agent fields, then ``agent_overrides`` over them (explicit settings win)."""
+        if self.preset is None:
+            return dict(self.agent_overrides)
+        config_cls = get_entry(self.agent).cls.config_cls  # type: ignore[attr-defined]
+        return {**get_preset(self.preset).agent_fields(config_cls), **self.agent_overrides}
+
     def resolved_teacher(self) -> TeacherConfig:
         cls = get_entry(self.agent).cls
         teacher = self.teacher or TeacherConfig(kind="oracle" if cls.takes_feedback else "none")
+        if self.preset is not None and teacher.kind not in ("none", HUMAN_KIND):
+            unset = {k: v for k, v in get_preset(self.preset).teacher_fields(self.env_id).items()
+                     if getattr(teacher, k) is None}
+            teacher = dataclasses.replace(teacher, **unset)
         return teacher.resolved(self.env_id, cls.assumes_resolution)
 
     def resolved(self) -> dict[str, Any]:
         """The fully resolved configuration (every default filled in) as plain data."""
-        agent_cfg = dataclasses.asdict(resolve_config(self.agent, self.agent_overrides))
+        agent_cfg = dataclasses.asdict(resolve_config(self.agent, self.effective_agent_overrides()))
         return {
             "env": self.env_id,
             "agent": {"name": self.agent, **agent_cfg},
@@ -78,7 +92,23 @@ class RunConfig:
         }
 
     def cell_key(self) -> str:
-        return cell_key(self.resolved())
+        """The hash of the resolved config, without fields at their ``implicit`` value (see below)."""
+        resolved = self.resolved()
+        agent_cls = get_entry(self.agent).cls.config_cls  # type: ignore[attr-defined]
+        for section, cls in (("agent", agent_cls), ("teacher", TeacherConfig)):
+            for name, value in implicit_values(cls).items():
+                if resolved[section].get(name, value) == value:
+                    resolved[section].pop(name, None)
+        return cell_key(resolved)
+
+
+def implicit_values(config_cls: type) -> dict[str, Any]:
+    """Fields declared with ``metadata={"implicit": v}``: how the code behaved before the field existed.
+
+    A resolved config at that value hashes as it did before, so adding a field
+    does not rerun the cells of grids already stored.
+    """
+    return {f.name: f.metadata["implicit"] for f in dataclasses.fields(config_cls) if "implicit" in f.metadata}
 
 
 def cell_key(resolved: dict[str, Any]) -> str:

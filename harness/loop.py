@@ -62,11 +62,14 @@ class EpisodeRecord:
     eval_return: float | None = None
     wall_seconds: float = 0.0
     extra: dict[str, float] = field(default_factory=dict)
+    feedback_events: int = 0
+    """Steps with a feedback event, h = 0 included (``zero_feedback`` teachers); >= feedback_count."""
 
     def metrics(self) -> dict[str, float]:
         m = {
             "train/return": self.train_return,
             "feedback/rate": self.feedback_count / max(self.steps, 1),
+            "feedback/events": self.feedback_events / max(self.steps, 1),
             "feedback/count": self.feedback_count,
             "feedback/cumulative": self.feedback_cumulative,
             "feedback/errors": self.feedback_errors,
@@ -134,7 +137,7 @@ def records_csv(records: list[EpisodeRecord]) -> str:
     buf = io.StringIO()
     extra_keys = sorted({k for r in records for k in r.extra})
     fields = ["episode", "train_return", "eval_return", "steps", "env_steps", "feedback_count",
-              "feedback_cumulative", "feedback_errors", "wall_seconds", *extra_keys]
+              "feedback_cumulative", "feedback_errors", "feedback_events", "wall_seconds", *extra_keys]
     w = csv.DictWriter(buf, fieldnames=fields)
     w.writeheader()
     for r in records:
@@ -165,7 +168,7 @@ class Run:
         self.env = make_env(config.env_id, render_mode=render_mode)
         self.eval_env = make_env(config.env_id)
         self.agent = make_agent(config.agent, self.env.observation_space, self.env.action_space,
-                                rng=self.streams.agent, **config.agent_overrides)
+                                rng=self.streams.agent, **config.effective_agent_overrides())
         if teacher is None:
             teacher = make_teacher(config.resolved_teacher(), config.env_id, self.env.action_space,
                                    self.streams.teacher)
@@ -192,7 +195,7 @@ class Run:
         self.episode += 1
         self.obs, _ = self.env.reset(seed=int(self.streams.env.integers(0, 2**31 - 1)))
         self.agent.reset_episode()
-        self.ep_return, self.k, self.given, self.errors = 0.0, 0, 0, 0
+        self.ep_return, self.k, self.given, self.errors, self.events = 0.0, 0, 0, 0, 0
         self.losses: dict[str, list[float]] = {}
         self.in_episode = True
 
@@ -202,8 +205,11 @@ class Run:
         proposal = agent.propose(obs)
         h = self.teacher.feedback(obs, proposal.action, FeedbackContext(self.episode, self.k, self.ep_return))
         if h is not None:
-            self.given += 1
-            self.errors += int(self.teacher.last_was_error)
+            self.events += 1
+            # feedback/rate counts corrections: a zero h (zero_feedback teachers) is an event only.
+            if h.any():
+                self.given += 1
+                self.errors += int(self.teacher.last_was_error)
         action = agent.correct(proposal, h)
         next_obs, reward, term, trunc, _ = self.env.step(action)
         self.k += 1
@@ -223,7 +229,8 @@ class Run:
         self.env_steps += self.k
         self.cumulative += self.given
         record = EpisodeRecord(self.episode, self.ep_return, self.k, self.env_steps, self.given, self.cumulative,
-                               self.errors, wall_seconds=time.perf_counter() - self.start)
+                               self.errors, wall_seconds=time.perf_counter() - self.start,
+                               feedback_events=self.events)
         record.extra.update({n: float(np.mean(v)) for n, v in self.losses.items()})
         record.extra.update(self.agent.diagnostics())
         c = self.config

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
@@ -37,12 +37,15 @@ class TeacherConfig:
     """Episode at which feedback stops; None = the env's default."""
     span: float | None = None
     """Episodes over which the rate anneals to 0; None = the env's default."""
+    zero_feedback: bool | None = field(default=None, metadata={"implicit": False})
+    """Give h = 0 (a feedback event with nothing to correct) when the coin lands but every channel is
+    within d, as the authors' oracle did; None = False (no feedback then). Agents see an all-zero h."""
 
     def resolved(self, env_id: str, assumes_resolution: bool = True) -> "TeacherConfig":
         """Every None filled in for ``env_id``."""
         if self.kind in ("none", HUMAN_KIND):
             return TeacherConfig(kind=self.kind, error_rate=0.0, error_model=self.error_model,
-                                 resolution=0.0, amount=0.0, end=0.0, span=1.0)
+                                 resolution=0.0, amount=0.0, end=0.0, span=1.0, zero_feedback=False)
         base = default_schedule(env_id)
         return TeacherConfig(
             kind=self.kind, error_rate=self.error_rate, error_model=self.error_model,
@@ -50,6 +53,7 @@ class TeacherConfig:
             amount=self.amount if self.amount is not None else base.amount,
             end=self.end if self.end is not None else base.end,
             span=self.span if self.span is not None else base.span,
+            zero_feedback=bool(self.zero_feedback),
         )
 
     def validate(self, env_id: str) -> None:
@@ -81,4 +85,5 @@ def make_teacher(config: TeacherConfig, env_id: str, action_space: gym.spaces.Bo
     assert config.resolution is not None and config.amount is not None
     schedule = RateSchedule(config.amount, float(config.end or 0.0), float(config.span or 1.0))
     return OracleTeacher(expert, config.resolution * span, schedule, config.error_rate,
-                         config.error_model, rng, act_dim=span.shape[0], name=config.kind)
+                         config.error_model, rng, act_dim=span.shape[0], name=config.kind,
+                         zero_feedback=bool(config.zero_feedback))

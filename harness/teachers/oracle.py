@@ -19,6 +19,8 @@ def oracle_feedback(expert_action: np.ndarray, action: np.ndarray, d: np.ndarray
 class OracleTeacher:
     """Compares the proposed action with an expert's, as the paper's oracle does.
 
+    ``feedback`` returns None when the coin does not land, and also when every
+    channel is within d unless ``zero_feedback`` is set, when it returns h = 0.
     Every step draws the same random numbers (one coin, one uniform per
     action dimension for the error model) whatever happens, so for a given
     seed every agent meets the same coin flips and the same mistakes.
@@ -26,7 +28,7 @@ class OracleTeacher:
 
     def __init__(self, expert: Expert, d: np.ndarray | float, schedule: RateSchedule,
                  error_rate: float, error_model: str | ErrorModel, rng: np.random.Generator,
-                 act_dim: int, name: str = "oracle") -> None:
+                 act_dim: int, name: str = "oracle", zero_feedback: bool = False) -> None:
         if not 0.0 <= error_rate <= 1.0:
             raise ValueError(f"error rate {error_rate} is outside [0, 1]")
         self.expert, self.schedule, self.error_rate, self.rng = expert, schedule, error_rate, rng
@@ -34,6 +36,9 @@ class OracleTeacher:
         self.error_model = ERROR_MODELS[error_model] if isinstance(error_model, str) else error_model
         self.act_dim = act_dim
         self.name = name
+        # The authors' oracle returns h = 0 (not None) when the coin lands but every channel is
+        # within d; their agent stores such an event in B_c with the uncorrected action.
+        self.zero_feedback = zero_feedback
         self.last_was_error = False
         self.last_flips = 0
 
@@ -45,7 +50,7 @@ class OracleTeacher:
             return None
         h = oracle_feedback(self.expert(obs), action, self.d)
         if not h.any():
-            return None
+            return h if self.zero_feedback else None  # a negated or flipped zero is still zero
         corrupted, self.last_was_error = self.error_model(h, self.error_rate, u)
         self.last_flips = int(np.count_nonzero(corrupted != h))
         return corrupted.astype(np.float32)

@@ -1,0 +1,75 @@
+"""Named presets: sets of fidelity switches applied under a run's explicit settings.
+
+A preset fills in agent config fields (only those the agent's config has) and
+teacher fields (only those left at None); anything set explicitly (``--set``,
+a grid's ``overrides``, a variant's fields) wins over it. ``authors`` sets every
+switch to what the authors' code did (ARCHITECTURE.md, "Fidelity to the
+authors' code", lists each difference and its measured effect).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named set of switches."""
+
+    name: str
+    """The name users give (``--preset NAME``, ``preset: NAME`` in a grid)."""
+    summary: str
+    """One line for ``ppmp agents``."""
+    agent: dict[str, Any] = field(default_factory=dict)
+    """Agent config fields, applied to every agent whose config has the field."""
+    agent_by_config: dict[type, dict[str, Any]] = field(default_factory=dict)
+    """Fields for agents whose config class is (a subclass of) the key: switches with agent-specific names."""
+    teacher: dict[str, Any] = field(default_factory=dict)
+    """TeacherConfig fields for synthetic teachers."""
+    teacher_by_env: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """TeacherConfig fields per env id, over ``teacher``."""
+
+    def agent_fields(self, config_cls: type) -> dict[str, Any]:
+        """The preset's values for an agent whose config dataclass is ``config_cls``."""
+        names = {f.name for f in dataclasses.fields(config_cls)}
+        out = {k: v for k, v in self.agent.items() if k in names}
+        for cls, values in self.agent_by_config.items():
+            if issubclass(config_cls, cls):
+                out.update({k: v for k, v in values.items() if k in names})
+        return out
+
+    def teacher_fields(self, env_id: str) -> dict[str, Any]:
+        return {**self.teacher, **self.teacher_by_env.get(env_id, {})}
+
+
+def _authors() -> Preset:
+    from agents.dcoach import AUTHORS_DCOACH, DCOACHConfig
+
+    return Preset(
+        name="authors",
+        summary="every fidelity switch as in the authors' code (janscholten/ppmp)",
+        agent={"init": "authors", "ou_reset": False, "timeout_terminal": True,
+               "predictor_noise": "uniform", "store_unclipped": True, "standby_rule": "buffers"},
+        agent_by_config={DCOACHConfig: AUTHORS_DCOACH},
+        teacher={"zero_feedback": True},
+        # The feedback amounts of their run scripts (analysis_batch/scripts/*.sh): Pendulum 0.27,
+        # MountainCar 0.17; LunarLander ran with ppmp.py's default 0.3.
+        teacher_by_env={"Pendulum-v1": {"amount": 0.27}, "MountainCarContinuous-v0": {"amount": 0.17}},
+    )
+
+
+_BUILDERS = {"authors": _authors}
+
+
+def preset_names() -> list[str]:
+    return list(_BUILDERS)
+
+
+def get_preset(name: str) -> Preset:
+    """The preset called ``name``; a one-line ValueError listing the valid names otherwise."""
+    try:
+        return _BUILDERS[name]()
+    except KeyError:
+        raise ValueError(f"unknown preset {name!r}; expected one of: {', '.join(_BUILDERS)}") from None
