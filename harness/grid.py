@@ -21,6 +21,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
+from harness import yaml12
 from harness.config import ConfigError, RunConfig
 
 # -- schema ----------------------------------------------------------------------------------------
@@ -65,6 +66,26 @@ class PartialSpec(_Strict):
     """Seeds (default: the grid's seeds)."""
 
 
+class VariantSpec(_Strict):
+    """One named set of settings on the variant axis (an ablation: one switch at a time)."""
+
+    preset: str | None = None
+    """A preset for this variant's cells (replaces the grid's ``preset``)."""
+    agent: dict[str, Any] = Field(default_factory=dict)
+    """Agent config fields, applied over ``overrides`` to every agent of the variant whose config has them."""
+    teacher: dict[str, Any] = Field(default_factory=dict)
+    """Teacher fields (resolution, amount, end, span, zero_feedback) for the cells with a synthetic teacher."""
+    agents: list[str] | None = None
+    """Only these grid agents run this variant (default: all of them)."""
+    seeds: list[Seed] | None = None
+    """This variant's seeds (default: the grid's)."""
+
+
+#: Teacher fields a variant may set (kind and error_rate come from the grid's axes).
+VARIANT_TEACHER_FIELDS = {"resolution": "a number", "amount": "a number", "end": "a number",
+                          "span": "a number", "zero_feedback": "true or false"}
+
+
 class GridSpec(_Strict):
     """A grid file, validated for structure and types (names are checked by ``load_grid``)."""
 
@@ -94,6 +115,10 @@ class GridSpec(_Strict):
     """Modules imported before validation and in every worker (register custom envs or agents)."""
     partial: PartialSpec | None = None
     """Extra partial-oracle cells."""
+    preset: str | None = None
+    """A preset (``ppmp agents`` lists them) applied to every cell, under ``overrides``."""
+    variants: dict[str, VariantSpec] | None = None
+    """Named variants: the grid runs once per variant, each cell tagged ``variant`` = its name."""
 
 
 class GridError(ConfigError):
@@ -113,17 +138,23 @@ class Cell:
     """``config.cell_key()``: the stable hash that makes a grid resumable."""
     budget_steps: int
     """Upper bound on its training env steps (episodes x step limit), for the ETA."""
+    variant: str | None = None
+    """The variant's name (grids with ``variants``), a tag that reports group by."""
 
     @property
     def name(self) -> str:
         from harness.loop import run_name
 
-        return run_name(self.config)
+        name = run_name(self.config)
+        return name if self.variant is None else f"{name} [{self.variant}]"
 
     def tags(self) -> dict[str, str]:
         from harness.loop import run_tags
 
-        return run_tags(self.config)
+        tags = run_tags(self.config)
+        if self.variant is not None:
+            tags["variant"] = self.variant
+        return tags
 
 
 @dataclass(frozen=True)
@@ -143,20 +174,6 @@ class Grid:
 # -- loading ---------------------------------------------------------------------------------------
 
 
-class _Loader(yaml.SafeLoader):
-    """YAML 1.2 floats: PyYAML reads ``1e-4`` (no dot) as a string."""
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                  |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                  |\.[0-9_]+(?:[eE][-+][0-9]+)?
-                  |[-+]?\.(?:inf|Inf|INF)
-                  |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
-
-
 def load_grid(path: str | Path) -> Grid:
     """Read, validate and expand a grid file; any problem is a one-line GridError."""
     path = Path(path)
@@ -171,7 +188,7 @@ def load_grid(path: str | Path) -> Grid:
 
 def parse_grid(text: str, path: Path) -> Grid:
     try:
-        data = yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
+        data = yaml12.load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -320,44 +337,125 @@ def expand(spec: GridSpec) -> list[Cell]:
         _no_duplicates(partial.seeds or [], "partial.seeds")
 
     agent_overrides, env_overrides = _overrides(spec)
+    _check_preset(spec.preset, "preset")
+    variants = _variants(spec)
 
-    def cell(env_id: str, agent: str, seed: int, teacher) -> Cell:
+    def cell(env_id: str, agent: str, seed: int, teacher, variant: tuple[str, VariantSpec] | None) -> Cell:
         env_over = env_overrides.get(env_id, EnvOverrides())
         pick = lambda name: getattr(env_over, name) if getattr(env_over, name) is not None \
             else getattr(spec, name)  # noqa: E731
+        overrides = dict(agent_overrides.get(agent, {}))
+        preset = spec.preset
+        if variant is not None:
+            v = variant[1]
+            overrides.update(_variant_fields(v, agent))
+            preset = v.preset or preset
         config = RunConfig(env_id=env_id, agent=agent, seed=seed, episodes=episodes[env_id], teacher=teacher,
-                           agent_overrides=dict(agent_overrides.get(agent, {})), eval_every=pick("eval_every"),
+                           agent_overrides=overrides, eval_every=pick("eval_every"),
                            eval_episodes=pick("eval_episodes"), max_episode_steps=pick("max_episode_steps"),
-                           checkpoint=spec.checkpoint)
+                           checkpoint=spec.checkpoint, preset=preset)
+        where = f"cell {agent} x {env_id} x seed {seed}" + (f" [{variant[0]}]" if variant else "")
         try:
             config.validate()
         except ConfigError as exc:
-            raise _PathError(f"cell {agent} x {env_id} x seed {seed}", str(exc)) from None
-        return Cell(config, config.cell_key(), episodes[env_id] * _step_limit(env_id, config.max_episode_steps))
+            raise _PathError(where, str(exc)) from None
+        return Cell(config, config.cell_key(), episodes[env_id] * _step_limit(env_id, config.max_episode_steps),
+                    variant[0] if variant else None)
+
+    def teacher_for(kind: str, rate: float, variant: tuple[str, VariantSpec] | None):
+        extra = dict(variant[1].teacher) if variant is not None else {}
+        return TeacherConfig(kind=kind, error_rate=rate, error_model=spec.error_model, **extra)
 
     cells: list[Cell] = []
-    for env_id in spec.envs:
-        for agent in spec.agents:
-            feedback = get_entry(agent).cls.takes_feedback
-            rates = spec.error_rates if feedback else [None]
-            for rate in rates:
-                for seed in spec.seeds:
-                    teacher = (TeacherConfig(kind="oracle", error_rate=rate, error_model=spec.error_model)
-                               if feedback else TeacherConfig(kind="none"))
-                    cells.append(cell(env_id, agent, seed, teacher))
-    if partial is not None:
-        for env_id in partial.envs:
-            for agent in partial.agents:
-                for rate in partial.error_rates:
-                    for seed in partial.seeds or spec.seeds:
-                        cells.append(cell(env_id, agent, seed, TeacherConfig(
-                            kind="partial", error_rate=rate, error_model=spec.error_model)))
+    for variant in variants:
+        agents = spec.agents if variant is None or variant[1].agents is None else variant[1].agents
+        seeds = spec.seeds if variant is None or variant[1].seeds is None else variant[1].seeds
+        for env_id in spec.envs:
+            for agent in agents:
+                feedback = get_entry(agent).cls.takes_feedback
+                rates = spec.error_rates if feedback else [None]
+                for rate in rates:
+                    for seed in seeds:
+                        teacher = teacher_for("oracle", rate, variant) if feedback else TeacherConfig(kind="none")
+                        cells.append(cell(env_id, agent, seed, teacher, variant))
+        if partial is not None:
+            for env_id in partial.envs:
+                for agent in partial.agents:
+                    if variant is not None and variant[1].agents is not None and agent not in variant[1].agents:
+                        continue
+                    for rate in partial.error_rates:
+                        for seed in partial.seeds or seeds:
+                            cells.append(cell(env_id, agent, seed, teacher_for("partial", rate, variant), variant))
     keys: dict[str, Cell] = {}
     for c in cells:
         if c.key in keys:  # cannot happen with distinct names and values; guard the resume logic anyway
             raise _PathError("(cells)", f"two cells resolve to the same configuration: {c.name}")
         keys[c.key] = c
     return cells
+
+
+def _check_preset(name: str | None, where: str) -> None:
+    from harness.presets import get_preset
+
+    if name is not None:
+        try:
+            get_preset(name)
+        except ValueError as exc:
+            raise _PathError(where, str(exc)) from None
+
+
+def _variants(spec: GridSpec) -> list[tuple[str, VariantSpec] | None]:
+    """The variant axis, each variant checked: [None] for a grid without ``variants``."""
+    from agents.registry import get_entry
+
+    if spec.variants is None:
+        return [None]
+    if not spec.variants:
+        raise _PathError("variants", "expected at least one named variant")
+    out: list[tuple[str, VariantSpec] | None] = []
+    for name, v in spec.variants.items():
+        where = f"variants.{name}"
+        if not re.fullmatch(r"[A-Za-z0-9_.=+-]{1,64}", name):
+            raise _PathError(where, "a variant name is 1-64 letters, digits or _ . = + -")
+        _check_preset(v.preset, f"{where}.preset")
+        for i, agent in enumerate(v.agents or []):
+            if agent not in spec.agents:
+                raise _PathError(f"{where}.agents[{i}]", f"{agent!r} is not one of the grid's agents "
+                                 f"({', '.join(spec.agents)})")
+        _no_duplicates(v.seeds or [], f"{where}.seeds")
+        agents = v.agents or spec.agents
+        for field_name, value in v.agent.items():
+            having = [a for a in agents if field_name in _config_fields(a)]
+            if not having:
+                known = sorted({f for a in agents for f in _config_fields(a)})
+                raise _PathError(f"{where}.agent.{field_name}", f"no agent of this variant has that field; "
+                                 f"expected one of: {', '.join(known)}")
+            for agent in having:
+                _field_value(agent, field_name, value, f"{where}.agent.{field_name}")
+        for field_name, value in v.teacher.items():
+            expected = VARIANT_TEACHER_FIELDS.get(field_name)
+            if expected is None:
+                raise _PathError(f"{where}.teacher.{field_name}", f"unknown key; expected one of: "
+                                 f"{', '.join(VARIANT_TEACHER_FIELDS)}")
+            is_bool = isinstance(value, bool)
+            if (expected == "true or false") != is_bool or not (is_bool or isinstance(value, (int, float))):
+                raise _PathError(f"{where}.teacher.{field_name}", f"expected {expected}, got {value!r}")
+        if not any(get_entry(a).cls.takes_feedback for a in agents) and v.teacher:
+            raise _PathError(f"{where}.teacher", "no agent of this variant takes feedback")
+        out.append((name, v))
+    return out
+
+
+def _config_fields(agent: str) -> set[str]:
+    from agents.registry import get_entry
+
+    return {f.name for f in dataclasses.fields(get_entry(agent).cls.config_cls)}  # type: ignore[attr-defined]
+
+
+def _variant_fields(variant: VariantSpec, agent: str) -> dict[str, Any]:
+    """The variant's agent fields that ``agent``'s config has, typed as its defaults."""
+    names = _config_fields(agent)
+    return {k: _field_value(agent, k, v, k) for k, v in variant.agent.items() if k in names}
 
 
 def _no_duplicates(values: list[Any], where: str) -> None:

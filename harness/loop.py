@@ -102,7 +102,7 @@ class RunResult:
 def run_tags(config: RunConfig, teacher_name: str | None = None) -> dict[str, str]:
     """The tags every run carries (DESIGN.md tracking schema)."""
     teacher = config.resolved_teacher()
-    return {
+    tags = {
         "agent": config.agent,
         "env": config.env_id,
         "error_rate": str(teacher.error_rate),
@@ -110,6 +110,9 @@ def run_tags(config: RunConfig, teacher_name: str | None = None) -> dict[str, st
         "teacher": teacher_name or teacher.kind,
         "cell_key": config.cell_key(),
     }
+    if config.preset is not None:
+        tags["preset"] = config.preset
+    return tags
 
 
 def run_name(config: RunConfig) -> str:

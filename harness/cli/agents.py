@@ -32,7 +32,49 @@ def handle(args: argparse.Namespace) -> int:
         for f in dataclasses.fields(cfg):
             table.add_row(f.name, repr(getattr(cfg, f.name)), docs.get(f.name, ""))
         console.print(table)
+    _teacher_table(console)
+    _preset_table(console)
     return 0
+
+
+def _teacher_table(console) -> None:
+    """The synthetic teacher's fields (``ppmp run`` options; grid variants' ``teacher`` keys)."""
+    from rich.table import Table
+
+    from harness.teachers.factory import TeacherConfig
+
+    table = Table(title="teacher (synthetic oracle): fields, None = the env's or agent's default",
+                  title_justify="left")
+    for col in ("field", "default", "meaning"):
+        table.add_column(col)
+    docs = _field_docs(TeacherConfig)
+    for f in dataclasses.fields(TeacherConfig):
+        table.add_row(f.name, repr(f.default), docs.get(f.name, ""))
+    console.print(table)
+
+
+def _preset_table(console) -> None:
+    """Each preset and the switches it sets (``--preset NAME``; explicit settings win)."""
+    from rich.table import Table
+
+    from harness.presets import get_preset, preset_names
+
+    for name in preset_names():
+        preset = get_preset(name)
+        table = Table(title=f"preset {name}: {preset.summary}", title_justify="left")
+        for col in ("applies to", "field", "value"):
+            table.add_column(col)
+        for key, value in preset.agent.items():
+            table.add_row("agents with the field", key, repr(value))
+        for cls, values in preset.agent_by_config.items():
+            for key, value in values.items():
+                table.add_row(f"agents with {cls.__name__}", key, repr(value))
+        for key, value in preset.teacher.items():
+            table.add_row("teacher", key, repr(value))
+        for env_id, values in preset.teacher_by_env.items():
+            for key, value in values.items():
+                table.add_row(f"teacher on {env_id}", key, repr(value))
+        console.print(table)
 
 
 def _field_docs(cls: type) -> dict[str, str]:

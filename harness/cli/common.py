@@ -33,6 +33,15 @@ def add_store_options(p: argparse.ArgumentParser, experiment: str | None) -> Non
                    help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///./mlflow.db)")
 
 
+def add_preset_option(p: argparse.ArgumentParser) -> None:
+    """--preset NAME: a named set of fidelity switches; --set and teacher options win over it."""
+    from harness.presets import preset_names
+
+    p.add_argument("--preset", default=None, choices=preset_names(),
+                   help="fidelity switches as a set: authors = as the authors' code did (explicit --set wins; "
+                        "`ppmp agents` lists the switches)")
+
+
 def bounded(cast: type, low: float | None, high: float | None, expected: str):
     """An argparse type: ``cast(text)`` within [low, high], else "expected <expected>, got ..."."""
 

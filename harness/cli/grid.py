@@ -12,6 +12,13 @@ from pathlib import Path
 from harness.cli.common import CliError, add_store_options, positive_int
 
 
+def escape(text: str) -> str:
+    """Text for a rich console line: a variant name such as ``[authors]`` is not markup."""
+    from rich.markup import escape as rich_escape
+
+    return rich_escape(text)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "grid", help="run a grid of cells (agents x envs x error rates x seeds), resumable, into MLflow",
@@ -89,12 +96,14 @@ class _StopFlag:
 
 
 def _print_plan(rows, experiment: str, uri: str) -> None:
+    variants = any(cell.variant is not None for cell, _ in rows)
     header = ["#", "status", "agent", "env", "teacher", "error_rate", "seed", "episodes", "cell_key"]
+    header += ["variant"] if variants else []
     table = [header]
     for i, (cell, status) in enumerate(rows, 1):
         c, t = cell.config, cell.config.resolved_teacher()
         table.append([str(i), status, c.agent, c.env_id, t.kind, f"{t.error_rate:g}", str(c.seed),
-                      str(c.episodes), cell.key])
+                      str(c.episodes), cell.key] + ([cell.variant or ""] if variants else []))
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]
     for r in table:
         print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
@@ -185,7 +194,7 @@ class GridProgress:
 
     def cell_started(self, cell, worker) -> None:
         self.queued_budget -= cell.budget_steps
-        tid = self.cells.add_task(cell.name, total=cell.config.episodes, worker=worker)
+        tid = self.cells.add_task(escape(cell.name), total=cell.config.episodes, worker=worker)
         self.running[cell.key] = (0, tid)
         self.budget[cell.key] = cell.budget_steps
 
@@ -203,11 +212,11 @@ class GridProgress:
         self.steps_done += steps
         if error is None:
             self.throughput.finished(steps, cell.budget_steps)
-            self.console.print(f"[green]done[/]   {cell.name}  ({seconds:.0f}s, {steps} env steps)")
+            self.console.print(f"[green]done[/]   {escape(cell.name)}  ({seconds:.0f}s, {steps} env steps)")
         else:
             self.failed += 1
             last = next((ln for ln in reversed(error.strip().splitlines()) if ln.strip()), "")
-            self.console.print(f"[red]FAILED[/] {cell.name}  ({seconds:.0f}s): {last}")
+            self.console.print(f"[red]FAILED[/] {escape(cell.name)}  ({seconds:.0f}s): {escape(last)}")
         self.overall.advance(self.task, 1)
         self.tick()
 

@@ -7,8 +7,8 @@ import json
 import sys
 
 from agents.registry import agent_names
-from harness.cli.common import (CliError, add_store_options, one_torch_thread, positive_int, probability,
-                                progress_bar)
+from harness.cli.common import (CliError, add_preset_option, add_store_options, one_torch_thread, positive_int,
+                                probability, progress_bar)
 from harness.teachers.errors import ERROR_MODELS
 from harness.teachers.factory import TEACHER_KINDS
 
@@ -29,20 +29,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-episode-steps", type=positive_int, default=None)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="agent config override (YAML value), e.g. --set lr_actor=0.001; repeatable")
+    add_preset_option(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout at the end")
     add_store_options(p, "default")
     p.set_defaults(handler=handle)
 
 
 def parse_overrides(items: list[str]) -> dict:
+    """``KEY=VALUE`` pairs, each value read as YAML 1.2 (so ``1e-4`` is a number)."""
     import yaml
+
+    from harness import yaml12
 
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise CliError(f"--set expects KEY=VALUE, got {item!r}")
-        out[key.strip()] = yaml.safe_load(value)
+        try:
+            out[key.strip()] = yaml12.load(value)
+        except yaml.YAMLError:
+            raise CliError(f"--set {key.strip()}: {value!r} is not a YAML value") from None
     return out
 
 
@@ -65,7 +72,7 @@ def handle(args: argparse.Namespace) -> int:
     config = RunConfig(env_id=args.env, agent=args.agent, seed=args.seed, episodes=args.episodes,
                        teacher=teacher, agent_overrides=parse_overrides(args.set),
                        eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                       max_episode_steps=args.max_episode_steps)
+                       max_episode_steps=args.max_episode_steps, preset=args.preset)
     try:
         config.validate()
     except ConfigError as exc:

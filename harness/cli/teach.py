@@ -6,7 +6,8 @@ import argparse
 import re
 import sys
 
-from harness.cli.common import CliError, add_store_options, one_torch_thread, positive_int, progress_bar
+from harness.cli.common import (CliError, add_preset_option, add_store_options, one_torch_thread, positive_int,
+                                progress_bar)
 from harness.teachers.keymap import help_text
 
 PARTICIPANT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -51,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-episode-steps", type=positive_int, default=None)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="agent config override (YAML value), e.g. --set lr_actor=0.001; repeatable")
+    add_preset_option(p)
     p.add_argument("--replay", default=None, metavar="SESSION",
                    help="replay a recorded session (a session.json file or the id of a human run in the store)")
     p.add_argument("--show", action="store_true", help="with --replay: show the replay in the window")
@@ -73,7 +75,8 @@ def handle(args: argparse.Namespace) -> int:
                        f"got {args.participant!r}")
     base = RunConfig(env_id=args.env, agent=args.agent, seed=args.seed, episodes=args.episodes,
                      agent_overrides=parse_overrides(args.set), eval_every=args.eval_every,
-                     eval_episodes=args.eval_episodes, max_episode_steps=args.max_episode_steps)
+                     eval_episodes=args.eval_episodes, max_episode_steps=args.max_episode_steps,
+                     preset=args.preset)
     try:
         human_config(base).validate()
         keymap = env_keymap(args.env)
