@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.base import Agent
-from agents.dcoach import DCOACH
+from agents.dcoach import AUTHORS_DCOACH, DCOACH
 from agents.ddpg import DDPG
 from agents.ppmp import PPMP
 
@@ -31,6 +31,8 @@ REGISTRY: dict[str, AgentEntry] = {
     "ddpg-authors": AgentEntry(DDPG, {"lr_critic": 1e-3, "tau": 1e-3},
                                "DDPG as in the authors' baseline: critic lr 0.001, tau 0.001"),
     "dcoach": AgentEntry(DCOACH, {}, "D-COACH: policy regressed on corrections only (teacher d = 0)"),
+    "dcoach-authors": AgentEntry(DCOACH, AUTHORS_DCOACH,
+                                 "D-COACH as its cited code: SGD, 64x64 layer-norm net, replay on each correction"),
 }
 
 
