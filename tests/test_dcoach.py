@@ -168,8 +168,9 @@ def test_replay_without_replacement_takes_the_whole_buffer_when_the_batch_is_its
         a = agent(seed=6, batch_size=6, replay_every=1, sample_with_replacement=replace, loss_factor=0.5)
         fill(a, 6, rng)
         obs = torch.from_numpy(a.buffer.obs[:6])
-        pred = (a.policy(obs)[:, 0] - torch.tensor([0.0, 0.5])) / torch.tensor([2.0, 0.5])
-        whole = float(0.5 * ((pred - torch.tensor([0.25, 0.0])) ** 2).mean())  # target 0.5, 0.5 normalised
+        with torch.no_grad():
+            pred = (a.policy(obs)[:, 0] - torch.tensor([0.0, 0.5])) / torch.tensor([2.0, 0.5])
+        whole = float(0.5 * ((pred - torch.tensor([0.25, 0.0])) ** 2).mean())  # the targets (0.5, 0.5), normalised
         got = step(a, np.zeros(3, np.float32), None)["loss/replay"]
         # without replacement the minibatch is the buffer; with it, a draw of 6 from 6 almost never is
         assert (got == pytest.approx(whole, rel=1e-5)) is (not replace)
