@@ -15,7 +15,7 @@ code the paper cites (ARCHITECTURE.md, "D-COACH as cited").
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -35,25 +35,28 @@ ACTIVATIONS = ("relu", "tanh")
 
 @dataclass(frozen=True)
 class DCOACHConfig:
-    """D-COACH's hyperparameters; each field says what the cited code does where it differs."""
+    """D-COACH's hyperparameters; each field says what the cited code does where it differs.
+
+    ``implicit`` marks fields added after grids were stored: at that value a cell keeps its cell_key.
+    """
 
     hidden: tuple[int, ...] = (400, 300)
     """Hidden layer sizes of the policy network (the paper's networks; the cited code: 64, 64)."""
-    hidden_activation: str = "relu"
+    hidden_activation: str = field(default="relu", metadata={"implicit": "relu"})
     """Hidden-layer activation, relu or tanh (the cited low-dim code: relu; its later general code: tanh)."""
-    layer_norm: bool = False
+    layer_norm: bool = field(default=False, metadata={"implicit": False})
     """Layer normalisation (with gain and bias) after each hidden linear layer, before the activation
     (the cited code: yes)."""
-    init: str = "fan_in"
+    init: str = field(default="fan_in", metadata={"implicit": "fan_in"})
     """fan_in: Lillicrap's uniform +-1/sqrt(fan_in) for weights and biases; glorot: Glorot-uniform hidden
     weights and zero biases throughout (TensorFlow's dense-layer defaults, the cited code)."""
     actor_init: float = 0.001
     """Half-width of the uniform init of the output layer's weights (the cited code: 0.003)."""
-    optimizer: str = "adam"
+    optimizer: str = field(default="adam", metadata={"implicit": "adam"})
     """Optimiser of the policy: adam, or sgd (plain gradient descent, no momentum: the cited code)."""
     lr: float = 3e-4
     """Learning rate of the policy's optimiser (the cited code: 3e-4, with sgd)."""
-    loss_factor: float = 1.0
+    loss_factor: float = field(default=1.0, metadata={"implicit": 1.0})
     """Factor on the mean squared error in normalised units (the cited code minimises 0.5 x MSE,
     which with sgd halves the step; Adam does not notice)."""
     error_magnitude: float = 1.0
@@ -63,22 +66,22 @@ class DCOACHConfig:
     """Capacity of the correction buffer, oldest out first (the cited code: 1000)."""
     batch_size: int = 32
     """Minibatch size of the buffer replays (the cited code: 100)."""
-    partial_batch: bool = False
+    partial_batch: bool = field(default=False, metadata={"implicit": False})
     """While fewer than batch_size corrections are stored, replay len // 4 + 1 of them instead of
     waiting for a full minibatch (the cited code)."""
-    min_fill: int = 0
+    min_fill: int = field(default=0, metadata={"implicit": 0})
     """Replay only while the buffer holds more than this many corrections (the cited code: 50)."""
-    sample_with_replacement: bool = True
+    sample_with_replacement: bool = field(default=True, metadata={"implicit": True})
     """Draw a replay minibatch with replacement (the cited code: without)."""
     replay_every: int = 10
     """Train on a buffer minibatch every this many env steps (the cited code: 10)."""
-    replay_episode_clock: bool = False
+    replay_episode_clock: bool = field(default=False, metadata={"implicit": False})
     """Count replay_every in steps of the episode from its first step (the cited code replays at
     steps t = 0, 10, 20, ... of every episode) instead of in env steps since the start of the run."""
-    replay_on_correction: bool = False
+    replay_on_correction: bool = field(default=False, metadata={"implicit": False})
     """Also replay a minibatch right after each correction's own step, drawn before that correction
     joins the buffer (the cited code)."""
-    clear_after_silent_episode: bool = False
+    clear_after_silent_episode: bool = field(default=False, metadata={"implicit": False})
     """At the start of an episode that follows one without any correction, empty the buffer and replay
     nothing during that episode (the cited code)."""
 
@@ -159,10 +162,6 @@ def build_policy(obs_dim: int, act_dim: int, low: np.ndarray, high: np.ndarray,
             layers.append(nn.Tanh() if config.hidden_activation == "tanh" else nn.ReLU())
         policy.trunk = nn.Sequential(*layers)
     return policy
-
-
-#: DCOACHConfig fields that reproduce the cited D-COACH code (the ``authors`` preset applies them).
-AUTHORS_DCOACH: dict[str, Any] = {}
 
 
 class DCOACH(Agent):

@@ -73,8 +73,8 @@ class RunConfig:
         cls = get_entry(self.agent).cls
         teacher = self.teacher or TeacherConfig(kind="oracle" if cls.takes_feedback else "none")
         if self.preset is not None and teacher.kind not in ("none", HUMAN_KIND):
-            unset = {k: v for k, v in get_preset(self.preset).teacher_fields(self.env_id).items()
-                     if getattr(teacher, k) is None}
+            fields = get_preset(self.preset).teacher_fields(self.env_id, cls.config_cls)  # type: ignore[attr-defined]
+            unset = {k: v for k, v in fields.items() if getattr(teacher, k) is None}
             teacher = dataclasses.replace(teacher, **unset)
         return teacher.resolved(self.env_id, cls.assumes_resolution)
 

@@ -30,6 +30,8 @@ class Preset:
     """TeacherConfig fields for synthetic teachers."""
     teacher_by_env: dict[str, dict[str, Any]] = field(default_factory=dict)
     """TeacherConfig fields per env id, over ``teacher``."""
+    teacher_by_config: dict[type, dict[str, dict[str, Any]]] = field(default_factory=dict)
+    """TeacherConfig fields per env id for agents whose config class is (a subclass of) the key, over both."""
 
     def agent_fields(self, config_cls: type) -> dict[str, Any]:
         """The preset's values for an agent whose config dataclass is ``config_cls``."""
@@ -40,8 +42,13 @@ class Preset:
                 out.update({k: v for k, v in values.items() if k in names})
         return out
 
-    def teacher_fields(self, env_id: str) -> dict[str, Any]:
-        return {**self.teacher, **self.teacher_by_env.get(env_id, {})}
+    def teacher_fields(self, env_id: str, config_cls: type | None = None) -> dict[str, Any]:
+        """The preset's teacher values for ``env_id`` (and an agent with config ``config_cls``)."""
+        out = {**self.teacher, **self.teacher_by_env.get(env_id, {})}
+        for cls, per_env in self.teacher_by_config.items():
+            if config_cls is not None and issubclass(config_cls, cls):
+                out.update(per_env.get(env_id, {}))
+        return out
 
 
 def _authors() -> Preset:
@@ -54,9 +61,15 @@ def _authors() -> Preset:
                "predictor_noise": "uniform", "store_unclipped": True, "standby_rule": "buffers"},
         agent_by_config={DCOACHConfig: AUTHORS_DCOACH},
         teacher={"zero_feedback": True},
-        # The feedback amounts of their run scripts (analysis_batch/scripts/*.sh): Pendulum 0.27,
-        # MountainCar 0.17; LunarLander ran with ppmp.py's default 0.3.
+        # The feedback amounts of their run scripts (analysis_batch/scripts/*.sh), which their logs
+        # confirm: Pendulum 0.27, MountainCar 0.17; LunarLander ran with ppmp.py's default 0.3.
         teacher_by_env={"Pendulum-v1": {"amount": 0.27}, "MountainCarContinuous-v0": {"amount": 0.17}},
+        # Their D-COACH runs annealed linearly from the first episode to 0 near episode 97 (their
+        # logs; docs/authors-schedule.md). No D-COACH logs exist for LunarLander: 0.3 is a guess.
+        teacher_by_config={DCOACHConfig: {
+            "Pendulum-v1": {"amount": 0.30, "end": 97.0, "span": 97.0},
+            "MountainCarContinuous-v0": {"amount": 0.16, "end": 97.0, "span": 97.0},
+            "LunarLanderContinuous-v3": {"amount": 0.30, "end": 97.0, "span": 97.0}}},
     )
 
 

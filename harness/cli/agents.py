@@ -74,6 +74,10 @@ def _preset_table(console) -> None:
         for env_id, values in preset.teacher_by_env.items():
             for key, value in values.items():
                 table.add_row(f"teacher on {env_id}", key, repr(value))
+        for cls, per_env in preset.teacher_by_config.items():
+            for env_id, values in per_env.items():
+                for key, value in values.items():
+                    table.add_row(f"teacher of {cls.__name__} agents on {env_id}", key, repr(value))
         console.print(table)
 
 
