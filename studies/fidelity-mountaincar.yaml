@@ -3,8 +3,8 @@
 # `default` is the harness's behaviour before this study, written out switch by switch so that the
 # file means the same whatever the defaults are later; every other variant flips one switch toward
 # the authors' code, and `authors` flips them all (the preset). ppmp report groups by the tag `variant`.
-# MountainCar cells are longer (a failed episode runs 999 steps), so the predictor's noise is not
-# ablated here and `authors` has 3 seeds. Measured on this project's 2-core machine: see README,
+# MountainCar cells are longer (a failed episode runs 999 steps), so PPMP runs only the default and
+# `authors`; the predictor's noise and B_c are ablated on PPMP in fidelity-pendulum.yaml. Measured on this project's 2-core machine: see README,
 # "Which detail matters".
 agents: [pmp, ppmp]
 envs: [MountainCarContinuous-v0]
@@ -24,5 +24,5 @@ variants:
   timeout=terminal: {agent: {<<: *paper-agent, timeout_terminal: true}, teacher: *paper-teacher, agents: [pmp]}
   amount=0.17: {agent: *paper-agent, teacher: {<<: *paper-teacher, amount: 0.17}, agents: [pmp]}
   bc=authors: {agent: {<<: *paper-agent, store_unclipped: true, standby_rule: buffers},
-               teacher: {zero_feedback: true}}
+               teacher: {zero_feedback: true}, agents: [pmp]}
   authors: {preset: authors}

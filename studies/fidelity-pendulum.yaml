@@ -8,7 +8,7 @@ agents: [pmp, ppmp]
 envs: [Pendulum-v1]
 error_rates: [0.0]
 seeds: [0, 1, 2]
-episodes: 40
+episodes: 30
 
 variants:
   default:
@@ -24,4 +24,4 @@ variants:
   bc=authors: {agent: {<<: *paper-agent, store_unclipped: true, standby_rule: buffers},
                teacher: {zero_feedback: true}}
   noise=uniform: {agent: {<<: *paper-agent, predictor_noise: uniform}, teacher: *paper-teacher, agents: [ppmp]}
-  authors: {preset: authors, seeds: [0, 1, 2, 3, 4]}
+  authors: {preset: authors}

@@ -1,6 +1,8 @@
-# The paper's grid (Scholten, Wout, Celemin, Kober: PPMP), 420 cells:
+# The paper's grid (Scholten, Wout, Celemin, Kober: PPMP), 450 cells:
 #   ppmp, pmp, dcoach x 3 envs x error rates 0, 0.1, 0.2, 0.3 x 10 seeds = 360 cells
-#   ddpg (takes no feedback: once per env and seed, no teacher)  x 3 envs x 10 seeds = 30 cells
+#   ddpg and ddpg-authors (no feedback: once per env and seed, no teacher) x 3 envs x 10 seeds = 60 cells
+#     ddpg has PPMP's learning rates and tau; ddpg-authors the authors' baseline (critic lr 0.001,
+#     tau 0.001), the DDPG of the paper's figures: both, so the confound shows.
 #   partial oracle (can fly, cannot land) on LunarLander, error rate 0 x 10 seeds x 3 agents = 30 cells
 # Episodes as in the paper: 200 for Pendulum and Mountain Car, 500 for Lunar Lander.
 # This is days of CPU time (estimate in the README); run it on many cores or a Ray cluster:
@@ -23,7 +25,13 @@
 #                                      grid's envs, with a partial oracle), agents (that take feedback),
 #                                      error_rates (default [0.0]), seeds (default the grid's)
 #   imports                            modules to import first (they may register custom envs/agents)
-agents: [ppmp, pmp, ddpg, dcoach]
+#   preset                             a set of fidelity switches for every cell (authors: as the
+#                                      authors' code did; `ppmp agents` lists them)
+#   variants                           named override sets, one grid pass each, tagged `variant`:
+#                                      {NAME: {preset, agent: {fields}, teacher: {resolution, amount,
+#                                      end, span, zero_feedback}, agents: [subset], seeds: [...]}}
+#                                      (studies/fidelity-*.yaml are examples)
+agents: [ppmp, pmp, ddpg, ddpg-authors, dcoach]
 envs: [Pendulum-v1, MountainCarContinuous-v0, LunarLanderContinuous-v3]
 error_rates: [0.0, 0.1, 0.2, 0.3]
 seeds: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
