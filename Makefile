@@ -4,9 +4,9 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
-EXTRAS ?= dev,ray,bench
+EXTRAS ?= dev,ray,bench,video
 
-.PHONY: venv test test-slow run grid teach bench bench-learning study clean
+.PHONY: venv test test-slow run play grid teach bench bench-learning study clean
 
 venv: $(STAMP)
 
@@ -31,6 +31,17 @@ EPISODES ?= 20
 SEED ?= 0
 run: $(STAMP)
 	$(PPMP) run --agent $(AGENT) --env $(ENV) --episodes $(EPISODES) --seed $(SEED)
+
+# Watch a run's trained policy: greedy episodes, their returns, a video (LOG=1 also attaches it to the run).
+# make play RUN=<run id> [PLAY_EPISODES=3] [SEED=0] [VIDEO=play.mp4|play.gif] [LOG=1] [TRACKING_URI=...]
+RUN ?=
+VIDEO ?= play.mp4
+PLAY_EPISODES ?= 3
+LOG ?=
+play: $(STAMP)
+	@test -n "$(RUN)" || { echo "make play: set RUN=<run id> (ppmp run prints it; the MLflow UI shows it)" >&2; exit 2; }
+	$(PPMP) play $(RUN) --episodes $(PLAY_EPISODES) --seed $(SEED) --video $(VIDEO) $(if $(LOG),--log) \
+		$(if $(TRACKING_URI),--tracking-uri $(TRACKING_URI))
 
 # A grid into ./mlflow.db (experiment = the file's name); resumable. E.g. make grid GRID=studies/paper.yaml JOBS=16
 GRID ?= studies/quick.yaml

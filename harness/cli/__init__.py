@@ -21,6 +21,7 @@ COMMANDS = [
     "harness.cli.agents",
     "harness.cli.grid",
     "harness.cli.ui",
+    "harness.cli.play",
     "harness.cli.bench",
     "harness.cli.teach",
     "harness.cli.study",
