@@ -14,7 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Read an experiment's finished runs from MLflow and write the paper's "
                                    "figures (PNG + PDF), summary.md and CSV tables to --out; the figures are "
                                    "also logged on a report run in the experiment.")
-    add_store_options(p, "default")
+    add_store_options(p, "the one experiment with finished training runs")
     p.add_argument("--out", type=Path, default=Path("reports/figures"), help="output folder (default: reports/figures)")
     p.add_argument("--reference", default="ppmp",
                    help="agent whose probability of improvement over each baseline is reported (default: ppmp)")
@@ -26,7 +26,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-cache", action="store_true", help="read every metric history from the store again")
     p.add_argument("--no-log", action="store_true", help="do not log the figures on a report run in MLflow")
     p.add_argument("--workers", type=positive_int, default=8, help="threads reading metric histories")
-    p.set_defaults(handler=handle)
+    p.set_defaults(handler=handle, experiment=None)
+
+
+#: Experiments a report reads beside the main one (its sensitivity and human figures), never the main one itself.
+SIDE_EXPERIMENTS = ("sensitivity", "human")
+
+
+def default_experiment(uri: str) -> str:
+    """The experiment to report on when --experiment is not given: the only one (sensitivity and human aside)
+    with a finished training run (a run with a ``cell_key``), as after ``ppmp grid studies/quick.yaml``;
+    else a one-line CliError naming the experiments there."""
+    from harness.tracking import get_client, with_retry
+
+    client = get_client(uri)
+    experiments = with_retry(lambda: client.search_experiments(), "search experiments")
+    candidates = []
+    for exp in experiments:
+        if exp.name in SIDE_EXPERIMENTS:
+            continue
+        found = with_retry(lambda: client.search_runs(
+            [exp.experiment_id], "attributes.status = 'FINISHED' and tags.cell_key LIKE '%'", max_results=1),
+            "search runs")
+        if found:
+            candidates.append(exp.name)
+    if len(candidates) == 1:
+        return candidates[0]
+    if candidates:
+        raise CliError(f"{len(candidates)} experiments in {uri} have finished training runs "
+                       f"({', '.join(sorted(candidates))}); pick one with --experiment NAME")
+    known = ", ".join(sorted(e.name for e in experiments)) or "none"
+    raise CliError(f"no experiment in {uri} has finished training runs (experiments there: {known}); "
+                   "run a grid first (ppmp grid studies/quick.yaml) or pass --experiment NAME")
 
 
 def parse_thresholds(items: list[str]) -> dict[str, float]:
@@ -59,6 +90,8 @@ def handle(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
         raise CliError(f"no tracking store at {uri}; run a grid first or pass --tracking-uri")
+    if args.experiment is None:
+        args.experiment = default_experiment(uri)
     cfg = ReportConfig(experiment=args.experiment, out=args.out, tracking_uri=uri, use_cache=not args.no_cache,
                        reference=args.reference, thresholds=thresholds, reps=args.reps,
                        seed=args.seed, formats=formats, log_to_mlflow=not args.no_log, workers=args.workers)

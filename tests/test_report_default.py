@@ -1,0 +1,72 @@
+"""``ppmp report`` without ``--experiment``: after ``ppmp grid quick.yaml`` it reports on ``quick``; where that
+is ambiguous or there is nothing to report, one line names the experiments. Real grid, real store."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+
+from harness.cli import main
+from harness.tracking import MlflowTracker
+
+TINY_DDPG = {"hidden": [8, 8], "batch_size": 8, "learning_starts": 8}
+
+
+def cli(capsys, *args: str) -> tuple[int, str]:
+    status = main(list(args))
+    return status, capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def quick_store(tmp_path_factory):
+    """``ppmp grid quick.yaml`` (one tiny DDPG cell) into a fresh store: experiment ``quick``."""
+    root = tmp_path_factory.mktemp("report-default")
+    grid = root / "quick.yaml"
+    grid.write_text(yaml.safe_dump({
+        "agents": ["ddpg"], "envs": ["Pendulum-v1"], "error_rates": [0.0], "seeds": [0], "episodes": 2,
+        "max_episode_steps": 20, "eval_every": 1, "eval_episodes": 1, "checkpoint": False,
+        "overrides": {"ddpg": TINY_DDPG}}))
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    assert main(["grid", str(grid), "-j", "1", "--tracking-uri", uri]) == 0
+    return uri, root
+
+
+def tiny_run(uri: str, experiment: str) -> None:
+    assert main(["run", "--agent", "ddpg", "--env", "Pendulum-v1", "--episodes", "1", "--max-episode-steps", "10",
+                 "--eval-every", "0", "--set", "hidden=[8, 8]", "--experiment", experiment,
+                 "--tracking-uri", uri]) == 0
+
+
+def test_report_without_experiment_finds_the_grids_experiment(quick_store, capsys, tmp_path):
+    uri, _ = quick_store
+    tiny_run(uri, "sensitivity")  # read beside the main experiment, never chosen as it
+    MlflowTracker(uri, "empty")  # an experiment without runs does not count
+    capsys.readouterr()
+    status, err = cli(capsys, "report", "--tracking-uri", uri, "--out", str(tmp_path / "out"), "--no-log",
+                      "--formats", "png", "--reps", "20")
+    assert status == 0, err
+    assert "report on 1 runs of 'quick'" in err
+    assert (tmp_path / "out" / "summary.md").is_file()
+
+
+def test_two_experiments_with_runs_are_one_line_naming_both(quick_store, capsys, tmp_path):
+    # after the test above (file order): it adds a second experiment with runs to the shared store
+    uri, _ = quick_store
+    tiny_run(uri, "default")
+    capsys.readouterr()
+    status, err = cli(capsys, "report", "--tracking-uri", uri, "--out", str(tmp_path / "out"), "--no-log")
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1, err
+    assert lines[0] == (f"ppmp report: error: 2 experiments in {uri} have finished training runs (default, quick); "
+                        "pick one with --experiment NAME")
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_store_without_training_runs_is_one_line_naming_its_experiments(tmp_path, capsys):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    MlflowTracker(uri, "empty")
+    status, err = cli(capsys, "report", "--tracking-uri", uri, "--out", str(tmp_path / "out"))
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1, err
+    assert lines[0] == (f"ppmp report: error: no experiment in {uri} has finished training runs (experiments there: "
+                        "Default, empty); run a grid first (ppmp grid studies/quick.yaml) or pass --experiment NAME")
