@@ -10,10 +10,11 @@ EXTRAS ?= dev,ray,bench,video
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+# constraints.txt pins what the package only bounds (torch), so this .venv resolves the same everywhere.
+$(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[$(EXTRAS)]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
 # Two pytest workers, one test file each at a time (module fixtures stay in one process): 4 min instead of 7 here.
