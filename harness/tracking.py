@@ -1,14 +1,17 @@
 """Tracking: the Tracker protocol, an in-memory tracker for tests, and the MLflow tracker.
 
-Schema (DESIGN.md): experiment = study; run tags agent, env, error_rate, seed,
+Schema (ARCHITECTURE.md, README "What a run records"): experiment = study; run tags agent, env, error_rate, seed,
 teacher, cell_key; params = the flattened resolved config; metrics per episode
-(step = episode); artifacts: config YAML, per-episode CSV, final checkpoint.
+(step = episode); artifacts: config YAML, per-episode CSV, final checkpoint. Every run also
+carries the provenance tags of harness/provenance.py.
 """
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import os
+import sqlite3
 import random
 import time
 import urllib.error
@@ -134,8 +137,42 @@ def with_retry(fn: Callable[[], T], what: str, attempts: int = 12) -> T:
     raise AssertionError("unreachable")
 
 
-def get_client(uri: str):
+_READY: set[str] = set()
+"""SQLite stores this process has already created or checked (ensure_store)."""
+
+
+def ensure_store(uri: str) -> None:
+    """Create or migrate a SQLite store under a file lock, and switch it to WAL mode.
+
+    MLflow creates a fresh store's tables and runs its schema migrations on first
+    open, without a lock: processes that start together on a store that does not
+    exist yet race in the migration ("duplicate column name: step"). An exclusive
+    ``flock`` on ``<db>.lock`` beside the file makes them take turns; whoever comes
+    second finds the tables there and only checks the schema. WAL (it persists in
+    the file) lets readers (``ppmp ui``, ``ppmp report``) read while a grid
+    writes. Other URIs (a tracking server) need nothing.
+    """
+    if not uri.startswith("sqlite:///") or uri in _READY:
+        return
     quiet_mlflow_logs()
+    from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+
+    db = sqlite_path(uri)
+    with open(db.parent / f"{db.name}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            SqlAlchemyStore(uri, artifact_root(uri))  # creates the tables / checks the schema
+            with sqlite3.connect(db, timeout=30) as conn:
+                if conn.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+                    conn.execute("PRAGMA journal_mode=WAL")
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+    _READY.add(uri)
+
+
+def get_client(uri: str):
+    """An MlflowClient on ``uri``; a SQLite store is created or migrated first (``ensure_store``)."""
+    ensure_store(uri)
     from mlflow.tracking import MlflowClient
 
     return MlflowClient(tracking_uri=uri)
@@ -233,7 +270,9 @@ class MlflowTracker:
 
     def start_run(self, run_name: str, tags: dict[str, str] | None = None,
                   parent_run_id: str | None = None, description: str | None = None) -> MlflowRun:
-        all_tags = dict(tags or {})
+        from harness.provenance import current_tags
+
+        all_tags = {**current_tags(), **(tags or {})}
         if parent_run_id:
             all_tags["mlflow.parentRunId"] = parent_run_id
         if description:
