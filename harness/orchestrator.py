@@ -8,7 +8,8 @@ cannot cost a metric at any ``-j``, and the same holds for Ray workers on
 other machines.
 
 Resume: a cell whose ``cell_key`` has a FINISHED run in the experiment is
-skipped. A RUNNING cell run whose grid process is gone (killed) is marked
+skipped (``rerun_other_code`` reruns those whose finished runs all come from
+another commit, by their ``ppmp.git_commit`` tag; harness/provenance.py). A RUNNING cell run whose grid process is gone (killed) is marked
 KILLED at the next start, with its grid's parent run, so it never counts as
 done and the cell runs again.
 """
@@ -32,6 +33,7 @@ from typing import Any, Protocol
 
 from harness.executors import Done, Event, Executor, Log, Progress, Started, Task
 from harness.grid import Cell, Grid
+from harness.provenance import GIT_COMMIT, current_commit
 from harness.tracking import MlflowRun, MlflowTracker, resolve_tracking_uri, sqlite_path, with_retry
 
 log = logging.getLogger(__name__)
@@ -53,6 +55,8 @@ class StoreState:
 
     finished: dict[str, str] = field(default_factory=dict)
     """cell_key -> id of a FINISHED run."""
+    finished_commits: dict[str, set[str]] = field(default_factory=dict)
+    """cell_key -> the commits (``ppmp.git_commit``; "" when not recorded) of its FINISHED runs."""
     unfinished: set[str] = field(default_factory=set)
     """cell_keys with FAILED or KILLED runs and none FINISHED."""
     stale_children: list[Any] = field(default_factory=list)
@@ -61,6 +65,11 @@ class StoreState:
     """RUNNING parent runs of grids whose process is gone."""
     live_grids: list[Any] = field(default_factory=list)
     """RUNNING parent runs of grids that are still running."""
+
+    def other_code(self, commit: str) -> set[str]:
+        """Finished cell_keys none of whose FINISHED runs was made by ``commit`` (runs from before
+        commits were recorded count as another commit: nothing says they ran this code)."""
+        return {k for k, commits in self.finished_commits.items() if commit not in commits}
 
     def status(self, key: str) -> str:
         if key in self.finished:
@@ -95,6 +104,7 @@ def scan(client, experiment_id: str) -> StoreState:
         status = r.info.status
         if status == "FINISHED":
             state.finished.setdefault(key, r.info.run_id)
+            state.finished_commits.setdefault(key, set()).add(r.data.tags.get(GIT_COMMIT, ""))
         elif status == "RUNNING":
             parent = r.data.tags.get("mlflow.parentRunId")
             if parent and parent not in live:
@@ -244,6 +254,9 @@ class GridOutcome:
     finished: int
     failed: list[Cell]
     wall_seconds: float
+    other_code: int = 0
+    """Cells of this grid that were finished at start by another commit (skipped, or rerun)."""
+    reran_other_code: bool = False
 
     @property
     def done(self) -> int:
@@ -269,8 +282,12 @@ def tasks_for(cells: Iterable[Cell], imports: tuple[str, ...], seeds_per_task: i
 
 def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experiment: str,
              observer: Observer | None = None, command: str | None = None,
-             stop_requested: Callable[[], bool] = lambda: False, seeds_per_task: int = 1) -> GridOutcome:
+             stop_requested: Callable[[], bool] = lambda: False, seeds_per_task: int = 1,
+             rerun_other_code: bool = False) -> GridOutcome:
     """Run the cells of ``grid`` that the store does not hold FINISHED; returns what happened.
+
+    ``rerun_other_code`` also runs the finished cells whose runs were all made by another
+    commit (``--rerun-other-code``); the new run is the newest, so reports use it.
 
     ``seeds_per_task`` > 1 trains up to that many seeds of a cell together in one worker
     (``--vectorize-seeds``); every seed is still its own child run.
@@ -291,16 +308,19 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
             "or use another --experiment")
     _bury(client, state)
 
-    todo = [c for c in grid.cells if c.key not in state.finished]
+    other = state.other_code(current_commit()) & {c.key for c in grid.cells}
+    redo = other if rerun_other_code else set()
+    todo = [c for c in grid.cells if c.key not in state.finished or c.key in redo]
     skipped = len(grid.cells) - len(todo)
     command = command or " ".join(["ppmp", *sys.argv[1:]])
     tags = {
         "grid_file": str(grid.path), "cells_total": str(len(grid.cells)), "cells_done": str(skipped),
-        "cells_failed": "0", "cells_skipped": str(skipped), "grid_host": socket.gethostname(),
+        "cells_failed": "0", "cells_skipped": str(skipped), "cells_other_code": str(len(other)),
+        "rerun_other_code": str(rerun_other_code).lower(), "grid_host": socket.gethostname(),
         "grid_pid": _process_token(os.getpid()), "grid_heartbeat": f"{time.time():.0f}",
         "executor": executor.kind, "workers": str(executor.workers or "cluster CPUs"),
     }
-    head = _describe_start(grid, command, executor, skipped, len(todo), started)
+    head = _describe_start(grid, command, executor, skipped, len(todo), started, len(other), rerun_other_code)
     parent = tracker.start_run(f"grid {grid.path.name}", tags, description=head + "\n\nEnded: still running.")
     parent.log_text(grid.text, "grid.yaml")
     parent.log_text(_cells_csv(plan(grid, state)), "cells.csv")
@@ -346,7 +366,7 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
     _end_parent(parent, head, ending, started, skipped, writer, 0, "FINISHED" if not writer.failed else "FAILED")
     wall = time.time() - started
     return GridOutcome(parent.run_id, tracker.experiment_id, tracker.uri, len(grid.cells), skipped,
-                       len(writer.finished), list(writer.failed), wall)
+                       len(writer.finished), list(writer.failed), wall, len(other), rerun_other_code)
 
 
 def _bury(client, state: StoreState) -> None:
@@ -363,7 +383,7 @@ def _bury(client, state: StoreState) -> None:
 
 
 def _describe_start(grid: Grid, command: str, executor: Executor, skipped: int, todo: int,
-                    started: float) -> str:
+                    started: float, other_code: int = 0, rerun_other_code: bool = False) -> str:
     s = grid.spec
     axes = (f"{', '.join(s.agents)} x {', '.join(s.envs)} x error rates {', '.join(f'{e:g}' for e in s.error_rates)}"
             f" x seeds {', '.join(map(str, s.seeds))}")
@@ -372,7 +392,10 @@ def _describe_start(grid: Grid, command: str, executor: Executor, skipped: int, 
     return (f"Grid `{grid.path}`: {len(grid.cells)} cells ({axes}).\n\n"
             f"Started {time.strftime('%Y-%m-%d %H:%M:%S', time.localtime(started))} on {socket.gethostname()}: "
             f"`{command}` ({executor.kind} executor, {executor.workers or 'all cluster CPUs as'} workers).\n\n"
-            f"At start: {skipped} cells already finished (skipped), {todo} to run.")
+            f"At start: {skipped} cells already finished (skipped), {todo} to run"
+            + (f"; {other_code} finished cells were made by another commit"
+               + (" (run again: --rerun-other-code)" if rerun_other_code else " (skipped)") if other_code else "")
+            + ".")
 
 
 def _end_parent(parent: MlflowRun, head: str, ending: str, started: float, skipped: int,

@@ -265,8 +265,9 @@ def test_a_cell_that_raises_or_whose_worker_dies_fails_alone(tmp_path):
     path = write_grid(tmp_path / "failing.yaml", **grid)
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
     proc = run_cli("grid", str(path), "-j", "2", "--tracking-uri", store, cwd=ROOT)
-    assert proc.returncode == 2, proc.stderr  # the exit status is the number of failed cells
+    assert proc.returncode == 1, proc.stderr  # some cells failed: 1 (2 is for bad input only)
     assert "3 cells, 0 already done, 1 finished, 2 failed" in proc.stderr
+    assert "2 of 3 cells failed" in proc.stderr
     runs = runs_of(store, "failing")
     cells = {(r.data.tags["env"], r.data.tags["seed"]): r for r in children(runs)}
     assert len(cells) == 3
@@ -289,6 +290,44 @@ def test_a_cell_that_raises_or_whose_worker_dies_fails_alone(tmp_path):
     assert parent.data.tags["cells_done"] == "1"
     assert "2 failed" in parent.data.tags["mlflow.note.content"]
     assert proc.stderr.count("failed: ddpg") == 2
+
+
+# -- provenance on resume ---------------------------------------------------------------------------
+
+
+def test_resume_counts_cells_made_by_another_commit_and_reruns_them_on_request(tmp_path):
+    from harness.executors import LocalExecutor
+    from harness.orchestrator import run_grid
+    from harness.provenance import GIT_COMMIT, current_commit
+
+    grid = dict(TINY_GRID, agents=["ddpg"], error_rates=[0.0], overrides={"ddpg": dict(TINY)})
+    path = write_grid(tmp_path / "prov.yaml", **grid)
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    first = run_grid(load_grid(path), LocalExecutor(1), store, "prov")
+    assert (first.finished, first.failed, first.other_code) == (2, [], 0)
+    runs = runs_of(store, "prov")
+    assert all(r.data.tags[GIT_COMMIT] == current_commit() for r in runs)  # parent and cells
+    # One cell as if an earlier commit had made it.
+    old = next(r for r in children(runs) if r.data.tags["seed"] == "1")
+    MlflowClient(store).set_tag(old.info.run_id, GIT_COMMIT, "0" * 40)
+
+    again = run_cli("grid", str(path), "--tracking-uri", store, cwd=ROOT)
+    assert again.returncode == 0, again.stderr
+    assert "2 already done, 0 finished" in again.stderr
+    assert "1 finished cells were made by another commit: skipped; --rerun-other-code reruns them" in again.stderr
+    rerun = run_cli("grid", str(path), "--rerun-other-code", "--tracking-uri", store, cwd=ROOT)
+    assert rerun.returncode == 0, rerun.stderr
+    assert "1 already done, 1 finished, 0 failed" in rerun.stderr
+    cells = children(runs_of(store, "prov"))
+    assert len(cells) == 3
+    new = [r for r in cells if r.data.tags["seed"] == "1" and r.info.run_id != old.info.run_id]
+    assert len(new) == 1 and new[0].data.tags[GIT_COMMIT] == current_commit()
+    parent = max(parents(runs_of(store, "prov")), key=lambda r: r.info.start_time)
+    assert parent.data.tags["cells_other_code"] == "1" and parent.data.tags["rerun_other_code"] == "true"
+    # Now every cell has a run of this commit: nothing is left to rerun.
+    last = run_cli("grid", str(path), "--rerun-other-code", "--tracking-uri", store, cwd=ROOT)
+    assert last.returncode == 0 and "2 already done, 0 finished" in last.stderr
+    assert "another commit" not in last.stderr
 
 
 # -- validation --------------------------------------------------------------------------------------

@@ -17,8 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "grid", help="run a grid of cells (agents x envs x error rates x seeds), resumable, into MLflow",
         description="Expand a grid file (studies/*.yaml) to cells and run them in parallel processes or on "
                     "Ray, one MLflow child run per cell under one parent run. Started again, it skips the "
-                    "cells that already have a FINISHED run. Exit status: the number of failed cells "
-                    "(at most 100); 2 for bad input.")
+                    "cells that already have a FINISHED run. Exit status: 0 when every cell finished, 1 when "
+                    "some failed (the count is on stderr and on the parent run), 2 for bad input.")
     p.add_argument("file", help="grid file, e.g. studies/quick.yaml")
     p.add_argument("-j", "--jobs", type=positive_int, default=None,
                    help="parallel workers (default: the CPU count; ray: the cluster's CPUs)")
@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ray-address", default=None,
                    help="Ray cluster to use, e.g. ray://head:10001 or auto (default: start a local Ray)")
     p.add_argument("--dry-run", action="store_true", help="print the cells and which are done; run nothing")
+    p.add_argument("--rerun-other-code", action="store_true",
+                   help="also rerun finished cells whose runs were made by another git commit (tag "
+                        "ppmp.git_commit; runs from before commits were recorded count as another)")
     p.add_argument("--vectorize-seeds", type=positive_int, default=1, metavar="S",
                    help="train up to S seeds of a cell together in one worker, their updates batched "
                         "(each seed still its own run; default 1: off, as on CPUs it does not pay, see README)")
@@ -37,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def handle(args: argparse.Namespace) -> int:
     from harness.grid import load_grid
     from harness.orchestrator import plan, read_state, run_grid
+    from harness.provenance import current_commit
     from harness.tracking import check_tracking_uri, resolve_tracking_uri
 
     if args.ray_address and args.executor != "ray":
@@ -46,7 +50,10 @@ def handle(args: argparse.Namespace) -> int:
     uri = resolve_tracking_uri(args.tracking_uri)
     check_tracking_uri(uri)
     if args.dry_run:
-        _print_plan(plan(grid, read_state(uri, experiment)), experiment, uri)
+        state = read_state(uri, experiment)
+        _print_plan(plan(grid, state), experiment, uri)
+        _print_other_code(len(state.other_code(current_commit()) & {c.key for c in grid.cells}),
+                          args.rerun_other_code, sys.stdout)
         return 0
 
     from harness.executors import make_executor
@@ -55,19 +62,29 @@ def handle(args: argparse.Namespace) -> int:
     stop = _StopFlag()
     with GridProgress() as progress:
         outcome = run_grid(grid, executor, uri, experiment, progress, stop_requested=stop,
-                           seeds_per_task=args.vectorize_seeds)
+                           seeds_per_task=args.vectorize_seeds, rerun_other_code=args.rerun_other_code)
     err = sys.stderr
     ran = outcome.finished + len(outcome.failed)
     rate = f", {ran / outcome.wall_seconds * 3600:.1f} cells/h" if ran and outcome.wall_seconds > 0 else ""
     print(f"grid {grid.path.name}: {outcome.total} cells, {outcome.skipped} already done, {outcome.finished} "
           f"finished, {len(outcome.failed)} failed in {outcome.wall_seconds:.0f}s{rate}; experiment "
           f"{experiment!r} (parent run {outcome.parent_run_id}), store {outcome.tracking_uri}", file=err)
+    _print_other_code(outcome.other_code, outcome.reran_other_code, err)
     for cell in outcome.failed:
         print(f"  failed: {cell.name} (cell {cell.key}); its traceback.txt says why; run the grid again to "
               "retry", file=err)
     print(f"open it: ppmp ui --tracking-uri {outcome.tracking_uri}  (or: mlflow ui --backend-store-uri "
           f"{outcome.tracking_uri}), then #/experiments/{outcome.experiment_id}", file=err)
-    return min(len(outcome.failed), 100)
+    if outcome.failed:
+        print(f"{len(outcome.failed)} of {outcome.total} cells failed", file=err)
+        return 1
+    return 0
+
+
+def _print_other_code(n: int, rerun: bool, file) -> None:
+    if n:
+        print(f"{n} finished cells were made by another commit: "
+              + ("rerun (--rerun-other-code)" if rerun else "skipped; --rerun-other-code reruns them"), file=file)
 
 
 class _StopFlag:
