@@ -11,6 +11,7 @@ from pathlib import Path
 from reports import metrics as M
 from reports.data import ReportDataError, RunFrame, load_frame, load_human, load_sensitivity
 from reports.figures import FIGURES, FigureData, Skipped, save, theme
+from reports.provenance import append_code_versions
 from reports.summary import write_summary
 
 log = logging.getLogger(__name__)
@@ -131,6 +132,7 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
               f"{len(loaded.frame)} episodes)."]
     notes = _notes(cfg, loaded, skipped, thresholds)
     files += write_summary(cfg.out, agg, poi, summaries, cfg.reference, header, notes)
+    append_code_versions(cfg.out / "summary.md", sel.runs)
 
     run_id = _log_report_run(cfg, loaded, files) if cfg.log_to_mlflow else None
     return ReportResult(files, skipped, loaded, run_id, seconds)

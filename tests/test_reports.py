@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import itertools
-import shutil
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
 
+from harness.provenance import GIT_COMMIT, GIT_DIRTY, current_commit
 from reports import metrics as M
 from reports.data import ReportDataError, load_frame, load_human, load_sensitivity
 from reports.style import AGENT_COLORS, SPARE_COLORS, agent_color
@@ -35,8 +36,12 @@ def grid(tmp_path_factory) -> dict:
 
 
 def copy_store(grid: dict, dest: Path) -> str:
-    """The grid's store as a separate file (tests that add runs must not change the shared one)."""
-    shutil.copy(grid["root"] / "mlflow.db", dest / "mlflow.db")
+    """The grid's store as a separate file (tests that add runs must not change the shared one).
+
+    SQLite's backup, not a file copy: the store is in WAL mode and this process still holds it
+    open, so recent writes may be in ``mlflow.db-wal`` rather than in ``mlflow.db``."""
+    with sqlite3.connect(grid["root"] / "mlflow.db") as src, sqlite3.connect(dest / "mlflow.db") as dst:
+        src.backup(dst)
     return f"sqlite:///{dest / 'mlflow.db'}"
 
 
@@ -252,6 +257,7 @@ def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, t
     exp = client.get_experiment_by_name(EXPERIMENT)
     reports = client.search_runs([exp.experiment_id], "tags.`ppmp.kind` = 'report'")
     assert len(reports) == 1 and reports[0].info.status == "FINISHED"
+    assert reports[0].data.tags[GIT_COMMIT] == current_commit()
     logged = {a.path for a in client.list_artifacts(reports[0].info.run_id, "figures")}
     assert {f"figures/{s}.png" for s in FIGURE_STEMS} <= logged
 
@@ -260,6 +266,27 @@ def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, t
     assert status == 0, err
     assert "read from cache" in err
     assert len(client.search_runs([exp.experiment_id], "tags.`ppmp.kind` = 'report'")) == 1
+
+
+def test_summary_says_which_cells_come_from_which_commit_when_the_code_versions_mix(grid, tmp_path, capsys):
+    uri = copy_store(grid, tmp_path)
+    client = MlflowClient(uri)
+    children = [client.get_run(rid) for rid in sorted(grid["children"])]
+    for run in children:
+        client.set_tag(run.info.run_id, GIT_DIRTY, "false")
+    old = children[0]
+    client.set_tag(old.info.run_id, GIT_COMMIT, "abcdef1234567890" * 2 + "abcdef12")
+    out = tmp_path / "out"
+    status, err = report_in_process(capsys, "--experiment", EXPERIMENT, "--tracking-uri", uri, "--out", str(out),
+                                    "--formats", "png", "--reps", "200", "--no-log")
+    assert status == 0, err
+    summary = (out / "summary.md").read_text()
+    assert "## Code versions" in summary and "from 2 code versions" in summary
+    t = old.data.tags
+    label = f"{t['agent']} {t['env']} err={t['error_rate']} seed={t['seed']}"
+    assert f"| `abcdef123456` | 1 | 0 | {label} |" in summary
+    assert f"| `{current_commit()[:12]}` | {len(children) - 1} | 0 | all the others |" in summary
+    assert "uncommitted changes" not in summary
 
 
 def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_path, capsys):
