@@ -45,7 +45,7 @@ class Transition:
 
 
 class Agent(abc.ABC):
-    """Base class for every agent; see DESIGN.md section 3 for the protocol.
+    """Base class for every agent: the protocol that harness/loop.py drives, step by step.
 
     Subclasses set ``name``, ``config_cls`` and ``takes_feedback`` and get
     their randomness only from the ``rng`` passed in (numpy for sampling and

@@ -1,7 +1,8 @@
 """Executors: where a grid's cells run (local worker processes, or Ray tasks).
 
 Workers never touch the tracking store. A worker runs a *task* (a tuple of
-cells; one cell today, several seeds of one cell once seeds are vectorised)
+cells: one, or with ``--vectorize-seeds`` several seeds of one cell trained
+in lockstep)
 and reports everything as events (``Started``, ``Log``, ``Progress``,
 ``Done``) that the executor hands, in order per cell, to the grid process,
 which is the only writer of the store (see harness/orchestrator.py). So
@@ -42,7 +43,7 @@ class Task:
     """What one worker runs in one go: cells in order, after importing ``imports``."""
 
     cells: tuple[Cell, ...]
-    """The cells (one today; a list so that a task can later train several seeds at once)."""
+    """One cell, or (``vectorized``) several seeds of one cell."""
     imports: tuple[str, ...] = ()
     """Modules that register custom envs or agents (the grid's ``imports``)."""
     vectorized: bool = False

@@ -1,6 +1,6 @@
 """The interaction loop: one run = env x agent x teacher x seed x budget.
 
-Per step (DESIGN.md section 3): propose -> teacher feedback -> correct ->
+Per step: propose -> teacher feedback -> correct ->
 env step -> observe -> update. Greedy evaluations (no noise, no feedback)
 give the honest learning curve beside the noisy training return.
 """
@@ -97,7 +97,7 @@ class RunResult:
 
 
 def run_tags(config: RunConfig, teacher_name: str | None = None) -> dict[str, str]:
-    """The tags every run carries (DESIGN.md tracking schema)."""
+    """The tags every run carries (the schema of harness/tracking.py, README "What a run records")."""
     teacher = config.resolved_teacher()
     return {
         "agent": config.agent,

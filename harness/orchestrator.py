@@ -9,9 +9,10 @@ other machines.
 
 Resume: a cell whose ``cell_key`` has a FINISHED run in the experiment is
 skipped (``rerun_other_code`` reruns those whose finished runs all come from
-another commit, by their ``ppmp.git_commit`` tag; harness/provenance.py). A RUNNING cell run whose grid process is gone (killed) is marked
-KILLED at the next start, with its grid's parent run, so it never counts as
-done and the cell runs again.
+another commit, by their ``ppmp.git_commit`` tag; harness/provenance.py). A
+RUNNING cell run whose grid process is gone (killed) is marked KILLED at the
+next start, with its grid's parent run, so it never counts as done and the
+cell runs again.
 """
 
 from __future__ import annotations

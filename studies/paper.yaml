@@ -5,7 +5,7 @@
 # Episodes as in the paper: 200 for Pendulum and Mountain Car, 500 for Lunar Lander.
 # This is days of CPU time (estimate in the README); run it on many cores or a Ray cluster:
 #   ppmp grid studies/paper.yaml -j 16
-#   ppmp grid studies/paper.yaml --executor ray --ray-address auto --tracking-uri http://mlflow:5000
+#   ppmp grid studies/paper.yaml --executor ray --ray-address auto   (workers never open the store)
 # It is resumable: started again, it skips every cell that already has a FINISHED run.
 #
 # Keys (every one is validated before anything runs):

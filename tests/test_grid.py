@@ -21,7 +21,7 @@ from harness.grid import GridError, load_grid, parse_grid
 from harness.orchestrator import plan, read_state
 from tests.conftest import ROOT, TINY, run_cli
 
-#: Metrics every cell run must have at every episode (DESIGN.md tracking schema).
+#: Metrics every cell run must have at every episode (README "What a run records").
 PER_EPISODE = {"train/return", "feedback/rate", "feedback/count", "feedback/cumulative", "feedback/errors",
                "env/steps", "episode/length"}
 EPISODES, EVAL_EVERY = 4, 2

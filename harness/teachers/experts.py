@@ -61,9 +61,10 @@ def partial_lunar_lander_expert(obs: np.ndarray, hover_offset: float = 0.2) -> n
 
     It navigates to the pad and hovers just above it until the time limit
     (mean return about 6 over 10 seeds, no landing), the paper's "oracle that
-    only knows how to fly". DESIGN.md first proposed flooring the main engine
+    only knows how to fly". The design first proposed flooring the main engine
     at 0.2; measured, that lander climbs out of the picture (return about
-    -2000), which is not flying, so the offset variant replaced it.
+    -2000), which is not flying, so the offset variant replaced it (ARCHITECTURE.md,
+    "Partial LunarLander oracle").
     """
     seen = np.array(obs, dtype=np.float32, copy=True)
     seen[1] -= hover_offset
