@@ -333,49 +333,7 @@ def load_frame(uri: str, experiment: str, cache_dir: Path | None = None, workers
     return RunFrame(frame, selection, False, seconds, dropped)
 
 
-# -- the other experiments: the Optuna study and the human sessions ----------------------------------
-
-#: Names a sensitivity trial may give N_Q and N_P (the study's own, or the flattened agent config's).
-SENSITIVITY_PARAMS = {"n_q": ("n_q", "agent.n_q"), "n_p": ("n_p", "agent.n_p")}
-SENSITIVITY_METRIC = "objective"
-
-
-def load_sensitivity(uri: str, experiment: str = "sensitivity") -> pd.DataFrame | None:
-    """Finished trial runs with params n_q, n_p and metric ``objective``; None when there are none.
-
-    Schema (studies/sensitivity.py): one run per Optuna trial (tag kind=trial,
-    optuna.state), params ``n_q`` and ``n_p``, metric ``objective`` = mean
-    training return over the first 15000 env steps, averaged over the trial's
-    seeds; its seed runs are nested under it (they have no ``objective``).
-    """
-    from harness.tracking import get_client
-
-    client = get_client(uri)
-    exp = client.get_experiment_by_name(experiment)
-    if exp is None or exp.lifecycle_stage == "deleted":
-        return None
-    rows = []
-    for run in search_all_runs(client, exp.experiment_id):
-        if run.info.status != "FINISHED" or SENSITIVITY_METRIC not in run.data.metrics:
-            continue
-        if run.data.tags.get("optuna.state", "COMPLETE") != "COMPLETE":  # pruned or failed trials
-            continue
-        params, values = run.data.params, {}
-        for col, names in SENSITIVITY_PARAMS.items():
-            found = next((params[n] for n in names if n in params), None)
-            try:
-                values[col] = float(found) if found is not None else None
-            except ValueError:
-                values[col] = None
-        if values["n_q"] is None or values["n_p"] is None:
-            continue
-        env = run.data.tags.get("env") or params.get("env") or ""
-        budget = params.get("budget_steps", "")
-        rows.append({"run_id": run.info.run_id, "env": env, **values,
-                     "budget_steps": int(budget) if budget.isdigit() else -1,
-                     "objective": float(run.data.metrics[SENSITIVITY_METRIC])})
-    return pd.DataFrame(rows) if rows else None
-
+# -- the other experiment: the human sessions ------------------------------------------------------
 
 def load_human(uri: str, experiment: str = "human", cache_dir: Path | None = None,
                workers: int = 8) -> pd.DataFrame | None:

@@ -50,8 +50,6 @@ class FigureData:
     cache_dir: Path | None = None
     teacher_episodes: int = 10
     """Rollouts of the partial teacher (and the full oracle) for their reference lines."""
-    sensitivity: pd.DataFrame | None = None
-    """Optuna trials: n_q, n_p, objective (reports.data.load_sensitivity), or None."""
     human: pd.DataFrame | None = None
     """Tidy frame of the human sessions, or None."""
 
@@ -404,54 +402,7 @@ def partial_oracle(data: FigureData) -> Figure:
     return fig
 
 
-# -- 5. sensitivity ----------------------------------------------------------------------------------
-
-def sensitivity(data: FigureData) -> Figure:
-    """N_Q x N_P from the Optuna study: the objective (mean return over the first 15000 env steps)."""
-    trials = data.sensitivity
-    if trials is None or trials.empty:
-        raise Skipped("no finished trials with params n_q, n_p and metric objective in the sensitivity experiment")
-    trials = trials.copy()
-    for col in ("n_q", "n_p"):
-        if np.all(np.mod(trials[col], 1) == 0):
-            trials[col] = trials[col].astype(int)
-    budgets = sorted(set(trials["budget_steps"]) - {-1}) if "budget_steps" in trials else []
-    what = (f"mean training return,\nfirst {budgets[0]} env steps" if len(budgets) == 1
-            else "objective (mean training return)")
-    fig = Figure(figsize=(3 * PANEL_W, PANEL_H + 1.0), layout="constrained")
-    left, right = fig.subfigures(1, 2, width_ratios=[1, 2])
-    ax = left.subplots()
-    points = ax.scatter(trials["n_q"], trials["n_p"], c=trials["objective"], cmap="viridis", s=40,
-                        edgecolor="0.3", lw=0.4)
-    paper = (4000, 1500)
-    inside = (trials["n_q"].min() <= paper[0] <= trials["n_q"].max()
-              and trials["n_p"].min() <= paper[1] <= trials["n_p"].max())
-    if inside:  # only where it does not stretch the axes away from the trials
-        ax.scatter([paper[0]], [paper[1]], marker="*", s=160, facecolor="none", edgecolor="black", lw=1.0,
-                   label="paper's values")
-        ax.legend(loc="best", fontsize="x-small", frameon=True)
-    left.colorbar(points, ax=ax, label=what)
-    ax.set_xlabel("$N_Q$ (samples before the Q-filter)")
-    ax.set_ylabel("$N_P$ (samples before the predictor)")
-    ax.set_title(f"{len(trials)} trials")
-    axes = right.subplots(1, 2, sharey=True)
-    for ax, col, name in ((axes[0], "n_q", "$N_Q$"), (axes[1], "n_p", "$N_P$")):
-        if trials[col].nunique() <= 8:  # a grid: one box per value, as in the paper
-            order = sorted(trials[col].unique())
-            sns.boxplot(data=trials, x=col, y="objective", order=order, ax=ax, color=agent_color("ppmp"),
-                        fill=False, width=0.5, fliersize=0)
-            sns.stripplot(data=trials, x=col, y="objective", order=order, ax=ax, color="0.25", size=3)
-        else:
-            sns.scatterplot(data=trials, x=col, y="objective", ax=ax, color=agent_color("ppmp"), s=20)
-        ax.set_xlabel(name)
-        ax.set_title(f"objective vs {name}")
-    axes[0].set_ylabel(what)
-    envs = sorted(set(trials["env"]) - {""}) if "env" in trials else []
-    fig.suptitle("Sensitivity of PPMP to $N_Q$ and $N_P$" + (f" · {', '.join(envs)}" if envs else ""))
-    return fig
-
-
-# -- 6. human sessions -------------------------------------------------------------------------------
+# -- 5. human sessions -------------------------------------------------------------------------------
 
 def human_sessions(data: FigureData) -> Figure:
     """Per env: the training return and feedback rate of runs taught by people (paper Fig. 5 left)."""
@@ -488,7 +439,6 @@ FIGURES: dict[str, Callable[[FigureData], Figure]] = {
     "robustness_final": robustness_final,
     "feedback_efficiency": feedback_efficiency,
     "partial_oracle": partial_oracle,
-    "sensitivity": sensitivity,
     "human": human_sessions,
 }
 

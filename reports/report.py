@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from reports import metrics as M
-from reports.data import ReportDataError, RunFrame, load_frame, load_human, load_sensitivity
+from reports.data import ReportDataError, RunFrame, load_frame, load_human
 from reports.figures import FIGURES, FigureData, Skipped, save, theme
 from reports.provenance import append_code_versions
 from reports.summary import write_summary
@@ -48,7 +48,6 @@ class ReportConfig:
     formats: tuple[str, ...] = ("png", "pdf")
     log_to_mlflow: bool = True
     """Log the figures and tables as artifacts of a report run in the experiment."""
-    sensitivity_experiment: str = "sensitivity"
     human_experiment: str = "human"
     workers: int = 8
     """Threads fetching metric histories."""
@@ -107,7 +106,6 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
 
     data = FigureData(loaded.frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
                       cfg.teacher_episodes,
-                      sensitivity=load_sensitivity(cfg.tracking_uri, cfg.sensitivity_experiment),
                       human=load_human(cfg.tracking_uri, cfg.human_experiment, cfg.cache, cfg.workers))
     files: list[Path] = []
     skipped: dict[str, str] = {}
@@ -161,6 +159,8 @@ def _notes(cfg: ReportConfig, loaded: RunFrame, skipped: dict[str, str],
         notes.append(f"Partial-oracle reference lines: the partial teacher and the full oracle flown on their own "
                      f"for {cfg.teacher_episodes} episodes from reset seeds 0..{cfg.teacher_episodes - 1}, "
                      "with the runs' episode cap.")
+    notes.append("Sensitivity to N_Q and N_P (paper Fig. 5, top right): `ppmp study` draws it, sensitivity.png "
+                 "in its --out (`ppmp study --report-only` redraws it from the study's storage).")
     notes.append(f"Bootstrap: {cfg.reps} replicates for the tables, {cfg.curve_reps} per curve point, "
                  f"seed {cfg.seed}; percentile intervals.")
     notes.append(f"Run set key `{sel.key()}`" + (" (read from the cache)." if loaded.from_cache else "."))

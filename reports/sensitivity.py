@@ -22,10 +22,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import seaborn as sns  # noqa: E402
 
-log = logging.getLogger(__name__)
+from reports.style import agent_color  # noqa: E402
 
-#: One colour per agent across every figure (seaborn's colour-blind palette, in this order).
-AGENT_ORDER = ("ppmp", "pmp", "ddpg", "dcoach", "ddpg-authors")
+log = logging.getLogger(__name__)
 
 #: Axis labels with the paper's symbols for PPMP's fields.
 LABELS = {
@@ -46,12 +45,6 @@ SYMBOLS = {"n_q": r"$N_Q$", "n_p": r"$N_P$", "resolution": r"$d$", "c_s": r"$c_s
 
 #: Up to this many distinct values a parameter is drawn as boxes, above as a scatter.
 MAX_BOXES = 12
-
-
-def agent_colour(agent: str) -> tuple[float, float, float]:
-    palette = sns.color_palette("colorblind", 10)
-    index = AGENT_ORDER.index(agent) if agent in AGENT_ORDER else len(AGENT_ORDER) + hash(agent) % 4
-    return palette[index % len(palette)]
 
 
 @dataclass(frozen=True)
@@ -86,7 +79,7 @@ def sensitivity_figure(seeds: pd.DataFrame, params: list[str], *, agent: str, en
     parameters a last panel shows the mean per combination.
     """
     sns.set_theme(style="whitegrid", context="notebook")
-    colour = agent_colour(agent)
+    colour = agent_color(agent)  # the agent's colour in every other figure (reports/style.py)
     gridded = [p for p in params if (p in discrete if discrete is not None else seeds[p].nunique() <= MAX_BOXES)]
     heat = len(params) == 2 and len(gridded) == 2
     n = len(params) + int(heat)
@@ -96,7 +89,7 @@ def sensitivity_figure(seeds: pd.DataFrame, params: list[str], *, agent: str, en
     for ax, p in zip(axes, params):
         if p in gridded:
             order = sorted(seeds[p].unique())
-            sns.boxplot(data=seeds, x=p, y="return", order=order, color=colour, ax=ax, width=0.6,
+            sns.boxplot(data=seeds, x=p, y="return", order=order, color=colour, ax=ax, width=0.6, saturation=1,
                         showfliers=False, boxprops={"alpha": 0.55})
             sns.stripplot(data=seeds, x=p, y="return", order=order, color="0.15", size=4, jitter=0.15,
                           ax=ax, alpha=0.8)

@@ -13,7 +13,7 @@ from mlflow.tracking import MlflowClient
 
 from harness.provenance import GIT_COMMIT, GIT_DIRTY, current_commit
 from reports import metrics as M
-from reports.data import ReportDataError, load_frame, load_human, load_sensitivity
+from reports.data import ReportDataError, load_frame, load_human
 from reports.style import AGENT_COLORS, SPARE_COLORS, agent_color
 from tests.conftest import TINY, run_cli
 from tests.tiny_grid import Budget, Cell, build_grid, rerun_cell, tiny_cells
@@ -218,6 +218,20 @@ def test_every_agent_has_one_colour_and_unknown_agents_a_stable_spare_one():
 
 # -- ppmp report -------------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("agent", ["pmp", "ppmp", "my-new-agent"])
+def test_the_study_figure_boxes_are_the_agents_colour_from_style(agent):
+    import matplotlib.colors as mc
+
+    from reports.sensitivity import sensitivity_figure
+
+    rows = [{"number": i, "seed": s, "state": "COMPLETE", "n_q": q, "n_p": p, "return": -900.0 + 3 * q + 5 * p + s}
+            for i, (q, p) in enumerate(itertools.product((0, 20), (0, 20))) for s in (0, 1)]
+    fig = sensitivity_figure(pd.DataFrame(rows), ["n_q", "n_p"], agent=agent, env="Pendulum-v1",
+                             budget_steps=400, n_trials=4)
+    boxes = {mc.to_hex(patch.get_facecolor()[:3]) for ax in fig.axes[:2] for patch in ax.patches}
+    assert boxes == {agent_color(agent)}
+
+
 def report_in_process(capsys, *args: str) -> tuple[int, str]:
     """``ppmp report`` through the CLI's main() in this process (no interpreter start-up per call)."""
     from harness.cli import main
@@ -241,7 +255,7 @@ def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, t
     summary = (out / "summary.md").read_text()
     for label in ("PPMP", "PMP", "D-COACH", "DDPG", "DDPG (authors' settings)"):
         assert f"| {label} |" in summary
-    assert "Figure *sensitivity* skipped" in summary and "Figure *human* skipped" in summary
+    assert "Figure *human* skipped" in summary and "`ppmp study` draws it" in summary
     table = pd.read_csv(out / "summary.csv")
     cells = table[table["metric"] == "final_eval_return"]
     assert len(cells) == len({(c.env_id, c.teacher, c.error_rate, c.agent) for c in grid["cells"]})
@@ -289,7 +303,7 @@ def test_summary_says_which_cells_come_from_which_commit_when_the_code_versions_
     assert "uncommitted changes" not in summary
 
 
-def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_path, capsys):
+def test_human_figure_appears_when_sessions_exist(grid, tmp_path, capsys):
     from harness.config import RunConfig
     from harness.loop import Streams, train
     from harness.teachers import OracleTeacher, RateSchedule
@@ -297,21 +311,6 @@ def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_pa
     from harness.tracking import MlflowTracker
 
     uri = copy_store(grid, tmp_path)
-    # Sensitivity trials as studies/sensitivity.py logs them: params n_q, n_p, metric objective;
-    # the last one was pruned (it does not count even with a value).
-    study = MlflowTracker(uri, "sensitivity")
-    for n_q, n_p, state in ((0, 0, "COMPLETE"), (20, 0, "COMPLETE"), (0, 20, "COMPLETE"), (20, 20, "COMPLETE"),
-                            (40, 40, "PRUNED")):
-        cfg = RunConfig("Pendulum-v1", "ppmp", seed=0, episodes=2, eval_every=0, max_episode_steps=20,
-                        checkpoint=False, agent_overrides={**TINY, "n_q": n_q, "n_p": n_p})
-        tags = {"env": "Pendulum-v1", "kind": "trial", "optuna.state": state}
-        with study.run(f"trial n_q={n_q} n_p={n_p}", tags=tags) as run:
-            result = train(cfg)
-            run.log_params({"n_q": n_q, "n_p": n_p, "budget_steps": 40})
-            run.log_metrics({"objective": float(np.mean(result.train_returns))}, step=0)
-    trials = load_sensitivity(uri)
-    assert sorted(zip(trials["n_q"], trials["n_p"])) == [(0, 0), (0, 20), (20, 0), (20, 20)]
-    assert (trials["budget_steps"] == 40).all()
     # Human sessions: a teacher named "human" (here the oracle stands in for the person) and a participant tag.
     human = MlflowTracker(uri, "human")
     for participant in ("p1", "p2"):
@@ -333,8 +332,8 @@ def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_pa
     status, err = report_in_process(capsys, "--experiment", EXPERIMENT, "--tracking-uri", uri, "--out", str(out),
                                     "--formats", "png", "--no-log", "--reps", "300")
     assert status == 0, err
-    for stem in ("sensitivity", "human"):
-        assert (out / f"{stem}.png").stat().st_size > 5000
+    assert (out / "human.png").stat().st_size > 5000
+    assert not (out / "sensitivity.png").exists()  # the study's figure (reports/sensitivity.py), not the report's
     assert "skipped" not in (out / "summary.md").read_text()
 
 
