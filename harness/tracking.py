@@ -158,16 +158,30 @@ def ensure_store(uri: str) -> None:
     from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
 
     db = sqlite_path(uri)
-    with open(db.parent / f"{db.name}.lock", "a") as lock:
+    try:
+        lock = open(db.parent / f"{db.name}.lock", "a")
+    except OSError as exc:  # a read-only folder: nobody can create or migrate the store there anyway
+        log.debug("no lock beside %s (%s); opening it unlocked", db, exc)
+        _READY.add(uri)
+        return
+    with lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
             SqlAlchemyStore(uri, artifact_root(uri))  # creates the tables / checks the schema
-            with sqlite3.connect(db, timeout=30) as conn:
-                if conn.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
-                    conn.execute("PRAGMA journal_mode=WAL")
+            _use_wal(db)
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
     _READY.add(uri)
+
+
+def _use_wal(db: Path) -> None:
+    """WAL is an optimisation: a store another process holds open in the old mode stays as it is."""
+    try:
+        with sqlite3.connect(db, timeout=10) as conn:
+            if conn.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+                conn.execute("PRAGMA journal_mode=WAL")
+    except sqlite3.OperationalError as exc:
+        log.warning("could not switch %s to WAL mode (%s); it keeps its journal mode", db, exc)
 
 
 def get_client(uri: str):

@@ -19,6 +19,7 @@ from optuna.trial import TrialState
 
 from harness.cli import main as ppmp
 from harness.loop import EpisodeRecord
+from harness.provenance import GIT_COMMIT, current_commit
 from harness.tracking import MlflowTracker
 from studies import distributed as D
 from studies import sensitivity as S
@@ -111,6 +112,8 @@ def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(
         assert seed_run.data.params["agent.n_p"] == trial_run.data.params["n_p"]
     assert {a.path for a in MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").list_artifacts(
         study_run.info.run_id, "study")} >= {"study/trials.csv", "study/sensitivity.png"}
+    # the study, its trials and their seeds' runs all say which code made them
+    assert {r.data.tags[GIT_COMMIT] for kind in ("study", "trial", "seed") for r in runs[kind]} == {current_commit()}
 
 
 def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplicated(tmp_path):
