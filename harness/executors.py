@@ -2,9 +2,8 @@
 
 Workers never touch the tracking store. A worker runs a *task* (a tuple of
 cells: one, or with ``--vectorize-seeds`` several seeds of one cell trained
-in lockstep)
-and reports everything as events (``Started``, ``Log``, ``Progress``,
-``Done``) that the executor hands, in order per cell, to the grid process,
+in lockstep) and reports everything as events (``Started``, ``Log``,
+``Progress``, ``Done``) that the executor hands, in order per cell, to the grid process,
 which is the only writer of the store (see harness/orchestrator.py). So
 SQLite's "database is locked" cannot lose a metric however many workers run.
 

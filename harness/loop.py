@@ -1,7 +1,7 @@
 """The interaction loop: one run = env x agent x teacher x seed x budget.
 
-Per step: propose -> teacher feedback -> correct ->
-env step -> observe -> update. Greedy evaluations (no noise, no feedback)
+Per step: propose -> teacher feedback -> correct -> env step -> observe ->
+update. Greedy evaluations (no noise, no feedback)
 give the honest learning curve beside the noisy training return.
 """
 

@@ -97,5 +97,3 @@ def current_tags() -> dict[str, str]:
 
 def current_commit() -> str:
     return current_tags()[GIT_COMMIT]
-
-

@@ -1,9 +1,10 @@
 """Tracking: the Tracker protocol, an in-memory tracker for tests, and the MLflow tracker.
 
-Schema (ARCHITECTURE.md, README "What a run records"): experiment = study; run tags agent, env, error_rate, seed,
-teacher, cell_key; params = the flattened resolved config; metrics per episode
-(step = episode); artifacts: config YAML, per-episode CSV, final checkpoint. Every run also
-carries the provenance tags of harness/provenance.py.
+Schema (README, "What a run records"): experiment = study; run tags agent,
+env, error_rate, seed, teacher, cell_key and the provenance tags of
+harness/provenance.py; params = the flattened resolved config; metrics per
+episode (step = episode); artifacts: config YAML, per-episode CSV, final
+checkpoint.
 """
 
 from __future__ import annotations
