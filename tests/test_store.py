@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 import mlflow
-import pytest
 from mlflow.tracking import MlflowClient
 
 from harness import provenance as prov
@@ -68,8 +67,10 @@ def test_git_state_names_the_commit_and_whether_the_tree_is_dirty(tmp_path):
     assert prov.git_state(tmp_path / "site") == (prov.NOT_A_CHECKOUT, "n/a")
 
 
-@pytest.mark.parametrize("lib", ["torch", "gymnasium", "mlflow", "numpy", "ppmp-harness"])
-def test_provenance_tags_name_every_library_python_cpu_and_host(lib):
+def test_provenance_tags_name_every_library_python_cpu_and_host():
     tags = prov.provenance_tags()
-    assert tags[prov.VERSION + lib] not in ("", "not installed")
-    assert tags[prov.PYTHON].count(".") == 2 and tags[prov.CPU] and tags[prov.HOST]
+    for lib in ("torch", "gymnasium", "mlflow", "numpy", "ppmp-harness"):
+        assert tags[prov.VERSION + lib] not in ("", "not installed"), lib
+    assert tags[prov.VERSION + "torch"] == __import__("torch").__version__
+    assert tags[prov.PYTHON] == ".".join(map(str, sys.version_info[:3]))
+    assert tags[prov.CPU] and tags[prov.HOST]
