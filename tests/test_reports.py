@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import itertools
-import shutil
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +11,9 @@ import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
 
+from harness.provenance import GIT_COMMIT, GIT_DIRTY, current_commit
 from reports import metrics as M
-from reports.data import ReportDataError, load_frame, load_human, load_sensitivity
+from reports.data import ReportDataError, load_frame, load_human
 from reports.style import AGENT_COLORS, SPARE_COLORS, agent_color
 from tests.conftest import TINY, run_cli
 from tests.tiny_grid import Budget, Cell, build_grid, rerun_cell, tiny_cells
@@ -35,8 +36,12 @@ def grid(tmp_path_factory) -> dict:
 
 
 def copy_store(grid: dict, dest: Path) -> str:
-    """The grid's store as a separate file (tests that add runs must not change the shared one)."""
-    shutil.copy(grid["root"] / "mlflow.db", dest / "mlflow.db")
+    """The grid's store as a separate file (tests that add runs must not change the shared one).
+
+    SQLite's backup, not a file copy: the store is in WAL mode and this process still holds it
+    open, so recent writes may be in ``mlflow.db-wal`` rather than in ``mlflow.db``."""
+    with sqlite3.connect(grid["root"] / "mlflow.db") as src, sqlite3.connect(dest / "mlflow.db") as dst:
+        src.backup(dst)
     return f"sqlite:///{dest / 'mlflow.db'}"
 
 
@@ -213,6 +218,20 @@ def test_every_agent_has_one_colour_and_unknown_agents_a_stable_spare_one():
 
 # -- ppmp report -------------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("agent", ["pmp", "ppmp", "my-new-agent"])
+def test_the_study_figure_boxes_are_the_agents_colour_from_style(agent):
+    import matplotlib.colors as mc
+
+    from reports.sensitivity import sensitivity_figure
+
+    rows = [{"number": i, "seed": s, "state": "COMPLETE", "n_q": q, "n_p": p, "return": -900.0 + 3 * q + 5 * p + s}
+            for i, (q, p) in enumerate(itertools.product((0, 20), (0, 20))) for s in (0, 1)]
+    fig = sensitivity_figure(pd.DataFrame(rows), ["n_q", "n_p"], agent=agent, env="Pendulum-v1",
+                             budget_steps=400, n_trials=4)
+    boxes = {mc.to_hex(patch.get_facecolor()[:3]) for ax in fig.axes[:2] for patch in ax.patches}
+    assert boxes == {agent_color(agent)}
+
+
 def report_in_process(capsys, *args: str) -> tuple[int, str]:
     """``ppmp report`` through the CLI's main() in this process (no interpreter start-up per call)."""
     from harness.cli import main
@@ -236,7 +255,7 @@ def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, t
     summary = (out / "summary.md").read_text()
     for label in ("PPMP", "PMP", "D-COACH", "DDPG", "DDPG (authors' settings)"):
         assert f"| {label} |" in summary
-    assert "Figure *sensitivity* skipped" in summary and "Figure *human* skipped" in summary
+    assert "Figure *human* skipped" in summary and "`ppmp study` draws it" in summary
     table = pd.read_csv(out / "summary.csv")
     cells = table[table["metric"] == "final_eval_return"]
     assert len(cells) == len({(c.env_id, c.teacher, c.error_rate, c.agent) for c in grid["cells"]})
@@ -252,6 +271,7 @@ def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, t
     exp = client.get_experiment_by_name(EXPERIMENT)
     reports = client.search_runs([exp.experiment_id], "tags.`ppmp.kind` = 'report'")
     assert len(reports) == 1 and reports[0].info.status == "FINISHED"
+    assert reports[0].data.tags[GIT_COMMIT] == current_commit()
     logged = {a.path for a in client.list_artifacts(reports[0].info.run_id, "figures")}
     assert {f"figures/{s}.png" for s in FIGURE_STEMS} <= logged
 
@@ -262,7 +282,28 @@ def test_report_writes_every_expected_file_and_logs_them_on_a_report_run(grid, t
     assert len(client.search_runs([exp.experiment_id], "tags.`ppmp.kind` = 'report'")) == 1
 
 
-def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_path, capsys):
+def test_summary_says_which_cells_come_from_which_commit_when_the_code_versions_mix(grid, tmp_path, capsys):
+    uri = copy_store(grid, tmp_path)
+    client = MlflowClient(uri)
+    children = [client.get_run(rid) for rid in sorted(grid["children"])]
+    for run in children:
+        client.set_tag(run.info.run_id, GIT_DIRTY, "false")
+    old = children[0]
+    client.set_tag(old.info.run_id, GIT_COMMIT, "abcdef1234567890" * 2 + "abcdef12")
+    out = tmp_path / "out"
+    status, err = report_in_process(capsys, "--experiment", EXPERIMENT, "--tracking-uri", uri, "--out", str(out),
+                                    "--formats", "png", "--reps", "200", "--no-log")
+    assert status == 0, err
+    summary = (out / "summary.md").read_text()
+    assert "## Code versions" in summary and "from 2 code versions" in summary
+    t = old.data.tags
+    label = f"{t['agent']} {t['env']} err={t['error_rate']} seed={t['seed']}"
+    assert f"| `abcdef123456` | 1 | 0 | {label} |" in summary
+    assert f"| `{current_commit()[:12]}` | {len(children) - 1} | 0 | all the others |" in summary
+    assert "uncommitted changes" not in summary
+
+
+def test_human_figure_appears_when_sessions_exist(grid, tmp_path, capsys):
     from harness.config import RunConfig
     from harness.loop import Streams, train
     from harness.teachers import OracleTeacher, RateSchedule
@@ -270,21 +311,6 @@ def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_pa
     from harness.tracking import MlflowTracker
 
     uri = copy_store(grid, tmp_path)
-    # Sensitivity trials as studies/sensitivity.py logs them: params n_q, n_p, metric objective;
-    # the last one was pruned (it does not count even with a value).
-    study = MlflowTracker(uri, "sensitivity")
-    for n_q, n_p, state in ((0, 0, "COMPLETE"), (20, 0, "COMPLETE"), (0, 20, "COMPLETE"), (20, 20, "COMPLETE"),
-                            (40, 40, "PRUNED")):
-        cfg = RunConfig("Pendulum-v1", "ppmp", seed=0, episodes=2, eval_every=0, max_episode_steps=20,
-                        checkpoint=False, agent_overrides={**TINY, "n_q": n_q, "n_p": n_p})
-        tags = {"env": "Pendulum-v1", "kind": "trial", "optuna.state": state}
-        with study.run(f"trial n_q={n_q} n_p={n_p}", tags=tags) as run:
-            result = train(cfg)
-            run.log_params({"n_q": n_q, "n_p": n_p, "budget_steps": 40})
-            run.log_metrics({"objective": float(np.mean(result.train_returns))}, step=0)
-    trials = load_sensitivity(uri)
-    assert sorted(zip(trials["n_q"], trials["n_p"])) == [(0, 0), (0, 20), (20, 0), (20, 20)]
-    assert (trials["budget_steps"] == 40).all()
     # Human sessions: a teacher named "human" (here the oracle stands in for the person) and a participant tag.
     human = MlflowTracker(uri, "human")
     for participant in ("p1", "p2"):
@@ -306,8 +332,8 @@ def test_sensitivity_and_human_figures_appear_when_their_runs_exist(grid, tmp_pa
     status, err = report_in_process(capsys, "--experiment", EXPERIMENT, "--tracking-uri", uri, "--out", str(out),
                                     "--formats", "png", "--no-log", "--reps", "300")
     assert status == 0, err
-    for stem in ("sensitivity", "human"):
-        assert (out / f"{stem}.png").stat().st_size > 5000
+    assert (out / "human.png").stat().st_size > 5000
+    assert not (out / "sensitivity.png").exists()  # the study's figure (reports/sensitivity.py), not the report's
     assert "skipped" not in (out / "summary.md").read_text()
 
 
