@@ -3,8 +3,9 @@
 # `default` is the harness's behaviour before this study, written out switch by switch so that the
 # file means the same whatever the defaults are later; every other variant flips one switch toward
 # the authors' code, and `authors` flips them all (the preset). ppmp report groups by the tag `variant`.
-# MountainCar cells are longer (a failed episode runs 999 steps), so PPMP runs only the default and
-# `authors`; the predictor's noise and B_c are ablated on PPMP in fidelity-pendulum.yaml. Measured on this project's 2-core machine: see README,
+# MountainCar cells are longer (a failed episode runs 999 steps): to fit this machine PPMP runs only
+# the default and `authors`, and the four smaller switches have 2 seeds (seeds cut before switches);
+# the predictor's noise and B_c are ablated on PPMP in fidelity-pendulum.yaml. Measured on this project's 2-core machine: see README,
 # "Which detail matters".
 agents: [pmp, ppmp]
 envs: [MountainCarContinuous-v0]
@@ -20,9 +21,11 @@ variants:
     seeds: [0, 1, 2, 3, 4]
   init=authors: {agent: {<<: *paper-agent, init: authors}, teacher: *paper-teacher, agents: [pmp],
                  seeds: [0, 1, 2, 3, 4]}
-  ou=never-reset: {agent: {<<: *paper-agent, ou_reset: false}, teacher: *paper-teacher, agents: [pmp]}
-  timeout=terminal: {agent: {<<: *paper-agent, timeout_terminal: true}, teacher: *paper-teacher, agents: [pmp]}
-  amount=0.17: {agent: *paper-agent, teacher: {<<: *paper-teacher, amount: 0.17}, agents: [pmp]}
+  ou=never-reset: {agent: {<<: *paper-agent, ou_reset: false}, teacher: *paper-teacher, agents: [pmp],
+                  seeds: [0, 1]}
+  timeout=terminal: {agent: {<<: *paper-agent, timeout_terminal: true}, teacher: *paper-teacher, agents: [pmp],
+                    seeds: [0, 1]}
+  amount=0.17: {agent: *paper-agent, teacher: {<<: *paper-teacher, amount: 0.17}, agents: [pmp], seeds: [0, 1]}
   bc=authors: {agent: {<<: *paper-agent, store_unclipped: true, standby_rule: buffers},
-               teacher: {zero_feedback: true}, agents: [pmp]}
+               teacher: {zero_feedback: true}, agents: [pmp], seeds: [0, 1]}
   authors: {preset: authors}
