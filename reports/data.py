@@ -46,9 +46,11 @@ METRICS: dict[str, str] = {
 EPISODE_METRIC = "train/return"
 #: Run-level columns, repeated on each of the run's rows.
 RUN_COLUMNS = ["run_id", "parent_run_id", "agent", "env", "error_rate", "seed", "teacher", "cell_key",
-               "participant", "episodes_planned", "max_episode_steps"]
+               "participant", "variant", "episodes_planned", "max_episode_steps"]
 #: Bump when the frame's layout changes, so that old cache files are not read.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: The ``variant`` of runs without the tag (the ablation's baseline; every run before the ablation).
+DEFAULT_VARIANT = "default"
 #: The tags that make a run a training run.
 REQUIRED_TAGS = ("agent", "env", "seed")
 
@@ -80,6 +82,7 @@ class RunRecord:
             "teacher": t.get("teacher", ""),
             "cell_key": t.get("cell_key", ""),
             "participant": t.get("participant", ""),
+            "variant": t.get("variant", "") or DEFAULT_VARIANT,
             "episodes_planned": _planned_episodes(t, p),
             "max_episode_steps": int(p["max_episode_steps"]) if p.get("max_episode_steps", "").isdigit() else -1,
         }
@@ -187,7 +190,8 @@ def select_runs(client, experiment: str, uri: str,
             skip("tags seed or error_rate that are not numbers")
             continue
         key = rec.tags.get("cell_key") if dedupe else None
-        key = key or rec.run_id
+        # A variant changes the config (so the cell_key) anyway; keying on it too keeps hand-tagged runs apart.
+        key = f"{key}|{rec.row()['variant']}" if key else rec.run_id
         old = by_cell.get(key)
         if old is not None:
             skip("superseded by a newer run of the same cell")

@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
+from reports import authors as A
 from reports import metrics as M
 from reports.style import agent_color, agent_label, percent, sort_agents
 
@@ -54,6 +55,8 @@ class FigureData:
     """Optuna trials: n_q, n_p, objective (reports.data.load_sensitivity), or None."""
     human: pd.DataFrame | None = None
     """Tidy frame of the human sessions, or None."""
+    authors: pd.DataFrame | None = None
+    """The authors' logged runs (reports.authors.load_table) to overlay, or None for no overlay."""
 
 
 @contextmanager
@@ -103,6 +106,35 @@ def _band(ax, cur: pd.DataFrame, color: str, x: str = "episode", scale: float = 
         ax.errorbar(xs, cur["iqm"] * scale, yerr=[(cur["iqm"] - cur["ci_low"]) * scale,
                                                   (cur["ci_high"] - cur["iqm"]) * scale],
                     color=color, capsize=3, ls="none")
+
+
+class Overlay:
+    """The authors' curves drawn on one figure, for its legend."""
+
+    def __init__(self, data: FigureData) -> None:
+        self.table = data.authors
+        self.labels: dict[str, str] = {}
+        """legend label -> colour of its handle."""
+
+    def draw(self, ax, in_env: pd.DataFrame, agent: str, error_rate: float, runs: pd.DataFrame) -> None:
+        """Their curve for ``agent`` beside our ``runs`` (training return axes only; full-length runs only)."""
+        if self.table is None or runs.empty or not A.full_length(in_env):
+            return
+        ref = A.reference(self.table, str(in_env["env"].iloc[0]), agent, error_rate, str(runs["teacher"].iloc[0]),
+                          set(in_env["agent"]), last_episode=int(runs["episode"].max()))
+        if ref is None:
+            return
+        color = agent_color(ref.agent if ref.substitute else agent)
+        A.draw(ax, ref, color)
+        self.labels[ref.label] = color if ref.substitute else "0.25"
+
+    def handles(self) -> list[Line2D]:
+        return [Line2D([], [], color=c, ls=A.LINESTYLE, lw=A.LINEWIDTH * 1.4,
+                       label=label if label != A.LABEL else f"{label} (in the agent's colour)")
+                for label, c in self.labels.items()]
+
+    def note(self, note: str) -> str:
+        return note + ("\n" + A.NOTE if self.labels else "")
 
 
 def cap_note(frame: pd.DataFrame) -> str:
@@ -177,6 +209,7 @@ def sample_efficiency(data: FigureData) -> Figure:
     fig, axes = _new_figure(3, len(envs), height_ratios=[3, 3, 1.4])
     counts: dict[str, set[int]] = {}
     free: set[str] = set()
+    overlay = Overlay(data)
     for j, env in enumerate(envs):
         in_env = main[main["env"] == env]
         err = base_error_rate(in_env)
@@ -191,6 +224,7 @@ def sample_efficiency(data: FigureData) -> Figure:
                 free.add(agent)
             _band(axes[0, j], M.curve(runs, "train_return", data.reps, data.seed, smooth=M.SMOOTHING_WINDOW),
                   color, ls=ls)
+            overlay.draw(axes[0, j], in_env, agent, err, runs)
             _band(axes[1, j], M.curve(runs, "eval_return", data.reps, data.seed), color, ls=ls, marker=".")
             if runs["feedback_count"].sum() > 0:
                 any_feedback = True
@@ -206,46 +240,63 @@ def sample_efficiency(data: FigureData) -> Figure:
     axes[1, 0].set_ylabel("greedy eval return\n(no noise, no feedback)")
     axes[2, 0].set_ylabel("feedback\n(% of steps)")
     fig.suptitle("Sample efficiency" + cap_note(main))
-    _legend(fig, counts, free=free, note=STATS_NOTE + "; dashed: no teacher")
+    _legend(fig, counts, extra=overlay.handles(), free=free, note=overlay.note(STATS_NOTE + "; dashed: no teacher"))
     return fig
 
 
 # -- 2. robustness -----------------------------------------------------------------------------------
 
 def robustness_curves(data: FigureData) -> Figure:
-    """Per env and error rate: greedy eval return vs episode (paper Fig. 4)."""
+    """Per env and error rate: greedy eval return vs episode and the training return (paper Fig. 4).
+
+    An env with greedy evaluations gets two rows, eval above and training return below (the
+    authors' logged training returns are drawn there); one without, only the training row.
+    """
     main = main_runs(data.frame)
     taught = main[main["teacher"] != "none"]
     if taught.empty:
         raise Skipped("no runs with a teacher, so no error rates to compare")
     envs = ordered_envs(taught)
     rates = sorted(taught["error_rate"].unique())
-    column, smooth, ylabel = return_curve(main)
-    fig, axes = _new_figure(len(envs), len(rates), sharex="all", sharey="row")
+    training = ("train_return", M.SMOOTHING_WINDOW, f"training return\n({M.SMOOTHING_WINDOW}-episode moving avg.)")
+    panels_of = {env: ([("eval_return", None, "greedy eval return")]
+                       if main.loc[main["env"] == env, "eval_return"].notna().any() else []) + [training]
+                 for env in envs}
+    first_row = dict(zip(envs, np.cumsum([0] + [len(panels_of[e]) for e in envs])[:-1].tolist()))
+    n_rows = sum(len(p) for p in panels_of.values())
+    fig, axes = _new_figure(n_rows, len(rates), sharex="all", sharey="row")
     counts: dict[str, set[int]] = {}
     free: set[str] = set()
-    for i, env in enumerate(envs):
+    overlay = Overlay(data)
+    for env in envs:
         in_env = main[main["env"] == env]
         for j, err in enumerate(rates):
-            ax = axes[i, j]
             cell = in_env[(in_env["error_rate"] == err) & (in_env["teacher"] != "none")]
             refs = in_env[in_env["teacher"] == "none"]
-            if cell.empty:
-                _no_data(ax, f"no runs at error rate {percent(err)}")
-            for agent in sort_agents(set(cell["agent"]) | set(refs["agent"])):
-                runs = cell[cell["agent"] == agent]
-                ls = "-"
-                if runs.empty:
-                    runs, ls = refs[refs["agent"] == agent], "--"
-                    free.add(agent)
-                _count(counts, agent, runs)
-                _band(ax, M.curve(runs, column, data.reps, data.seed, smooth=smooth), agent_color(agent), ls=ls,
-                      marker="." if smooth is None else None)
-            ax.set_title(f"{env} · error rate {percent(err)}")
-            _episode_axis(ax, label=i == len(envs) - 1)
-        axes[i, 0].set_ylabel(ylabel)
+            for k, (col, smooth, label) in enumerate(panels_of[env]):
+                row = first_row[env] + k
+                ax = axes[row, j]
+                if cell.empty:
+                    _no_data(ax, f"no runs at error rate {percent(err)}")
+                for agent in sort_agents(set(cell["agent"]) | set(refs["agent"])):
+                    runs = cell[cell["agent"] == agent]
+                    ls = "-"
+                    if runs.empty:
+                        runs, ls = refs[refs["agent"] == agent], "--"
+                        free.add(agent)
+                    if k == 0:
+                        _count(counts, agent, runs)
+                    _band(ax, M.curve(runs, col, data.reps, data.seed, smooth=smooth), agent_color(agent), ls=ls,
+                          marker="." if smooth is None else None)
+                    if col == "train_return":
+                        overlay.draw(ax, in_env, agent, float(err), runs)
+                ax.set_title(f"{env} · error rate {percent(err)}")
+                _episode_axis(ax, label=row == n_rows - 1)
+                if j == 0:
+                    ax.set_ylabel(label)
     fig.suptitle("Robustness to erroneous feedback: learning curves" + cap_note(main))
-    _legend(fig, counts, free=free, note=STATS_NOTE + "; dashed: no teacher (same in every column)")
+    _legend(fig, counts, extra=overlay.handles(), free=free,
+            note=overlay.note(STATS_NOTE + "; dashed: no teacher (same in every column)"))
     return fig
 
 
@@ -367,6 +418,7 @@ def partial_oracle(data: FigureData) -> Figure:
     fig, axes = _new_figure(len(envs), 2, sharex="row", sharey="row")
     counts: dict[str, set[int]] = {}
     extra = []
+    overlay = Overlay(data)
     for i, env in enumerate(envs):
         runs_env = part[part["env"] == env]
         caps = runs_env["max_episode_steps"]
@@ -383,6 +435,8 @@ def partial_oracle(data: FigureData) -> Figure:
             color = agent_color(agent)
             _band(axes[i, 0], M.curve(runs, "train_return", data.reps, data.seed, smooth=M.SMOOTHING_WINDOW), color)
             _band(axes[i, 1], M.curve(runs, "eval_return", data.reps, data.seed), color, marker=".")
+            # Their LunarLander runs are the paper's partial-oracle experiment.
+            overlay.draw(axes[i, 0], runs_env, agent, float(runs["error_rate"].iloc[0]), runs)
         for who, values in refs.items():
             est = M.interval(values, reps=2000, rng=np.random.default_rng(data.seed))
             for ax in axes[i]:
@@ -400,7 +454,7 @@ def partial_oracle(data: FigureData) -> Figure:
                                     label=f"{agent_label(who)}, {len(refs[who])} rollouts"))
     where = f"{envs[0]} · error rate {percent(float(part['error_rate'].min()))}" if len(envs) == 1 else ""
     fig.suptitle(f"Partial oracle: the teacher can fly but cannot land\n{where}{cap_note(part)}")
-    _legend(fig, counts, extra=extra)
+    _legend(fig, counts, extra=extra + overlay.handles(), note=overlay.note(STATS_NOTE))
     return fig
 
 

@@ -216,11 +216,11 @@ def summarize_run(run: pd.DataFrame, threshold: float) -> dict[str, object]:
 def run_summaries(frame: pd.DataFrame, thresholds: Mapping[str, float] | None = None) -> pd.DataFrame:
     """One row per run: the run's tags and its summary numbers (envs without a threshold: NaN there)."""
     thresholds = {**DEFAULT_THRESHOLDS, **(thresholds or {})}
-    meta = ["run_id", "agent", "env", "error_rate", "seed", "teacher", "participant"]
+    meta = ["run_id", "agent", "env", "error_rate", "seed", "teacher", "participant", "variant"]
     rows = []
     for _, run in frame.sort_values(["run_id", "episode"]).groupby("run_id", sort=False):
         first = run.iloc[0]
-        row = {k: first[k] for k in meta}
+        row = {k: first.get(k, "default" if k == "variant" else "") for k in meta}
         row.update(summarize_run(run, thresholds.get(first["env"], math.inf)))
         rows.append(row)
     out = pd.DataFrame(rows, columns=meta + SUMMARY_COLUMNS)

@@ -8,7 +8,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from reports import authors as A
 from reports import metrics as M
+from reports import summary as S
+from reports import variants as V
 from reports.data import ReportDataError, RunFrame, load_frame, load_human, load_sensitivity
 from reports.figures import FIGURES, FigureData, Skipped, save, theme
 from reports.summary import write_summary
@@ -53,6 +56,8 @@ class ReportConfig:
     """Threads fetching metric histories."""
     teacher_episodes: int = 10
     """Rollouts of the partial teacher and the full oracle for their reference lines."""
+    authors: bool = True
+    """Overlay the authors' logged runs (reports/authors/) and compare with them in summary.md."""
 
     @property
     def cache(self) -> Path | None:
@@ -99,15 +104,21 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     thresholds = {**M.DEFAULT_THRESHOLDS, **cfg.thresholds}
 
     t0 = time.perf_counter()
-    summaries = M.run_summaries(loaded.frame, thresholds)
+    all_summaries = M.run_summaries(loaded.frame, thresholds)
+    # Several ablation variants: the ordinary figures and tables show one (default), the variants table all.
+    frame, summaries = V.primary(loaded.frame), V.primary(all_summaries)
     agg = M.aggregate(summaries, SUMMARY_METRICS, reps=cfg.reps, seed=cfg.seed)
     poi = M.improvement_table(summaries, cfg.reference, reps=cfg.reps, seed=cfg.seed)
+    authors = A.load_table() if cfg.authors else None
+    vs_authors = A.comparison(frame, authors, cfg.reps, cfg.seed) if authors is not None else None
+    variants = V.variant_table(all_summaries, cfg.reps, cfg.seed) if V.has_variants(all_summaries) else None
     seconds["statistics"] = time.perf_counter() - t0
 
-    data = FigureData(loaded.frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
+    data = FigureData(frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
                       cfg.teacher_episodes,
                       sensitivity=load_sensitivity(cfg.tracking_uri, cfg.sensitivity_experiment),
-                      human=load_human(cfg.tracking_uri, cfg.human_experiment, cfg.cache, cfg.workers))
+                      human=load_human(cfg.tracking_uri, cfg.human_experiment, cfg.cache, cfg.workers),
+                      authors=authors)
     files: list[Path] = []
     skipped: dict[str, str] = {}
     t0 = time.perf_counter()
@@ -122,6 +133,9 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
                 log.info("figure %s skipped: %s", stem, why)
                 continue
             files += save(fig, cfg.out, stem, cfg.formats)
+    if variants is not None:
+        with theme():
+            files += save(V.variants_figure(variants), cfg.out, "variants", cfg.formats)
     if progress:
         progress("figures", len(FIGURES), len(FIGURES))
     seconds["figures"] = time.perf_counter() - t0
@@ -130,7 +144,18 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
               f"({summaries['agent'].nunique()} agents, {summaries['env'].nunique()} envs, "
               f"{len(loaded.frame)} episodes)."]
     notes = _notes(cfg, loaded, skipped, thresholds)
-    files += write_summary(cfg.out, agg, poi, summaries, cfg.reference, header, notes)
+    if variants is not None:
+        kept = sorted(set(frame["variant"]))
+        notes.append(f"The runs carry {loaded.frame['variant'].nunique()} variants; every figure and table but "
+                     f"*Effect of each detail* and variants.png uses variant {', '.join(kept)} only.")
+    sections = []
+    if vs_authors is not None:
+        sections += S.authors_section(vs_authors, A.capped_envs(frame))
+        files += S.write_csv(vs_authors, cfg.out / "vs_authors.csv")
+    if variants is not None:
+        sections += S.variants_section(variants)
+        files += S.write_csv(variants, cfg.out / "variants.csv")
+    files += write_summary(cfg.out, agg, poi, summaries, cfg.reference, header, notes, sections)
 
     run_id = _log_report_run(cfg, loaded, files) if cfg.log_to_mlflow else None
     return ReportResult(files, skipped, loaded, run_id, seconds)

@@ -101,9 +101,57 @@ def poi_markdown(poi: pd.DataFrame, reference: str) -> pd.DataFrame:
                ].rename(columns={"error_rate": "error rate"})
 
 
+def write_csv(table: pd.DataFrame, path: Path) -> list[Path]:
+    table.to_csv(path, index=False)
+    return [path]
+
+
+def authors_section(table: pd.DataFrame, capped: Sequence[str]) -> list[str]:
+    """'Ours vs the authors'': both training curves at fixed episodes (reports.authors.comparison)."""
+    from reports.authors import SUBSTITUTE_LABEL
+
+    parts = ["## Ours vs the authors'", "",
+             "Training return (5-episode trailing mean, exploration noise and corrections in it) at fixed "
+             "episodes: our IQM over seeds [95% CI] and the same for the authors' logged runs "
+             "(janscholten/ppmp, analysis_batch/csv/oracledata.csv; reports/authors/PROVENANCE.json). "
+             "Theirs ran on the older gym envs (Pendulum-v0, LunarLanderContinuous-v2); their DDPG is "
+             "our ddpg-authors (critic lr 0.001, tau 0.001).", ""]
+    if capped:
+        parts += [f"Not compared on {', '.join(capped)}: our episodes there were cut below the env's own limit, "
+                  "theirs ran to it.", ""]
+    if table.empty:
+        return parts + ["(no env, agent and error rate in both sets)", ""]
+    out = pd.DataFrame({
+        "env": table["env"], "agent": table["agent"].map(agent_label),
+        "error rate": [("–" if t == "none" else percent(e)) for t, e in zip(table["teacher"], table["error_rate"])],
+        "episode": table["episode"],
+        "ours": [format_estimate(r.iqm, r.ci_low, r.ci_high) + f" (n={r.n})" for r in table.itertuples()],
+        "authors'": [format_estimate(r.iqm_authors, r.ci_low_authors, r.ci_high_authors) + f" (n={r.n_authors})"
+                     + (" ¹" if r.authors == SUBSTITUTE_LABEL else "") for r in table.itertuples()],
+    })
+    parts += [_markdown(out), ""]
+    if (table["authors"] == SUBSTITUTE_LABEL).any():
+        parts += ["¹ " + SUBSTITUTE_LABEL + ": our runs have no ddpg-authors, so our DDPG (other critic lr and "
+                  "tau) is set beside their DDPG.", ""]
+    return parts
+
+
+def variants_section(table: pd.DataFrame) -> list[str]:
+    from reports.variants import variants_markdown
+
+    return ["## Effect of each detail", "",
+            "Ablation variants (tag `variant`): IQM [95% CI] of the final return and the eval AUC over the "
+            "variant's runs (stratified by teacher and error rate), and P(variant > default) on the final "
+            "return over the tasks both have (ties count half; default against itself is 0.5). "
+            "Figure: variants.png; table: variants.csv.", "", _markdown(variants_markdown(table)), ""]
+
+
 def write_summary(out: Path, agg: pd.DataFrame, poi: pd.DataFrame, runs: pd.DataFrame, reference: str,
-                  header: Sequence[str], notes: Sequence[str]) -> list[Path]:
-    """summary.md, summary.csv (the aggregates, long), probability_of_improvement.csv, runs.csv."""
+                  header: Sequence[str], notes: Sequence[str], sections: Sequence[str] = ()) -> list[Path]:
+    """summary.md, summary.csv (the aggregates, long), probability_of_improvement.csv, runs.csv.
+
+    ``sections``: further Markdown lines, placed before the notes.
+    """
     paths = {"md": out / "summary.md", "csv": out / "summary.csv",
              "poi": out / "probability_of_improvement.csv", "runs": out / "runs.csv"}
     agg.to_csv(paths["csv"], index=False)
@@ -128,6 +176,6 @@ def write_summary(out: Path, agg: pd.DataFrame, poi: pd.DataFrame, runs: pd.Data
     else:
         parts += [f"Not computed: no runs of the reference agent {reference!r} "
                   "(choose another with --reference).", ""]
-    parts += ["## Notes", "", *[f"- {n}" for n in notes], ""]
+    parts += [*sections, "## Notes", "", *[f"- {n}" for n in notes], ""]
     paths["md"].write_text("\n".join(parts))
     return list(paths.values())

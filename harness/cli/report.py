@@ -26,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-cache", action="store_true", help="read every metric history from the store again")
     p.add_argument("--no-log", action="store_true", help="do not log the figures on a report run in MLflow")
     p.add_argument("--workers", type=positive_int, default=8, help="threads reading metric histories")
+    p.add_argument("--no-authors", action="store_true",
+                   help="do not overlay the authors' logged runs or compare with them in summary.md")
     p.set_defaults(handler=handle)
 
 
@@ -61,7 +63,8 @@ def handle(args: argparse.Namespace) -> int:
         raise CliError(f"no tracking store at {uri}; run a grid first or pass --tracking-uri")
     cfg = ReportConfig(experiment=args.experiment, out=args.out, tracking_uri=uri, use_cache=not args.no_cache,
                        reference=args.reference, thresholds=thresholds, reps=args.reps,
-                       seed=args.seed, formats=formats, log_to_mlflow=not args.no_log, workers=args.workers)
+                       seed=args.seed, formats=formats, log_to_mlflow=not args.no_log, workers=args.workers,
+                       authors=not args.no_authors)
     with progress_bar(transient=True) as bar:
         task = bar.add_task("report", total=1, status="")
 
