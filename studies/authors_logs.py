@@ -15,8 +15,8 @@ repository, human_analysis/csv/, whose averaged copy is analysis_batch/csv/human
   episodes 2-4 ours averages the episodes there are instead of padding.
   They are therefore not smoothed again here.
 - ``Gain`` is the per-episode value, not averaged.
-- ``Seed`` -1 rows are the oracles' own returns (two constant lines per env at
-  the first and last episode); they are recorded in the provenance, not in the table.
+- ``Algorithm`` oracle (``Seed`` -1) rows hold two constant returns per env at
+  the first and last episode; they are recorded in the provenance, not in the table.
 
 The table: per (env, algorithm, error rate, episode) the pointwise IQM over the
 seeds of the smoothed training return with a 95% bootstrap band
@@ -50,7 +50,7 @@ SOURCE_PATH = "analysis_batch/csv/oracledata.csv"
 #: Their algorithm names -> our agent names. Their DDPG baseline (csvddpg.py's defaults: actor lr 1e-4,
 #: critic lr 1e-3, tau 1e-3, minibatch 64, gamma 0.99) is our ``ddpg-authors``.
 ALGORITHMS: dict[str, str] = {"PPMP": "ppmp", "PMP": "pmp", "DCOACH": "dcoach", "DDPG": "ddpg-authors"}
-#: Their gym ids -> our gymnasium ids (same dynamics and episode limits, newer API versions).
+#: Their gym ids -> our gymnasium ids (the same tasks and episode limits; later versions of them).
 ENVS: dict[str, str] = {
     "Pendulum-v0": "Pendulum-v1",
     "MountainCarContinuous-v0": "MountainCarContinuous-v0",
@@ -158,14 +158,15 @@ def provenance(raw: pd.DataFrame, source: Path, reps: int, seed: int) -> dict[st
             + " (their DDPG baseline ran with csvddpg.py's defaults: actor lr 1e-4, critic lr 1e-3, tau 1e-3, "
               "minibatch 64, gamma 0.99, which is our ddpg-authors).",
             "Envs mapped: " + ", ".join(f"{k} -> {v}" for k, v in ENVS.items())
-            + "; theirs are the older gym versions, with the same dynamics and episode limits.",
+            + "; theirs are older gym versions of the same tasks with the same episode limits (200, 999, "
+              "1000 steps); the versions may differ in details (gym/gymnasium changelogs).",
             "episode = Episode + 1: their Episode is ppmp.py's 0-based loop counter i; ours count from 1. "
             "The file holds i = 1 .. n-2 of each run (the first and last logged episode are missing), "
             "so ours 2..199 (LunarLander 2..499).",
             "Reward and Feedback in the file are already the trailing 5-episode mean, padded at the start with "
             "the run's first episode (checked against the raw human logs in human_analysis/csv/ and their "
-            "averaged copy analysis_batch/csv/humandata.csv; every Reward is a multiple of 1/5 of an integer "
-            "return). From our episode 5 on that is our training curve's smoothing; at our episodes 2-4 ours "
+            "averaged copy analysis_batch/csv/humandata.csv; 5 x Reward is an integer in every row, the "
+            "returns being logged as integers). From our episode 5 on that is our training curve's smoothing; at our episodes 2-4 ours "
             "averages the episodes there are. They are not smoothed again.",
             f"Per (env, agent, error rate, episode): IQM over the seeds of Reward with a 95% percentile bootstrap "
             f"band (reports.metrics.curve, {reps} replicates, seed {seed}, one resample of seeds shared by all "
@@ -189,8 +190,9 @@ def provenance(raw: pd.DataFrame, source: Path, reps: int, seed: int) -> dict[st
             "episode_authors": "their Episode column",
         },
         "source_facts": facts(raw),
-        "oracle_rows": {"meaning": "Seed -1 rows: constant reference returns drawn as lines in the paper's "
-                                   "figures, at the first and last episode, two values per env; not in the table",
+        "oracle_rows": {"meaning": "Algorithm 'oracle', Seed -1: two constant returns per env, at the first and "
+                                   "the last episode (the oracles' own returns; the file does not say which "
+                                   "value is which); not in the table",
                         "values": oracle_rows(raw)},
     }
 
