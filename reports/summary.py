@@ -108,7 +108,7 @@ def write_csv(table: pd.DataFrame, path: Path) -> list[Path]:
 
 def authors_section(table: pd.DataFrame, capped: Sequence[str]) -> list[str]:
     """'Ours vs the authors'': both training curves at fixed episodes (reports.authors.comparison)."""
-    from reports.authors import SUBSTITUTE_LABEL
+    from reports.authors import COMPARE_EPISODES, SUBSTITUTE_LABEL
 
     parts = ["## Ours vs the authors'", "",
              "Training return (5-episode trailing mean, exploration noise and corrections in it) at fixed "
@@ -120,7 +120,8 @@ def authors_section(table: pd.DataFrame, capped: Sequence[str]) -> list[str]:
         parts += [f"Not compared on {', '.join(capped)}: our episodes there were cut below the env's own limit, "
                   "theirs ran to it.", ""]
     if table.empty:
-        return parts + ["(no env, agent and error rate in both sets)", ""]
+        return parts + [f"(no env, agent and error rate of ours has one of episodes "
+                        f"{', '.join(map(str, COMPARE_EPISODES))} in both sets)", ""]
     out = pd.DataFrame({
         "env": table["env"], "agent": table["agent"].map(agent_label),
         "error rate": [("–" if t == "none" else percent(e)) for t, e in zip(table["teacher"], table["error_rate"])],

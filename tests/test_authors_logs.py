@@ -159,7 +159,7 @@ def test_report_compares_ours_with_the_authors_and_no_authors_switches_it_off(fu
     # Our runs have 3 episodes; the table's episodes start at 10, so no episode is in both sets ...
     assert vs.empty
     # ... but the overlay is drawn (figures checked above) and the section says why the table is empty.
-    assert "(no env, agent and error rate in both sets)" in summary
+    assert "has one of episodes 10, 20, 30, 50, 100, 200 in both sets" in summary
     off = tmp_path / "off"
     assert main([*args, "--out", str(off), "--no-authors"]) == 0
     assert "Ours vs the authors'" not in (off / "summary.md").read_text()
@@ -168,6 +168,8 @@ def test_report_compares_ours_with_the_authors_and_no_authors_switches_it_off(fu
 
 def test_comparison_at_fixed_episodes_with_both_cis():
     """A hand-made tidy frame standing in for our runs (no store needed for the join itself)."""
+    from reports.summary import authors_section
+
     episodes = np.arange(1, 31)
     rows = [{"run_id": f"r{s}", "env": "Pendulum-v1", "agent": "pmp", "teacher": "oracle", "error_rate": 0.1,
              "episode": e, "train_return": -1000.0 + 10 * e + s, "max_episode_steps": -1}
@@ -181,6 +183,8 @@ def test_comparison_at_fixed_episodes_with_both_cis():
     assert vs["iqm"].iloc[0] == pytest.approx(-919.0)
     assert (vs["n"] == 3).all() and (vs["n_authors"] == 10).all()
     assert (vs["ci_low_authors"] <= vs["iqm_authors"]).all()
+    text = "\n".join(authors_section(vs, capped=[]))
+    assert "| Pendulum-v1 | PMP | 10% | 10 | −919 [" in text and "(n=3)" in text and "(n=10)" in text
 
 
 # -- the ablation's variants ------------------------------------------------------------------------------
