@@ -38,7 +38,18 @@ COMPARE_EPISODES = (10, 20, 30, 50, 100, 200)
 @functools.lru_cache(maxsize=4)
 def load_table(path: Path = TABLE) -> pd.DataFrame:
     """The reference table (one row per env, agent, error rate, episode)."""
-    return pd.read_csv(path)
+    from reports.data import ReportDataError
+
+    try:
+        table = pd.read_csv(path)
+    except (OSError, EOFError, ValueError) as exc:  # missing file, bad gzip, bad CSV
+        raise ReportDataError(f"cannot read the authors' table {path} ({exc}); rebuild it with "
+                              "python -m studies.authors_logs PATH/oracledata.csv, or pass --no-authors") from None
+    missing = {"env", "agent", "error_rate", "episode", "return_iqm", "n_seeds"} - set(table.columns)
+    if missing:
+        raise ReportDataError(f"the authors' table {path} lacks columns {', '.join(sorted(missing))}; rebuild it "
+                              "with python -m studies.authors_logs PATH/oracledata.csv, or pass --no-authors")
+    return table
 
 
 @dataclass(frozen=True)

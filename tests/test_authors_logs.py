@@ -60,6 +60,17 @@ def test_shipped_table_covers_what_the_authors_logged():
     assert A.TABLE.stat().st_size < 150_000
 
 
+def test_a_damaged_authors_table_is_a_one_line_error(tmp_path):
+    from reports.data import ReportDataError
+
+    bad = tmp_path / "oracle_logs.csv.gz"
+    bad.write_bytes(b"not gzip")
+    with pytest.raises(ReportDataError, match=r"cannot read the authors' table .*--no-authors"):
+        A.load_table(bad)
+    with pytest.raises(ReportDataError, match="does-not-exist"):
+        A.load_table(tmp_path / "does-not-exist.csv.gz")
+
+
 def test_script_rejects_a_file_that_is_not_theirs_in_one_line(tmp_path, capsys):
     from studies.authors_logs import main
 
