@@ -119,6 +119,9 @@ class GridSpec(_Strict):
     """A preset (``ppmp agents`` lists them) applied to every cell, under ``overrides``."""
     variants: dict[str, VariantSpec] | None = None
     """Named variants: the grid runs once per variant, each cell tagged ``variant`` = its name."""
+    teachers: list[str | dict[str, Any]] | None = None
+    """Teacher axis for agents that take feedback: oracle, or a mapping of teacher models such as
+    {delay: 8} (harness/teachers/models.py); crossed with the error rates. Default: [oracle]."""
 
 
 class GridError(ConfigError):
@@ -339,6 +342,7 @@ def expand(spec: GridSpec) -> list[Cell]:
     agent_overrides, env_overrides = _overrides(spec)
     _check_preset(spec.preset, "preset")
     variants = _variants(spec)
+    teacher_models = _teacher_models(spec)
 
     def cell(env_id: str, agent: str, seed: int, teacher, variant: tuple[str, VariantSpec] | None) -> Cell:
         env_over = env_overrides.get(env_id, EnvOverrides())
@@ -374,10 +378,13 @@ def expand(spec: GridSpec) -> list[Cell]:
             for agent in agents:
                 feedback = get_entry(agent).cls.takes_feedback
                 rates = spec.error_rates if feedback else [None]
-                for rate in rates:
-                    for seed in seeds:
-                        teacher = teacher_for("oracle", rate, variant) if feedback else TeacherConfig(kind="none")
-                        cells.append(cell(env_id, agent, seed, teacher, variant))
+                for model in teacher_models if feedback else [None]:
+                    for rate in rates:
+                        for seed in seeds:
+                            teacher = teacher_for("oracle", rate, variant) if feedback else TeacherConfig(kind="none")
+                            if model is not None:
+                                teacher = dataclasses.replace(teacher, model=model)
+                            cells.append(cell(env_id, agent, seed, teacher, variant))
         if partial is not None:
             for env_id in partial.envs:
                 for agent in partial.agents:
@@ -464,6 +471,28 @@ def _no_duplicates(values: list[Any], where: str) -> None:
         if v in seen:
             raise _PathError(where, f"{v!r} is listed twice")
         seen.add(v)
+
+
+def _teacher_models(spec: GridSpec) -> list[dict[str, Any] | None]:
+    """The teachers axis as resolved model specs (None: the plain oracle), checked and without repeats."""
+    from harness.teachers.models import ModelError, resolve_models
+
+    out: list[dict[str, Any] | None] = []
+    for i, entry in enumerate(spec.teachers or ["oracle"]):
+        if isinstance(entry, str):
+            if entry != "oracle":
+                raise _PathError(f"teachers[{i}]", f"expected oracle or a mapping of teacher models "
+                                 f"(e.g. {{delay: 8}}), got {entry!r}")
+            model = None
+        else:
+            try:
+                model = resolve_models(entry)
+            except ModelError as exc:
+                raise _PathError(f"teachers[{i}].{exc.path}", exc.message) from None
+        if model in out:
+            raise _PathError(f"teachers[{i}]", f"{entry!r} is listed twice (the same teacher as an earlier entry)")
+        out.append(model)
+    return out
 
 
 def _episodes(spec: GridSpec) -> dict[str, int]:

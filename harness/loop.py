@@ -28,6 +28,7 @@ from harness.config import RunConfig, flatten
 from harness.envs import make_env
 from harness.teachers import FeedbackContext, Teacher, make_teacher
 from harness.teachers.base import EndSession
+from harness.teachers.models import model_label
 from harness.tracking import Tracker
 
 log = logging.getLogger(__name__)
@@ -108,6 +109,7 @@ def run_tags(config: RunConfig, teacher_name: str | None = None) -> dict[str, st
         "error_rate": str(teacher.error_rate),
         "seed": str(config.seed),
         "teacher": teacher_name or teacher.kind,
+        "teacher.model": model_label(teacher.model),
         "cell_key": config.cell_key(),
     }
     if config.preset is not None:
@@ -187,6 +189,7 @@ class Run:
         self.records: list[EpisodeRecord] = []
         self.env_steps = self.cumulative = 0
         self.episode = 0
+        self.past_returns: tuple[float, ...] = ()
         self.in_episode = False
         self.ended_by: str | None = None
 
@@ -206,7 +209,8 @@ class Run:
         """propose -> feedback -> correct -> env step -> observe; True when the episode is over."""
         agent, obs = self.agent, self.obs
         proposal = agent.propose(obs)
-        h = self.teacher.feedback(obs, proposal.action, FeedbackContext(self.episode, self.k, self.ep_return))
+        h = self.teacher.feedback(obs, proposal.action, FeedbackContext(self.episode, self.k, self.ep_return,
+                                                                             self.past_returns))
         if h is not None:
             self.events += 1
             # feedback/rate counts corrections: a zero h (zero_feedback teachers) is an event only.
@@ -240,6 +244,7 @@ class Run:
         if c.eval_every and c.eval_episodes and self.episode % c.eval_every == 0:
             record.eval_return = evaluate(self.agent, self.eval_env, self.eval_seeds, c.max_episode_steps)
         self.records.append(record)
+        self.past_returns = (*self.past_returns, record.train_return)
         if self.tracker is not None:
             self.tracker.log_metrics(record.metrics(), step=self.episode)
         if self.on_episode is not None:

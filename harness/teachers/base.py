@@ -18,6 +18,8 @@ class FeedbackContext:
     """Step within the episode, counted from 0."""
     episode_return: float = 0.0
     """Return of this episode so far (the rewards of steps 0 .. step-1); a human teacher shows it."""
+    past_returns: tuple[float, ...] = ()
+    """Training returns of the run's finished episodes, oldest first (a teacher that quits after success)."""
 
 
 class EndSession(Exception):

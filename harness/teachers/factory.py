@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -10,6 +12,7 @@ import numpy as np
 from harness.teachers.base import NoTeacher, Teacher
 from harness.teachers.errors import ERROR_MODELS
 from harness.teachers.experts import EXPERTS, PARTIAL_EXPERTS
+from harness.teachers.models import ModelError, apply_models, resolve_models
 from harness.teachers.oracle import OracleTeacher
 from harness.teachers.schedule import RateSchedule, default_schedule
 
@@ -40,12 +43,19 @@ class TeacherConfig:
     zero_feedback: bool | None = field(default=None, metadata={"implicit": False})
     """Give h = 0 (a feedback event with nothing to correct) when the coin lands but every channel is
     within d, as the authors' oracle did; None = False (no feedback then). Agents see an all-zero h."""
+    model: dict[str, Any] | None = field(default=None, metadata={"implicit": None})
+    """Teacher models (harness/teachers/models.py) by name, e.g. {"delay": 8, "lapses": {"on": 0.9}}; None: none."""
 
     def resolved(self, env_id: str, assumes_resolution: bool = True) -> "TeacherConfig":
-        """Every None filled in for ``env_id``."""
+        """Every None filled in for ``env_id``; a valid model spec with every field (bad ones stay for validate)."""
+        try:
+            model = resolve_models(self.model)
+        except ModelError:
+            model = self.model
         if self.kind in ("none", HUMAN_KIND):
             return TeacherConfig(kind=self.kind, error_rate=0.0, error_model=self.error_model,
-                                 resolution=0.0, amount=0.0, end=0.0, span=1.0, zero_feedback=False)
+                                 resolution=0.0, amount=0.0, end=0.0, span=1.0, zero_feedback=False,
+                                 model=model)
         base = default_schedule(env_id)
         return TeacherConfig(
             kind=self.kind, error_rate=self.error_rate, error_model=self.error_model,
@@ -54,6 +64,7 @@ class TeacherConfig:
             end=self.end if self.end is not None else base.end,
             span=self.span if self.span is not None else base.span,
             zero_feedback=bool(self.zero_feedback),
+            model=model,
         )
 
     def validate(self, env_id: str) -> None:
@@ -69,6 +80,32 @@ class TeacherConfig:
                              "(use --teacher none)")
         if self.kind == "partial" and env_id not in PARTIAL_EXPERTS:
             raise ValueError(f"no partial oracle for {env_id!r}; it exists for: {', '.join(PARTIAL_EXPERTS)}")
+        self.validate_model(env_id)
+
+    def validate_model(self, env_id: str) -> None:
+        """The model spec, checked; a ModelError (a ValueError) with a ``teacher.model.`` path otherwise."""
+        try:
+            models = resolve_models(self.model)
+        except ModelError as exc:
+            raise ModelError(f"teacher.model.{exc.path}", exc.message) from None
+        if not models:
+            return
+        if self.kind == "none":
+            raise ModelError("teacher.model", "teacher none gives no feedback to model; expected no model")
+        if "coarse" in models and self.kind not in ("oracle", "partial"):
+            raise ModelError("teacher.model.coarse", f"needs an oracle teacher (oracle or partial), got {self.kind}")
+        if "bias" in models and models["bias"]["dim"] >= _act_dim(env_id):
+            raise ModelError("teacher.model.bias.dim", f"expected an action dimension of {env_id} "
+                             f"(0..{_act_dim(env_id) - 1}), got {models['bias']['dim']}")
+
+
+@lru_cache(maxsize=None)
+def _act_dim(env_id: str) -> int:
+    env = gym.make(env_id)
+    try:
+        return int(np.prod(env.action_space.shape))
+    finally:
+        env.close()
 
 
 def make_teacher(config: TeacherConfig, env_id: str, action_space: gym.spaces.Box,
@@ -84,6 +121,7 @@ def make_teacher(config: TeacherConfig, env_id: str, action_space: gym.spaces.Bo
     span = np.asarray(action_space.high, np.float64) - np.asarray(action_space.low, np.float64)
     assert config.resolution is not None and config.amount is not None
     schedule = RateSchedule(config.amount, float(config.end or 0.0), float(config.span or 1.0))
-    return OracleTeacher(expert, config.resolution * span, schedule, config.error_rate,
-                         config.error_model, rng, act_dim=span.shape[0], name=config.kind,
-                         zero_feedback=bool(config.zero_feedback))
+    oracle = OracleTeacher(expert, config.resolution * span, schedule, config.error_rate,
+                           config.error_model, rng, act_dim=span.shape[0], name=config.kind,
+                           zero_feedback=bool(config.zero_feedback))
+    return apply_models(oracle, resolve_models(config.model), rng, span)
