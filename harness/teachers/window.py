@@ -30,6 +30,8 @@ log = logging.getLogger(__name__)
 FRAME_BOX = (600, 420)
 PANEL_W = 460
 WINDOW_SIZE = (FRAME_BOX[0] + PANEL_W, 640)
+#: Room left around a scaled-down window on a small screen (title bar, panels of the desktop).
+SCREEN_MARGIN = (40, 80)
 #: Speeds that + and - step through (env steps per second).
 FPS_LADDER: tuple[float, ...] = (2, 5, 10, 15, 20, 30, 45, 60, 90, 120)
 
@@ -286,16 +288,34 @@ def _draw_cells(surface: Any, fonts: Fonts, x: int, y: int, a: Any, value: float
     return y + ch
 
 
+def fit_scale(window: tuple[int, int], screen: tuple[int, int] | None,
+              margin: tuple[int, int] = SCREEN_MARGIN) -> float:
+    """The factor (at most 1) that fits ``window`` on ``screen`` with ``margin`` to spare; 1 if unknown."""
+    if not screen or screen[0] <= 0 or screen[1] <= 0:
+        return 1.0
+    room = (max(screen[0] - margin[0], screen[0] // 2), max(screen[1] - margin[1], screen[1] // 2))
+    return min(1.0, room[0] / window[0], room[1] / window[1])
+
+
 class Window:
-    """The pygame display: pumps events into Controls, shows frames, paces the session."""
+    """The pygame display: pumps events into Controls, shows frames, paces the session.
+
+    Everything is drawn at WINDOW_SIZE on ``surface``; on a screen too small
+    for it (1024 x 768) the display is opened smaller and each frame is scaled
+    down onto it, so the whole window stays on screen.
+    """
 
     def __init__(self, title: str) -> None:
         pg = require_pygame()
         self._pg = pg
+        sizes = pg.display.get_desktop_sizes() if hasattr(pg.display, "get_desktop_sizes") else []
+        self.scale = fit_scale(WINDOW_SIZE, sizes[0] if sizes else None)
+        size = (round(WINDOW_SIZE[0] * self.scale), round(WINDOW_SIZE[1] * self.scale))
         try:
-            self.surface = pg.display.set_mode(WINDOW_SIZE)
+            self.display = pg.display.set_mode(size)
         except pg.error as exc:
             raise HumanUIError(f"cannot open a window: {exc}") from None
+        self.surface = self.display if self.scale == 1.0 else pg.Surface(WINDOW_SIZE)
         pg.display.set_caption(title)
         self.fonts = Fonts()
         self.clock = pg.time.Clock()
@@ -306,6 +326,8 @@ class Window:
 
     def show(self, frame: np.ndarray | None, view: View) -> None:
         compose(self.surface, frame, view, self.fonts)
+        if self.surface is not self.display:
+            self._pg.transform.smoothscale(self.surface, self.display.get_size(), self.display)
         self._pg.display.flip()
 
     def tick(self, fps: float) -> None:
