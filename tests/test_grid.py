@@ -363,8 +363,12 @@ def test_expansion_collapses_agents_without_feedback_and_applies_overrides_where
 
 def test_the_shipped_studies_expand_to_their_documented_cell_counts():
     paper = load_grid(ROOT / "studies" / "paper.yaml")
-    # ppmp, pmp, dcoach: 3 envs x 4 error rates x 10 seeds; ddpg: 3 envs x 10 seeds; partial: 3 agents x 10 seeds
-    assert len(paper.cells) == 360 + 30 + 30
+    # ppmp, pmp, dcoach: 3 envs x 4 error rates x 10 seeds; ddpg, ddpg-authors: 3 envs x 10 seeds each;
+    # partial: 3 agents x 10 seeds
+    assert len(paper.cells) == 360 + 60 + 30
+    assert "450 cells" in (ROOT / "README.md").read_text()
+    fidelity = {name: load_grid(ROOT / "studies" / f"fidelity-{name}.yaml") for name in ("pendulum", "mountaincar")}
+    assert {k: len(g.cells) for k, g in fidelity.items()} == {"pendulum": 39, "mountaincar": 29}
     episodes = {c.config.env_id: c.config.episodes for c in paper.cells}
     assert episodes == {"Pendulum-v1": 200, "MountainCarContinuous-v0": 200, "LunarLanderContinuous-v3": 500}
     quick = load_grid(ROOT / "studies" / "quick.yaml")
