@@ -118,8 +118,10 @@ def run_tags(config: RunConfig, teacher_name: str | None = None) -> dict[str, st
 
 
 def run_name(config: RunConfig) -> str:
-    """Readable in the MLflow UI: ``ppmp Pendulum-v1 err=0.1 seed=3``."""
-    return f"{config.agent} {config.env_id} err={config.resolved_teacher().error_rate:g} seed={config.seed}"
+    """Readable in the MLflow UI: ``ppmp Pendulum-v1 err=0.1 seed=3`` (then the teacher model, if any)."""
+    teacher = config.resolved_teacher()
+    name = f"{config.agent} {config.env_id} err={teacher.error_rate:g} seed={config.seed}"
+    return name if teacher.model is None else f"{name} {model_label(teacher.model)}"
 
 
 def evaluate(agent: Agent, env: gym.Env, seeds: np.ndarray, max_steps: int | None) -> float:
