@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch import nn
 
-from agents.base import Proposal, Transition
+from agents.base import Transition
 from agents.dcoach import AUTHORS_DCOACH, DCOACHConfig, corrected_target, is_correction, replay_batch_size
 from agents.registry import make_agent, resolve_config
 from harness.loop import RunConfig, train

@@ -226,7 +226,7 @@ def _checkpoint(agent: str, env_id: str, state_env: str | None = None, extra: di
     ("env", r"run \w+ is env Pendulum-v1 but its checkpoint\.pt is for env MountainCarContinuous-v0$"),
     ("shapes", r"run \w+'s checkpoint\.pt does not fit a ddpg on Pendulum-v1 \(obs \(3,\), actions \(1,\)\): "
                r"actor\.\S+ has shape \(8, 2\), expected \(8, 3\)"),
-    ("field", r"ddpg config field\(s\) ou_reset unknown to this version of ppmp \(the checkpoint was made by a "
+    ("field", r"ddpg config field\(s\) noise_schedule unknown to this version of ppmp \(the checkpoint was made by a "
               r"newer or older version\)"),
     ("garbage", r"run \w+'s checkpoint\.pt is not a torch checkpoint"),
 ])
@@ -240,7 +240,7 @@ def test_what_cannot_be_played_is_one_line(store, capsys, case, message):
         "shapes": lambda: _crafted_run(store, "shapes", "ddpg", PENDULUM,
                                        _checkpoint("ddpg", PENDULUM, state_env="MountainCarContinuous-v0")),
         "field": lambda: _crafted_run(store, "field", "ddpg", PENDULUM,
-                                      _checkpoint("ddpg", PENDULUM, extra={"ou_reset": True})),
+                                      _checkpoint("ddpg", PENDULUM, extra={"noise_schedule": "cosine"})),
         "garbage": lambda: _crafted_run(store, "garbage", "ddpg", PENDULUM, b"not a checkpoint"),
     }[case]()
     runs_before = len(store["tracker"].client.search_runs([store["tracker"].experiment_id]))

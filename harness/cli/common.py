@@ -42,6 +42,26 @@ def add_preset_option(p: argparse.ArgumentParser) -> None:
                         "`ppmp agents` lists the switches)")
 
 
+def existing_store(tracking_uri: str | None, hint: str) -> str:
+    """The resolved tracking URI of a store that must already exist (commands that read runs).
+
+    A server that does not answer, or a SQLite file that is not there, is a one-line CliError;
+    ``hint`` says what to do about a missing file.
+    """
+    from pathlib import Path
+
+    from harness.tracking import TrackingError, check_tracking_uri, resolve_tracking_uri
+
+    uri = resolve_tracking_uri(tracking_uri)
+    try:
+        check_tracking_uri(uri)
+    except TrackingError as exc:
+        raise CliError(str(exc)) from None
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
+        raise CliError(f"no tracking store at {uri}; {hint}")
+    return uri
+
+
 def bounded(cast: type, low: float | None, high: float | None, expected: str):
     """An argparse type: ``cast(text)`` within [low, high], else "expected <expected>, got ..."."""
 

@@ -8,7 +8,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from harness.cli.common import CliError, add_store_options, one_torch_thread, positive_int
+from harness.cli.common import add_store_options, existing_store, one_torch_thread, positive_int
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,18 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def handle(args: argparse.Namespace) -> int:
     from harness.envs import make_env
     from harness.play import log_video, play, rebuild_agent, run_checkpoint
-    from harness.tracking import TrackingError, check_tracking_uri, get_client, resolve_tracking_uri
+    from harness.tracking import get_client
     from harness.video import VideoWriter, check_video_path
 
     if args.video is not None:
         check_video_path(args.video)
-    uri = resolve_tracking_uri(args.tracking_uri)
-    try:
-        check_tracking_uri(uri)
-    except TrackingError as exc:
-        raise CliError(str(exc)) from None
-    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
-        raise CliError(f"no tracking store at {uri}; pass the store the run is in with --tracking-uri")
+    uri = existing_store(args.tracking_uri, "pass the store the run is in with --tracking-uri")
     one_torch_thread()
     # Frames are drawn offscreen (rgb_array) and no window opens: SDL needs no display (and, without
     # one, would print a line about XDG_RUNTIME_DIR).

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from harness.cli.common import CliError, add_store_options, positive_int, progress_bar
+from harness.cli.common import CliError, add_store_options, existing_store, positive_int, progress_bar
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -76,7 +76,6 @@ def parse_thresholds(items: list[str]) -> dict[str, float]:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from harness.tracking import TrackingError, check_tracking_uri, resolve_tracking_uri
     from reports.data import ReportDataError
     from reports.report import ReportConfig, build_report
 
@@ -85,13 +84,7 @@ def handle(args: argparse.Namespace) -> int:
     if bad or not formats:
         raise CliError(f"--formats expects a comma-separated list of png, pdf, svg; got {args.formats!r}")
     thresholds = parse_thresholds(args.threshold)
-    uri = resolve_tracking_uri(args.tracking_uri)
-    try:
-        check_tracking_uri(uri)
-    except TrackingError as exc:
-        raise CliError(str(exc)) from None
-    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
-        raise CliError(f"no tracking store at {uri}; run a grid first or pass --tracking-uri")
+    uri = existing_store(args.tracking_uri, "run a grid first or pass --tracking-uri")
     if args.experiment is None:
         args.experiment = default_experiment(uri)
     cfg = ReportConfig(experiment=args.experiment, out=args.out, tracking_uri=uri, use_cache=not args.no_cache,
