@@ -57,9 +57,10 @@ class ActorCriticConfig:
     """Updates begin once the buffer holds this many transitions (at least a batch)."""
     # -- fidelity switches (ARCHITECTURE.md, "Fidelity to the authors' code") ---------------------
     # ``implicit`` is the behaviour before the field existed: a run at that value keeps its cell_key.
-    init: str = field(default="lillicrap", metadata={"implicit": "lillicrap"})
-    """Network initialisation: lillicrap (fan-in uniform, biases too) or authors (tflearn: truncated
-    normal sigma 0.02 and zero biases in hidden layers, zero output biases), for every network."""
+    init: str = field(default="authors", metadata={"implicit": "lillicrap"})
+    """Network initialisation of every network: authors (the authors' code, tflearn's defaults: truncated
+    normal sigma 0.02 and zero biases in hidden layers, zero output biases; the default since the ablation
+    of README "Which detail matters") or lillicrap (fan-in uniform, biases too: the default before)."""
     ou_reset: bool = field(default=True, metadata={"implicit": True})
     """Reset the OU noise at the start of every episode (the authors' code never reset it)."""
     timeout_terminal: bool = field(default=False, metadata={"implicit": False})

@@ -41,7 +41,8 @@ def test_paper_defaults():
 
 
 def test_k_heads_shapes_and_spread():
-    agent = make_agent("ppmp", OBS, ACT, rng=np.random.default_rng(0), **TINY)
+    # Lillicrap's init: its biases make the heads differ even at s = 0 (the authors' zero biases do not).
+    agent = make_agent("ppmp", OBS, ACT, rng=np.random.default_rng(0), init="lillicrap", **TINY)
     obs = np.zeros(3, np.float32)
     heads = agent._policy_heads(obs)
     assert heads.shape == (10, 2)
@@ -53,7 +54,8 @@ def test_k_heads_shapes_and_spread():
 
 
 def test_head_stored_with_each_transition_is_the_one_used_in_the_critic_target():
-    agent = make_agent("ppmp", OBS, ACT, rng=np.random.default_rng(1), **TINY)
+    # Lillicrap's init, so that the heads' targets differ clearly at s = 0 (head bookkeeping, not init, is tested).
+    agent = make_agent("ppmp", OBS, ACT, rng=np.random.default_rng(1), init="lillicrap", **TINY)
     obs = np.zeros(3, np.float32)
     used = []
     for episode in range(6):

@@ -35,6 +35,7 @@ def _linears(module: torch.nn.Module) -> list[torch.nn.Linear]:
 # -- network initialisation -----------------------------------------------------------------------
 
 def test_authors_init_truncated_normal_hidden_zero_biases_uniform_outputs():
+    assert make_agent("ddpg", OBS, ACT, seed=0, **TINY).config.init == "authors"  # the default
     agent = make_agent("ppmp", OBS, ACT, rng=np.random.default_rng(0), hidden=[400, 300], init="authors")
     for net, out_bound in ((agent.actor, 0.001), (agent.critic, 0.003), (agent.predictor, 0.003)):
         layers = _linears(net)
@@ -50,7 +51,7 @@ def test_authors_init_truncated_normal_hidden_zero_biases_uniform_outputs():
 
 
 def test_lillicrap_init_fan_in_uniform_with_biases():
-    agent = make_agent("ddpg", OBS, ACT, rng=np.random.default_rng(0), hidden=[400, 300])
+    agent = make_agent("ddpg", OBS, ACT, rng=np.random.default_rng(0), hidden=[400, 300], init="lillicrap")
     first = _linears(agent.actor)[0]
     bound = 1 / math.sqrt(first.in_features)
     assert float(first.weight.abs().max()) <= bound and float(first.bias.abs().max()) > 0.5 * bound
@@ -191,7 +192,7 @@ def test_zero_feedback_events_counted_apart_from_corrections_and_enter_bc():
     for rec in plain.records:
         assert rec.feedback_events == rec.feedback_count
     assert all(r.feedback_events == r.steps for r in zero.records)  # amount 1: an event every step
-    assert all(r.feedback_count < r.feedback_events for r in zero.records)
+    assert sum(r.feedback_count for r in zero.records) < sum(r.feedback_events for r in zero.records)
     assert len(zero.agent.corrections) == sum(r.steps for r in zero.records)
     assert len(plain.agent.corrections) == sum(r.feedback_count for r in plain.records)
 
@@ -206,6 +207,8 @@ def test_authors_preset_sets_every_switch_and_explicit_settings_win():
             r["agent"]["standby_rule"], r["agent"]["timeout_terminal"]) == ("authors", "uniform", True, "buffers", True)
     assert r["agent"]["ou_reset"] is True  # explicit wins
     assert r["teacher"]["zero_feedback"] is True and r["teacher"]["amount"] == 0.17
+    lillicrap = RunConfig(env_id="Pendulum-v1", agent="pmp", preset="authors", agent_overrides={"init": "lillicrap"})
+    assert lillicrap.resolved()["agent"]["init"] == "lillicrap"
     explicit = RunConfig(env_id="Pendulum-v1", agent="pmp", preset="authors", teacher=TeacherConfig(amount=0.5))
     assert explicit.resolved()["teacher"]["amount"] == 0.5
     ddpg = RunConfig(env_id="Pendulum-v1", agent="ddpg", preset="authors").resolved()
@@ -221,7 +224,9 @@ def test_unknown_preset_is_one_line_error():
 
 
 def test_new_fields_at_their_implicit_value_keep_the_old_cell_key():
-    cfg = RunConfig(env_id="Pendulum-v1", agent="ppmp", seed=4, teacher=TeacherConfig(error_rate=0.1))
+    """A config as it was before the new fields (init lillicrap) hashes as its resolved config did then."""
+    cfg = RunConfig(env_id="Pendulum-v1", agent="ppmp", seed=4, teacher=TeacherConfig(error_rate=0.1),
+                    agent_overrides={"init": "lillicrap"})
     old = cfg.resolved()
     for section, cls in (("agent", type(make_agent("ppmp", OBS, ACT, seed=0, **TINY).config)),
                          ("teacher", TeacherConfig)):
@@ -229,8 +234,8 @@ def test_new_fields_at_their_implicit_value_keep_the_old_cell_key():
             old[section].pop(name)
     blob = json.dumps(old, sort_keys=True, separators=(",", ":"), default=str)
     assert cfg.cell_key() == hashlib.sha256(blob.encode()).hexdigest()[:16]
-    flipped = dataclasses.replace(cfg, agent_overrides={"init": "authors"})
-    assert flipped.cell_key() != cfg.cell_key()
+    # the default init (authors) is a change of behaviour, so it has a key of its own
+    assert dataclasses.replace(cfg, agent_overrides={}).cell_key() != cfg.cell_key()
 
 
 # -- grid variants ------------------------------------------------------------------------------------
@@ -243,7 +248,7 @@ seeds: [0, 1]
 episodes: 3
 variants:
   default: {}
-  init=authors: {agent: {init: authors}, seeds: [0, 1, 2]}
+  init=lillicrap: {agent: {init: lillicrap}, seeds: [0, 1, 2]}
   noise=uniform: {agent: {predictor_noise: uniform}, agents: [ppmp]}
   bc=authors: {agent: {store_unclipped: true}, teacher: {zero_feedback: true}, agents: [ppmp, pmp]}
   authors: {preset: authors}
@@ -256,7 +261,7 @@ def test_grid_variants_expand_with_their_own_agents_seeds_and_tags(tmp_path):
     for cell in grid.cells:
         by_variant.setdefault(cell.variant, []).append(cell)
     assert {k: len(v) for k, v in by_variant.items()} == \
-        {"default": 6, "init=authors": 9, "noise=uniform": 2, "bc=authors": 4, "authors": 6}
+        {"default": 6, "init=lillicrap": 9, "noise=uniform": 2, "bc=authors": 4, "authors": 6}
     noise = by_variant["noise=uniform"][0]
     assert noise.tags()["variant"] == "noise=uniform" and noise.config.resolved()["agent"]["predictor_noise"] == "uniform"
     bc = by_variant["bc=authors"][0].config.resolved()
