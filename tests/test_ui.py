@@ -299,7 +299,8 @@ def test_browser_charts_group_metrics_by_prefix(ui, grid, browser):
                  "&compareRunsMode=CHART")
     text = browser.wait_for_text(grid.parent_name, "Add chart")
     # one chart section per metric prefix, with the number of metrics in it
-    for section, count in (("train", 1), ("eval", 1), ("feedback", 4)):
+    # feedback: rate, events, count, cumulative, errors
+    for section, count in (("train", 1), ("eval", 1), ("feedback", 5)):
         assert re.search(rf"(^|\n){section}\s*\({count}\)", text), f"no chart section {section} ({count})"
 
 
