@@ -297,11 +297,18 @@ def test_browser_shows_the_grid_runs_nested_under_the_parent(ui, grid, browser, 
 def test_browser_charts_group_metrics_by_prefix(ui, grid, browser):
     browser.goto(f"{ui.config.base_url}/#/experiments/{grid.experiment_id}/runs?workflowType=machine_learning"
                  "&compareRunsMode=CHART")
-    text = browser.wait_for_text(grid.parent_name, "Add chart")
+    browser.wait_for_text(grid.parent_name, "Add chart")
     # one chart section per metric prefix, with the number of metrics in it
-    # feedback: rate, events, count, cumulative, errors
-    for section, count in (("train", 1), ("eval", 1), ("feedback", 5)):
-        assert re.search(rf"(^|\n){section}\s*\({count}\)", text), f"no chart section {section} ({count})"
+    # (feedback: rate, events, count, cumulative, errors); the sections render after the page's frame
+    sections = (("train", 1), ("eval", 1), ("feedback", 5))
+    deadline = time.monotonic() + 60
+    while True:
+        text = browser.text()
+        missing = [f"{s} ({n})" for s, n in sections if not re.search(rf"(^|\n){s}\s*\({n}\)", text)]
+        if not missing or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    assert not missing, f"no chart section {missing}; the page shows: {' '.join(text.split())[:400]!r}"
 
 
 def test_browser_shows_a_cells_run_page(ui, grid, browser, screenshots):
