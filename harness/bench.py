@@ -105,3 +105,24 @@ def as_dict(results: list[BenchResult], sb3: float | None) -> dict:
             "ppmp_over_sb3": None if ours is None else ours / sb3,
         },
     }
+
+
+#: Loop env steps/s of one worker (one torch thread) per agent on this project's 2-core reference machine,
+#: from `make bench` (README, "Throughput"): what `ppmp grid --dry-run` estimates a grid's time with.
+#: MountainCar and LunarLander run within 15 % of Pendulum's rate, so one figure per agent serves all envs.
+MEASURED_STEPS_PER_S: dict[str, float] = {"ppmp": 90.0, "pmp": 130.0, "ddpg": 150.0, "ddpg-authors": 150.0,
+                                          "dcoach": 1300.0}
+#: For an agent the table does not know: the slowest one's rate, so the estimate stays an upper bound.
+UNKNOWN_AGENT_STEPS_PER_S = min(MEASURED_STEPS_PER_S.values())
+
+
+def estimated_seconds(steps_by_agent: dict[str, int], workers: int) -> float:
+    """Wall seconds to train ``steps_by_agent`` env steps with ``workers`` processes at the measured rates.
+
+    Work spreads evenly over the workers (a grid's cells are many and small next to its total), so the
+    estimate is the one-worker time divided by ``workers``; greedy evaluations are left out (they act
+    without learning, about 20x faster per step).
+    """
+    one = sum(steps / MEASURED_STEPS_PER_S.get(agent, UNKNOWN_AGENT_STEPS_PER_S)
+              for agent, steps in steps_by_agent.items())
+    return one / max(1, workers)

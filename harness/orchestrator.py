@@ -320,6 +320,7 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
         "rerun_other_code": str(rerun_other_code).lower(), "grid_host": socket.gethostname(),
         "grid_pid": _process_token(os.getpid()), "grid_heartbeat": f"{time.time():.0f}",
         "executor": executor.kind, "workers": str(executor.workers or "cluster CPUs"),
+        "grid_command": command[:5000],
     }
     head = _describe_start(grid, command, executor, skipped, len(todo), started, len(other), rerun_other_code)
     parent = tracker.start_run(f"grid {grid.path.name}", tags, description=head + "\n\nEnded: still running.")

@@ -8,13 +8,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from harness.provenance import NOT_A_CHECKOUT
 from reports import authors as A
 from reports import metrics as M
+from reports import record as R
 from reports import summary as S
 from reports import variants as V
 from reports.data import ReportDataError, RunFrame, load_frame, load_human
 from reports.figures import FIGURES, FigureData, Skipped, save, theme
-from reports.provenance import append_code_versions
+from reports.provenance import UNRECORDED, append_code_versions
 from reports.summary import write_summary
 
 log = logging.getLogger(__name__)
@@ -28,12 +30,18 @@ SUMMARY_METRICS = ("final_eval_return", "final_train_return", "eval_auc", "episo
 class ReportConfig:
     """What to report on and where to put it."""
 
-    experiment: str
-    """MLflow experiment holding the grid's runs (quick, paper, ...)."""
+    experiments: tuple[str, ...]
+    """MLflow experiments holding the grids' runs (quick, paper, results-pendulum, ...); may be empty
+    when ``records`` are given."""
     out: Path
     """Folder for the figures and tables (created if missing)."""
-    tracking_uri: str
-    """The store (already resolved: --tracking-uri, $MLFLOW_TRACKING_URI or the embedded default)."""
+    tracking_uri: str | None
+    """The store (already resolved: --tracking-uri, $MLFLOW_TRACKING_URI or the embedded default);
+    None for a report on records alone."""
+    records: tuple[Path, ...] = ()
+    """Results records (reports.record) to report on with the experiments, read before them."""
+    write_record: bool = False
+    """Also write the experiments' runs as a results record (episodes.csv.gz, provenance.json) in ``out``."""
     cache_dir: Path | None = None
     """Where the run frame is cached; None = OUT/.cache."""
     use_cache: bool = True
@@ -58,6 +66,11 @@ class ReportConfig:
     """Rollouts of the partial teacher and the full oracle for their reference lines."""
     authors: bool = True
     """Overlay the authors' logged runs (reports/authors/) and compare with them in summary.md."""
+
+    @property
+    def label(self) -> str:
+        """The sources' names, for headers and messages."""
+        return " + ".join([str(r) for r in self.records] + list(self.experiments))
 
     @property
     def cache(self) -> Path | None:
@@ -89,17 +102,9 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
         raise ReportDataError(f"--out {cfg.out} is a file; expected a folder (it is created if missing)")
     seconds: dict[str, float] = {}
     t0 = time.perf_counter()
-    loaded = load_frame(cfg.tracking_uri, cfg.experiment, cfg.cache, cfg.workers,
-                        progress=(lambda d, t: progress("reading runs", d, t)) if progress else None)
+    loaded, sources = _load(cfg, progress)
     seconds["read"] = time.perf_counter() - t0
     sel = loaded.selection
-    if not sel.runs:
-        extra = f" ({_describe_skips(sel.skipped)})" if sel.skipped else ""
-        raise ReportDataError(f"experiment {cfg.experiment!r} has no finished training runs{extra}; "
-                              f"run a grid into it first (ppmp grid FILE --experiment {cfg.experiment})")
-    if loaded.frame.empty:
-        raise ReportDataError(f"none of the {len(sel.runs)} finished runs of {cfg.experiment!r} has complete "
-                              f"per-episode metrics (first problem: {next(iter(loaded.dropped.values()))})")
     cfg.out.mkdir(parents=True, exist_ok=True)
     thresholds = {**M.DEFAULT_THRESHOLDS, **cfg.thresholds}
 
@@ -116,7 +121,8 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
 
     data = FigureData(frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
                       cfg.teacher_episodes,
-                      human=load_human(cfg.tracking_uri, cfg.human_experiment, cfg.cache, cfg.workers),
+                      human=(load_human(cfg.tracking_uri, cfg.human_experiment, cfg.cache, cfg.workers)
+                             if cfg.experiments else None),
                       authors=authors)
     files: list[Path] = []
     skipped: dict[str, str] = {}
@@ -139,7 +145,7 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
         progress("figures", len(FIGURES), len(FIGURES))
     seconds["figures"] = time.perf_counter() - t0
 
-    header = [f"Experiment `{cfg.experiment}` in `{cfg.tracking_uri}`: {len(sel.runs)} finished training runs "
+    header = [f"{sources}: {len(sel.runs)} finished training runs "
               f"({summaries['agent'].nunique()} agents, {summaries['env'].nunique()} envs, "
               f"{len(loaded.frame)} episodes)."]
     notes = _notes(cfg, loaded, skipped, thresholds)
@@ -156,9 +162,52 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
         files += S.write_csv(variants, cfg.out / "variants.csv")
     files += write_summary(cfg.out, agg, poi, summaries, cfg.reference, header, notes, sections)
     append_code_versions(cfg.out / "summary.md", sel.runs)
+    if cfg.write_record:
+        files += _write_record(cfg, loaded)
 
-    run_id = _log_report_run(cfg, loaded, files) if cfg.log_to_mlflow else None
+    run_id = _log_report_run(cfg, loaded, files) if cfg.log_to_mlflow and cfg.experiments else None
     return ReportResult(files, skipped, loaded, run_id, seconds)
+
+
+def _load(cfg: ReportConfig, progress: Progress | None) -> tuple[RunFrame, str]:
+    """Every record and experiment of ``cfg`` as one frame (reports.record.combine), and a phrase naming them."""
+    sources: list[tuple[str, RunFrame]] = []
+    said: list[str] = []
+    for path in cfg.records:
+        rec = R.read_record(path)
+        sources.append((rec.name, rec.run_frame()))
+        commits = [c for c in rec.provenance.get("git_commits") or {} if c not in (NOT_A_CHECKOUT, UNRECORDED)]
+        made = f", made at commit {commits[0][:12]}" if len(commits) == 1 else ""
+        said.append(f"Record `{path}` (experiment `{rec.name}`{made})")
+    for name in cfg.experiments:
+        loaded = load_frame(cfg.tracking_uri, name, cfg.cache, cfg.workers,
+                            progress=(lambda d, t: progress("reading runs", d, t)) if progress else None)
+        sel = loaded.selection
+        if not sel.runs:
+            extra = f" ({_describe_skips(sel.skipped)})" if sel.skipped else ""
+            raise ReportDataError(f"experiment {name!r} has no finished training runs{extra}; "
+                                  f"run a grid into it first (ppmp grid FILE --experiment {name})")
+        if loaded.frame.empty:
+            raise ReportDataError(f"none of the {len(sel.runs)} finished runs of {name!r} has complete "
+                                  f"per-episode metrics (first problem: {next(iter(loaded.dropped.values()))})")
+        sources.append((name, loaded))
+        said.append(f"Experiment `{name}` in `{cfg.tracking_uri}`")
+    if not sources:
+        raise ReportDataError("nothing to report on; expected --experiment NAME or --from RECORD")
+    return R.combine(sources), "; ".join(said)
+
+
+def _write_record(cfg: ReportConfig, loaded: RunFrame) -> list[Path]:
+    """The record of the report's runs: only runs read from a store (a record is not re-recorded)."""
+    from harness.tracking import get_client
+
+    if cfg.records or len(cfg.experiments) != 1:
+        raise ReportDataError("--record writes one experiment's runs; expected exactly one --experiment "
+                              "and no --from")
+    client = get_client(cfg.tracking_uri)
+    exp = client.get_experiment_by_name(cfg.experiments[0])
+    parents = {r.tags.get("mlflow.parentRunId", "") for r in loaded.selection.runs}
+    return R.write_record(cfg.out, loaded, R.grids_of(client, exp.experiment_id, parents), cfg.tracking_uri)
 
 
 def _notes(cfg: ReportConfig, loaded: RunFrame, skipped: dict[str, str],
@@ -195,10 +244,10 @@ def _notes(cfg: ReportConfig, loaded: RunFrame, skipped: dict[str, str],
 def _log_report_run(cfg: ReportConfig, loaded: RunFrame, files: list[Path]) -> str:
     from harness.tracking import MlflowTracker
 
-    tracker = MlflowTracker(cfg.tracking_uri, cfg.experiment)
+    tracker = MlflowTracker(cfg.tracking_uri, cfg.experiments[0])
     tags = {"ppmp.kind": "report", "ppmp.report.runs": str(len(loaded.selection.runs)),
             "ppmp.report.runs_key": loaded.selection.key()}
-    with tracker.run(f"report {cfg.experiment}", tags=tags) as run:
+    with tracker.run(f"report {cfg.label}", tags=tags) as run:
         for path in files:
             run.log_file(path, "figures" if path.suffix in (".png", ".pdf") else None)
     return run.run_id

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
@@ -58,7 +59,7 @@ def handle(args: argparse.Namespace) -> int:
     check_tracking_uri(uri)
     if args.dry_run:
         state = read_state(uri, experiment)
-        _print_plan(plan(grid, state), experiment, uri)
+        _print_plan(plan(grid, state), experiment, uri, args.jobs or os.cpu_count() or 1)
         _print_other_code(len(state.other_code(current_commit()) & {c.key for c in grid.cells}),
                           args.rerun_other_code, sys.stdout)
         return 0
@@ -112,7 +113,9 @@ class _StopFlag:
         return self.requested
 
 
-def _print_plan(rows, experiment: str, uri: str) -> None:
+def _print_plan(rows, experiment: str, uri: str, workers: int) -> None:
+    from harness.bench import estimated_seconds
+
     variants = any(cell.variant is not None for cell, _ in rows)
     header = ["#", "status", "agent", "env", "teacher", "error_rate", "seed", "episodes", "cell_key"]
     header += ["variant"] if variants else []
@@ -125,10 +128,19 @@ def _print_plan(rows, experiment: str, uri: str) -> None:
     for r in table:
         print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
     counts = {s: sum(1 for _, st in rows if st == s) for s in ("done", "failed", "new")}
-    budget = sum(cell.budget_steps for cell, status in rows if status != "done")
+    steps: dict[str, int] = {}
+    for cell, status in rows:
+        if status != "done":
+            steps[cell.config.agent] = steps.get(cell.config.agent, 0) + cell.budget_steps
+    budget = sum(steps.values())
     print(f"{len(rows)} cells: {counts['done']} done, {counts['failed']} failed or killed before, "
           f"{counts['failed'] + counts['new']} to run, at most {budget:,} training env steps "
           f"(experiment {experiment!r}, store {uri})")
+    if budget:
+        hours = estimated_seconds(steps, workers) / 3600
+        print(f"estimated at most {hours:.1f} h with {workers} worker{'s' if workers > 1 else ''} at the loop "
+              "speeds measured on a 2-core machine (harness/bench.py); episodes that end early "
+              "(MountainCar reaching the flag, a landed lander) make it shorter")
 
 
 class Throughput:

@@ -14,7 +14,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Read an experiment's finished runs from MLflow and write the paper's "
                                    "figures (PNG + PDF), summary.md and CSV tables to --out; the figures are "
                                    "also logged on a report run in the experiment.")
-    add_store_options(p, "the one experiment with finished training runs")
+    p.add_argument("--experiment", action="append", default=None, metavar="NAME",
+                   help="MLflow experiment to report on; repeat it to report on several at once (default: the "
+                        "one experiment with finished training runs, unless --from is given)")
+    add_store_options(p, None)
+    p.add_argument("--from", dest="records", action="append", default=[], type=Path, metavar="RECORD",
+                   help="a results record (docs/results/<profile>/ or its episodes.csv.gz) to report on, "
+                        "without MLflow; repeatable, and combined with any --experiment (overlaid runs of "
+                        "the same agent and cell are labelled 'agent (source)')")
+    p.add_argument("--record", action="store_true",
+                   help="also write the experiment's runs as a results record in --out: episodes.csv.gz "
+                        "(every run's per-episode metrics) and provenance.json")
     p.add_argument("--out", type=Path, default=Path("reports/figures"), help="output folder (default: reports/figures)")
     p.add_argument("--reference", default="ppmp",
                    help="agent whose probability of improvement over each baseline is reported (default: ppmp)")
@@ -84,10 +94,15 @@ def handle(args: argparse.Namespace) -> int:
     if bad or not formats:
         raise CliError(f"--formats expects a comma-separated list of png, pdf, svg; got {args.formats!r}")
     thresholds = parse_thresholds(args.threshold)
-    uri = existing_store(args.tracking_uri, "run a grid first or pass --tracking-uri")
-    if args.experiment is None:
-        args.experiment = default_experiment(uri)
-    cfg = ReportConfig(experiment=args.experiment, out=args.out, tracking_uri=uri, use_cache=not args.no_cache,
+    experiments = tuple(args.experiment or ())
+    uri = None
+    if experiments or not args.records:
+        uri = existing_store(args.tracking_uri, "run a grid first or pass --tracking-uri")
+        experiments = experiments or (default_experiment(uri),)
+    if args.record and (args.records or len(experiments) != 1):
+        raise CliError("--record writes one experiment's runs; expected exactly one --experiment and no --from")
+    cfg = ReportConfig(experiments=experiments, records=tuple(args.records), write_record=args.record,
+                       out=args.out, tracking_uri=uri, use_cache=not args.no_cache,
                        reference=args.reference, thresholds=thresholds, reps=args.reps,
                        seed=args.seed, formats=formats, log_to_mlflow=not args.no_log, workers=args.workers,
                        authors=not args.no_authors)
@@ -104,7 +119,9 @@ def handle(args: argparse.Namespace) -> int:
     err = sys.stderr
     loaded = result.loaded
     source = "cache" if loaded.from_cache else f"store in {loaded.fetch_seconds:.1f}s"
-    print(f"report on {len(loaded.selection.runs)} runs of {args.experiment!r} (read from {source}): "
+    if not experiments:
+        source = "records"
+    print(f"report on {len(loaded.selection.runs)} runs of {cfg.label} (read from {source}): "
           f"{len(result.files)} files in {args.out}", file=err)
     for stem, why in result.skipped.items():
         print(f"  skipped {stem}: {why}", file=err)

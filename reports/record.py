@@ -1,0 +1,224 @@
+"""A results record: an experiment's tidy per-episode frame and its provenance, as committed files.
+
+``ppmp report --record`` writes, beside the report's figures and summary.md:
+
+- ``episodes.csv.gz``: the frame ``reports.data`` builds, one row per (run, episode), columns
+  ``RECORD_COLUMNS``; floats written in full (repr) precision, so reading it back gives the same
+  numbers bit for bit and ``ppmp report --from`` the same summary;
+- ``provenance.json``: which code, libraries and machine made the runs (the runs' ``ppmp.*`` tags),
+  the grids that ran them (file, command, executor, wall time) and the per-run commit.
+
+``ppmp report --from RECORD`` reads them back (no MLflow needed); several records and experiments
+combine into one report (``combine``), so a user's own runs overlay the committed ones.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import time
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from harness import provenance as P
+from reports.data import METRICS, RUN_COLUMNS, ReportDataError, RunFrame, RunRecord, Selection
+
+TABLE = "episodes.csv.gz"
+PROVENANCE = "provenance.json"
+FORMAT = 1
+"""Version of the record's layout (``provenance.json``'s ``format``)."""
+
+RECORD_COLUMNS: list[str] = RUN_COLUMNS + ["episode"] + list(METRICS.values())
+STRING_COLUMNS = ("run_id", "parent_run_id", "agent", "env", "teacher", "cell_key", "participant", "variant")
+INT_COLUMNS = ("seed", "episodes_planned", "max_episode_steps", "episode")
+#: Provenance tags kept per run (the rest are the same for a grid's runs and kept once).
+PER_RUN_TAGS = (P.GIT_COMMIT, P.GIT_DIRTY, P.HOST)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A grid parent run: what ran the record's cells."""
+
+    grid_file: str
+    command: str
+    executor: str
+    workers: str
+    wall_seconds: float | None
+    started: str
+    ended: str
+
+
+def _iso(ms: int | None) -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(ms / 1000)) if ms else ""
+
+
+def grids_of(client, experiment_id: str, parent_ids: set[str]) -> list[Grid]:
+    """The grid parent runs among ``parent_ids`` (runs made by ``ppmp run`` have none)."""
+    from harness.tracking import with_retry
+
+    out = []
+    for run_id in sorted(p for p in parent_ids if p):
+        run = with_retry(lambda: client.get_run(run_id), "get run")
+        tags, metrics = run.data.tags, run.data.metrics
+        if "grid_file" not in tags:
+            continue
+        command = tags.get("grid_command") or f"ppmp grid {tags['grid_file']} -j {tags.get('workers', '?')}"
+        out.append(Grid(tags["grid_file"], command, tags.get("executor", ""), tags.get("workers", ""),
+                        metrics.get("grid/wall_seconds"), _iso(run.info.start_time), _iso(run.info.end_time)))
+    return out
+
+
+def provenance(loaded: RunFrame, grids: Sequence[Grid], store: str) -> dict[str, Any]:
+    """provenance.json's content for the runs of ``loaded`` (JSON-ready)."""
+    runs = loaded.selection.runs
+    kept = set(loaded.frame["run_id"])
+    runs = [r for r in runs if r.run_id in kept]
+
+    def common(tag: str) -> dict[str, int]:
+        return dict(Counter(r.tags.get(tag, P.NOT_A_CHECKOUT if tag == P.GIT_COMMIT else "not recorded")
+                            for r in runs).most_common())
+
+    versions = {lib: common(P.VERSION + lib) for lib in P.LIBRARIES}
+    seconds = [(r.end_time - r.start_time) / 1000 for r in runs if r.end_time and r.start_time]
+    walls = [g.wall_seconds for g in grids if g.wall_seconds is not None]
+    return {
+        "format": FORMAT,
+        "experiment": loaded.selection.experiment,
+        "store": store,
+        "runs": len(runs),
+        "episodes": int(len(loaded.frame)),
+        "env_steps": int(loaded.frame.groupby("run_id")["env_steps"].max().sum()),
+        "git_commits": common(P.GIT_COMMIT),
+        "git_dirty_runs": sum(r.tags.get(P.GIT_DIRTY) == "true" for r in runs),
+        "versions": {lib: (next(iter(v)) if len(v) == 1 else v) for lib, v in versions.items()},
+        "python": common(P.PYTHON),
+        "cpu": common(P.CPU),
+        "hosts": common(P.HOST),
+        "grids": [g.__dict__ for g in grids],
+        "wall_seconds": round(sum(walls), 1) if walls else None,
+        "run_seconds": round(sum(seconds), 1),
+        "written": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "run_tags": {r.run_id: {**{t: r.tags[t] for t in PER_RUN_TAGS if t in r.tags},
+                                "start_time": r.start_time, "end_time": r.end_time} for r in runs},
+    }
+
+
+def write_record(out: Path, loaded: RunFrame, grids: Sequence[Grid], store: str) -> list[Path]:
+    """episodes.csv.gz and provenance.json in ``out``; both byte-stable for the same runs (gzip mtime 0)."""
+    out.mkdir(parents=True, exist_ok=True)
+    table, prov = out / TABLE, out / PROVENANCE
+    frame = loaded.frame[RECORD_COLUMNS].sort_values(["env", "agent", "error_rate", "seed", "run_id", "episode"])
+    with gzip.GzipFile(table, "wb", mtime=0) as f:
+        f.write(frame.to_csv(index=False, lineterminator="\n").encode())
+    prov.write_text(json.dumps(provenance(loaded, grids, store), indent=1, sort_keys=False) + "\n")
+    return [table, prov]
+
+
+@dataclass(frozen=True)
+class Record:
+    """A record read back: its frame, provenance and where it came from."""
+
+    path: Path
+    """The record's folder (the table's folder when a table path was given)."""
+    frame: pd.DataFrame
+    provenance: dict[str, Any]
+
+    @property
+    def name(self) -> str:
+        return str(self.provenance.get("experiment") or self.path.name)
+
+    def run_frame(self) -> RunFrame:
+        """As if read from a store: RunRecords carry the per-run provenance tags (for the code-versions
+        section) and the frame's run columns."""
+        by_run = self.provenance.get("run_tags", {})
+        runs = []
+        for run_id, first in self.frame.groupby("run_id", sort=True).first().iterrows():
+            known = by_run.get(run_id, {})
+            tags = {**{t: str(known[t]) for t in PER_RUN_TAGS if t in known}, "agent": first["agent"],
+                    "env": first["env"], "seed": str(first["seed"]), "error_rate": str(first["error_rate"])}
+            # The run's times keep the run set key (summary.md's notes) the one the store gave.
+            runs.append(RunRecord(str(run_id), tags, {}, "FINISHED", known.get("end_time"), known.get("start_time")))
+        selection = Selection(f"record {self.path}", "", runs)
+        return RunFrame(self.frame, selection, False, 0.0)
+
+
+def read_record(path: Path) -> Record:
+    """The record at ``path`` (its folder, or its episodes table); ReportDataError, one line, if it is none."""
+    table = path / TABLE if path.is_dir() else path
+    if not table.is_file():
+        what = f"{path} has no {TABLE}" if path.is_dir() else f"{path} does not exist"
+        raise ReportDataError(f"--from {path}: {what}; expected a results record folder "
+                              f"(docs/results/<profile>/) or its {TABLE}")
+    try:
+        head = pd.read_csv(table, nrows=0)
+    except (OSError, ValueError, UnicodeDecodeError, EOFError) as exc:
+        raise ReportDataError(f"--from {table}: not a results record ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0] if str(exc) else 'unreadable'}); expected the "
+                              f"{TABLE} that `ppmp report --record` writes") from None
+    missing = [c for c in RECORD_COLUMNS if c not in head.columns]
+    if missing:
+        raise ReportDataError(f"--from {table}: not a results record: missing columns {', '.join(missing)}; "
+                              f"expected the {TABLE} that `ppmp report --record` writes")
+    numeric = [c for c in RECORD_COLUMNS if c not in STRING_COLUMNS]
+    try:
+        frame = pd.read_csv(table, dtype={c: str for c in STRING_COLUMNS}, keep_default_na=False,
+                            na_values={c: [""] for c in numeric}, float_precision="round_trip")
+        frame = frame[RECORD_COLUMNS]
+        for col in numeric:
+            frame[col] = pd.to_numeric(frame[col], errors="raise")
+        for col in INT_COLUMNS:
+            frame[col] = frame[col].astype(np.int64)
+    except (ValueError, TypeError) as exc:
+        raise ReportDataError(f"--from {table}: a value is not what a results record holds "
+                              f"({str(exc).splitlines()[0]})") from None
+    for col in ("feedback_count", "feedback_cumulative", "feedback_errors", "env_steps", "episode_length"):
+        if frame[col].notna().all():
+            frame[col] = frame[col].astype(np.int64)
+    if frame.empty:
+        raise ReportDataError(f"--from {table}: the record has no episodes")
+    prov_file = table.parent / PROVENANCE
+    try:
+        prov = json.loads(prov_file.read_text()) if prov_file.is_file() else {}
+    except json.JSONDecodeError as exc:
+        raise ReportDataError(f"--from {prov_file}: not JSON ({exc.msg} at line {exc.lineno})") from None
+    return Record(table.parent, frame.reset_index(drop=True), prov)
+
+
+#: A run's cell as far as overlaying is concerned: two sources with the same one are told apart.
+CELL = ["agent", "env", "teacher", "error_rate", "variant"]
+
+
+def combine(sources: Sequence[tuple[str, RunFrame]]) -> RunFrame:
+    """Several record/experiment frames as one.
+
+    A run (by id) already given by an earlier source is left out of a later one: a record and the
+    experiment it was made from report their runs once. Where a later source repeats an agent's cell
+    (same env, teacher, error rate, variant) with other runs, that source's runs of the agent are
+    relabelled ``agent (source)``, so both show side by side; otherwise frames are simply joined.
+    """
+    if len(sources) == 1:
+        return sources[0][1]
+    frames, runs, skipped, dropped = [], [], Counter(), {}
+    seen_cells: set[tuple] = set()
+    seen_runs: set[str] = set()
+    for name, loaded in sources:
+        frame = loaded.frame[~loaded.frame["run_id"].isin(seen_runs)].copy()
+        cells = {tuple(row) for row in frame[CELL].drop_duplicates().itertuples(index=False)}
+        clash = sorted({c[0] for c in cells if c in seen_cells})
+        if clash:
+            frame["agent"] = frame["agent"].where(~frame["agent"].isin(clash), frame["agent"] + f" ({name})")
+        seen_cells |= {tuple(row) for row in frame[CELL].drop_duplicates().itertuples(index=False)}
+        seen_runs |= set(frame["run_id"])
+        frames.append(frame)
+        runs += [r for r in loaded.selection.runs if r.run_id in set(frame["run_id"])]
+        skipped.update(loaded.selection.skipped)
+        dropped.update(loaded.dropped)
+    selection = Selection(" + ".join(n for n, _ in sources), "", runs, dict(skipped))
+    return RunFrame(pd.concat(frames, ignore_index=True), selection, all(s[1].from_cache for s in sources),
+                    sum(s[1].fetch_seconds for s in sources), dropped)
