@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench,video
 
-.PHONY: venv test test-slow run play grid teach bench bench-learning study clean
+.PHONY: venv test test-slow run play grid teach bench bench-learning study results results-report clean
 
 venv: $(STAMP)
 
@@ -92,6 +92,26 @@ report: $(STAMP)
 # 2 seeds, 6,000-step budget, 2 worker processes on ./optuna.db; figures in reports/figures/sensitivity/.
 study: $(STAMP)
 	$(PPMP) study --config studies/sensitivity.yaml -j 2
+
+# The results record (README, "Results"): each part of studies/results-*.yaml runs (or resumes) into ./mlflow.db
+# and is recorded in docs/results/<part>/ (figures, summary.md, episodes.csv.gz, provenance.json); then the
+# sensitivity study into docs/results/sensitivity/, one report over every record in docs/results/all/, and the
+# claims table docs/results/claims.md. About 4-5 hours on 2 cores; RESULTS=results-pendulum runs one part.
+RESULTS ?= results-pendulum results-mountaincar results-lunarlander results-lunarlander-more results-lunarlander-errors
+RESULTS_DIR ?= docs/results
+results: $(STAMP)
+	status=0; for p in $(RESULTS); do \
+		$(PPMP) grid studies/$$p.yaml -j 2 || status=$$?; \
+		$(PPMP) report --experiment $$p --record --out $(RESULTS_DIR)/$$p --formats png --no-cache || status=$$?; \
+	done; \
+	$(PPMP) study --config studies/sensitivity.yaml -j 2 --out $(RESULTS_DIR)/sensitivity || status=$$?; \
+	$(MAKE) results-report || status=$$?; exit $$status
+
+# The combined report and the claims table again from the committed records (no training, no MLflow).
+results-report: $(STAMP)
+	@test -n "$(wildcard $(RESULTS_DIR)/results-*/episodes.csv.gz)" || { echo "make results-report: no records in $(RESULTS_DIR)/results-*/; run make results first" >&2; exit 2; }
+	$(PPMP) report $(foreach p,$(wildcard $(RESULTS_DIR)/results-*),--from $(p)) --out $(RESULTS_DIR)/all --formats png
+	$(PY) -m studies.claims --records $(RESULTS_DIR) --out $(RESULTS_DIR)/claims.md
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -1,0 +1,80 @@
+"""The claims table's rules (studies/claims.py) on run summaries whose answer is known by construction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from studies.claims import (BETTER, HOLDS, NOT_HOLD, NOT_MEASURED, PART, TIE, WORSE, check_claims, compare,
+                            verdict)
+
+PEND, CAR = "Pendulum-v1", "MountainCarContinuous-v0"
+
+
+def runs(agent: str, env: str, values: list[float], error_rate: float = 0.0, teacher: str = "oracle",
+         feedback: float = 100.0, reached: bool = True) -> list[dict]:
+    teacher = "none" if agent.startswith("ddpg") else teacher
+    return [{"agent": agent, "env": env, "teacher": teacher, "error_rate": error_rate if teacher != "none" else 0.0,
+             "seed": i, "eval_auc": v, "final_eval_return": v, "total_feedback": feedback + i,
+             "reached": reached, "threshold": -300.0, "budget_episodes": 60,
+             "episodes_to_threshold": 20.0 if reached else 60.0} for i, v in enumerate(values)]
+
+
+def frame(*parts: list[dict]) -> pd.DataFrame:
+    return pd.DataFrame([row for part in parts for row in part])
+
+
+def test_a_consistent_difference_separates_and_overlap_does_not():
+    s = frame(runs("ppmp", PEND, [-150, -160, -155]), runs("ddpg", PEND, [-400, -420, -390]),
+              runs("dcoach", PEND, [-170, -140, -600]))
+    assert compare(s, PEND, "ppmp", "ddpg", "eval_auc", reps=500).outcome == BETTER
+    assert compare(s, PEND, "ddpg", "ppmp", "eval_auc", reps=500).outcome == WORSE
+    assert compare(s, PEND, "ppmp", "dcoach", "eval_auc", reps=500).outcome == TIE
+    # Fewer corrections is better for feedback.
+    assert compare(s, PEND, "ppmp", "dcoach", "total_feedback", lower_is_better=True, reps=500).outcome == TIE
+    assert compare(s, PEND, "ppmp", "nobody", "eval_auc") is None
+
+
+def test_a_no_teacher_baseline_stands_in_at_every_error_rate():
+    s = frame(runs("ppmp", PEND, [-150, -160, -155], error_rate=0.3), runs("ddpg", PEND, [-400, -420, -390]))
+    c = compare(s, PEND, "ppmp", "ddpg", "final_eval_return", error_a=0.3)
+    assert c.outcome == BETTER and c.n_b == 3
+
+
+def test_verdict_counts_the_supporting_comparisons():
+    assert verdict([True, True]) == HOLDS and verdict([True, False]) == PART
+    assert verdict([False]) == NOT_HOLD and verdict([]) == NOT_MEASURED
+
+
+def test_claims_follow_the_runs_one_env_supports_and_the_other_does_not():
+    good, bad = [-150.0, -160, -155], [-400.0, -420, -390]
+    s = frame(runs("ppmp", PEND, good), runs("pmp", PEND, good), runs("ddpg", PEND, bad, reached=False),
+              runs("dcoach", PEND, bad, feedback=900),
+              # MountainCar: DDPG is as good as the feedback agents, D-COACH as bad as on Pendulum.
+              runs("ppmp", CAR, [90.0, 91, 92]), runs("pmp", CAR, [90.0, 91, 92]), runs("ddpg", CAR, [90.0, 91, 92]),
+              runs("dcoach", CAR, [-50.0, -40, -45], feedback=900),
+              runs("ppmp", PEND, good, error_rate=0.3), runs("pmp", PEND, bad, error_rate=0.3),
+              runs("dcoach", PEND, [-900.0, -950, -990], error_rate=0.2),
+              runs("dcoach", PEND, [-900.0, -950, -990], error_rate=0.3))
+    claims, comps = check_claims(s, None, {}, reps=400)
+    efficiency, predictor, ddpg, robust, dcoach, sens, partial, feedback = claims
+    assert efficiency.verdict == PART  # beats both on Pendulum, not DDPG on MountainCar
+    assert "MountainCar" in efficiency.evidence and "(not separated)" in efficiency.evidence
+    assert predictor.verdict == NOT_HOLD  # PPMP = PMP everywhere
+    assert ddpg.verdict == PART  # not at threshold on Pendulum, but not worse on MountainCar
+    assert robust.verdict == PART  # PPMP unaffected by 30 %, PMP drops on Pendulum
+    assert dcoach.verdict == HOLDS
+    assert sens.verdict == NOT_MEASURED and partial.verdict == NOT_MEASURED
+    assert feedback.verdict == HOLDS
+    assert len(claims) == 8 and all(np.isfinite(c.poi) for c in comps)
+
+
+def test_sensitivity_rule_compares_the_spread_of_trials_with_seed_noise():
+    flat = pd.DataFrame({"number": range(4), "state": "COMPLETE", "value": [-200, -210, -205, -190],
+                         "n_q": [500, 500, 1000, 1000], "n_p": [100, 300, 100, 300],
+                         "seed_0": [-150, -160, -180, -140], "seed_1": [-250, -260, -230, -240]})
+    steep = flat.assign(seed_0=[-150, -160, -700, -140], seed_1=[-160, -170, -720, -150])
+    steep["value"] = steep[["seed_0", "seed_1"]].mean(axis=1)
+    s = frame(runs("ppmp", PEND, [-150.0, -160, -155]))
+    assert check_claims(s, flat, {})[0][5].verdict == HOLDS
+    assert check_claims(s, steep, {})[0][5].verdict == NOT_HOLD
