@@ -68,7 +68,8 @@ def grids_of(client, experiment_id: str, parent_ids: set[str]) -> list[Grid]:
         tags, metrics = run.data.tags, run.data.metrics
         if "grid_file" not in tags:
             continue
-        command = tags.get("grid_command") or f"ppmp grid {tags['grid_file']} -j {tags.get('workers', '?')}"
+        command = tags.get("grid_command") or (f"ppmp grid {tags['grid_file']} -j {tags.get('workers', '?')} "
+                                               "(reconstructed: the grid predates the grid_command tag)")
         out.append(Grid(tags["grid_file"], command, tags.get("executor", ""), tags.get("workers", ""),
                         metrics.get("grid/wall_seconds"), _iso(run.info.start_time), _iso(run.info.end_time)))
     return out
@@ -110,7 +111,7 @@ def provenance(loaded: RunFrame, grids: Sequence[Grid], store: str) -> dict[str,
 
 
 def write_record(out: Path, loaded: RunFrame, grids: Sequence[Grid], store: str) -> list[Path]:
-    """episodes.csv.gz and provenance.json in ``out``; both byte-stable for the same runs (gzip mtime 0)."""
+    """episodes.csv.gz (byte-stable for the same runs: gzip mtime 0) and provenance.json in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     table, prov = out / TABLE, out / PROVENANCE
     frame = loaded.frame[RECORD_COLUMNS].sort_values(["env", "agent", "error_rate", "seed", "run_id", "episode"])
