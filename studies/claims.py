@@ -46,6 +46,39 @@ SENSITIVITY_SPREAD = 2.0
 
 
 @dataclass(frozen=True)
+class Measure:
+    """Which columns of the run summaries a claim about returns reads."""
+
+    name: str
+    auc: str
+    """Sample efficiency: the curve's mean height over the run."""
+    final: str
+    """Final performance: the last 10% of episodes."""
+    reached: str
+    """Whether the run met the env's threshold."""
+    episodes: str
+    """The first episode at the threshold (the run's length when never)."""
+
+
+#: The paper's measure: the training return (5-episode trailing mean), exploration and corrections in it.
+TRAIN = Measure("training return", "train_auc", "final_train_return", "train_reached", "train_episodes_to_threshold")
+#: The greedy policy alone: no noise, no feedback, no predictor (reports.metrics).
+EVAL = Measure("greedy eval", "eval_auc", "final_eval_return", "reached", "episodes_to_threshold")
+
+
+def with_training_measures(summaries: pd.DataFrame, frame: pd.DataFrame) -> pd.DataFrame:
+    """The run summaries plus TRAIN's columns, computed from the per-episode frame."""
+    rows = {}
+    for run_id, run in frame.sort_values(["run_id", "episode"]).groupby("run_id"):
+        ep, ret = run["episode"].to_numpy(), run["train_return"].to_numpy(np.float64)
+        threshold = M.DEFAULT_THRESHOLDS.get(run["env"].iloc[0], math.inf)
+        hit = M.first_reaching(ep, M.trailing_mean(ret), threshold)
+        rows[run_id] = {"train_auc": float(np.mean(ret)), "train_reached": hit is not None,
+                        "train_episodes_to_threshold": float(hit if hit is not None else ep[-1])}
+    return summaries.join(pd.DataFrame.from_dict(rows, orient="index"), on="run_id")
+
+
+@dataclass(frozen=True)
 class Comparison:
     """A vs B on one metric in one env and task; IQMs with 95% CIs and P(A > B) with its 95% CI."""
 
@@ -77,10 +110,15 @@ class Comparison:
         return BETTER if up else WORSE if down else TIE
 
     def text(self) -> str:
-        p = f"P({agent_label(self.a)}>{agent_label(self.b)})" if self.a != self.b else "P"
+        """One line of evidence; a lower-is-better metric shows P(A < B), the chance that A needs less."""
+        op = "<" if self.lower_is_better else ">"
+        p = f"P({agent_label(self.a)}{op}{agent_label(self.b)})" if self.a != self.b else f"P(first{op}second)"
+        poi, low, high = self.poi, self.poi_low, self.poi_high
+        if self.lower_is_better:
+            poi, low, high = 1 - poi, 1 - high, 1 - low
         return (f"{SHORT.get(self.env, self.env)}{self.task}: {_fmt(self.a_iqm)} [{_fmt(self.a_low)}, "
                 f"{_fmt(self.a_high)}] vs {_fmt(self.b_iqm)} [{_fmt(self.b_low)}, {_fmt(self.b_high)}], "
-                f"{p} = {self.poi:.2f} [{self.poi_low:.2f}, {self.poi_high:.2f}], n = {self.n_a}/{self.n_b}")
+                f"{p} = {poi:.2f} [{low:.2f}, {high:.2f}], n = {self.n_a}/{self.n_b}")
 
 
 def _fmt(x: float) -> str:
@@ -152,8 +190,10 @@ def _evidence(comparisons: Sequence[Comparison], extra: str = "") -> str:
 
 
 def check_claims(summaries: pd.DataFrame, trials: pd.DataFrame | None, teacher_returns: dict[str, np.ndarray],
-                 reps: int = 2000) -> tuple[list[Claim], list[Comparison]]:
-    """Every claim's verdict from the records' run summaries (reports.metrics.run_summaries)."""
+                 reps: int = 2000, measure: Measure = EVAL) -> tuple[list[Claim], list[Comparison]]:
+    """Every claim's verdict from the records' run summaries (reports.metrics.run_summaries, plus
+    ``with_training_measures`` for TRAIN), reading returns through ``measure``."""
+    auc, final = measure.auc, measure.final
     envs = [e for e in ENVS if e in set(summaries["env"])]
     claims: list[Claim] = []
     every: list[Comparison] = []
@@ -164,17 +204,17 @@ def check_claims(summaries: pd.DataFrame, trials: pd.DataFrame | None, teacher_r
         claims.append(Claim(text, forced or verdict(supports), _evidence(comps, extra), figure))
 
     # 1. Sample efficiency: PPMP and PMP against DDPG and D-COACH, every env, perfect feedback.
-    comps = _rows([compare(summaries, e, a, b, "eval_auc", reps=reps) for e in envs
+    comps = _rows([compare(summaries, e, a, b, auc, reps=reps) for e in envs
                    for a in ("ppmp", "pmp") for b in ("ddpg", "dcoach")])
     add("PPMP and PMP beat DDPG and D-COACH in sample efficiency on every env",
         comps, [c.outcome == BETTER for c in comps], "sample_efficiency.png")
 
     # 2. The predictor: PPMP vs PMP on efficiency, final return, feedback; consistency as the seed spread.
     comps = _rows([compare(summaries, e, "ppmp", "pmp", m, reps=reps, lower_is_better=(m == "total_feedback"))
-                   for e in envs for m in ("eval_auc", "final_eval_return", "total_feedback")])
+                   for e in envs for m in (auc, final, "total_feedback")])
     spread = []
     for e in envs:
-        sd = {a: runs_of(summaries, e, a)["final_eval_return"].std() for a in ("ppmp", "pmp")}
+        sd = {a: runs_of(summaries, e, a)[final].std() for a in ("ppmp", "pmp")}
         if all(math.isfinite(v) for v in sd.values()):
             spread.append(f"{SHORT[e]} seed s.d. of final return PPMP {sd['ppmp']:.0f} vs PMP {sd['pmp']:.0f}")
     add("The predictor (PPMP vs PMP) improves sample efficiency, consistency and final performance, and "
@@ -187,27 +227,27 @@ def check_claims(summaries: pd.DataFrame, trials: pd.DataFrame | None, teacher_r
     for agent in ("ddpg", "ddpg-authors"):
         runs = pend[pend["agent"] == agent]
         if len(runs):
-            reached = runs[runs["reached"].astype(bool)]
+            reached = runs[runs[measure.reached].astype(bool)]
             budget = int(runs["budget_episodes"].max())
-            first = ", ".join(str(int(v)) for v in sorted(reached["episodes_to_threshold"])) or "none"
+            first = ", ".join(str(int(v)) for v in sorted(reached[measure.episodes])) or "none"
             notes.append(f"Pendulum {agent_label(agent)}: {len(reached)}/{len(runs)} runs reach "
                          f"{runs['threshold'].iloc[0]:g} within {budget} episodes (at episodes {first})")
             supports.append(len(reached) < len(runs))  # "needs about 200": not there within our budget
-    comps = _rows([compare(summaries, e, "ppmp", b, "final_eval_return", reps=reps)
+    comps = _rows([compare(summaries, e, "ppmp", b, final, reps=reps)
                    for e in envs if e != "Pendulum-v1" for b in ("ddpg", "ddpg-authors")])
     supports += [c.outcome == BETTER for c in comps]
     add("DDPG needs about 200 episodes on Pendulum and is worse elsewhere", comps, supports,
         "sample_efficiency.png", "; ".join(notes))
 
     # 4. Robustness of PPMP/PMP: final return at 30% errors not separated from (or above) perfect feedback.
-    comps = _rows([compare(summaries, e, a, a, "final_eval_return", error_a=0.0, error_b=0.3, reps=reps)
+    comps = _rows([compare(summaries, e, a, a, final, error_a=0.0, error_b=0.3, reps=reps)
                    for e in envs for a in ("ppmp", "pmp")])
     add("PPMP/PMP's final performance is hardly affected by 30% erroneous feedback", comps,
         [c.outcome != BETTER for c in comps], "robustness_final.png",
         "(err 0 vs err 0.3: 'better' means perfect feedback ended higher)")
 
     # 5. D-COACH beyond 10% errors: worse than with perfect feedback at 20 and 30%.
-    comps = _rows([compare(summaries, e, "dcoach", "dcoach", "final_eval_return", error_a=0.0, error_b=err,
+    comps = _rows([compare(summaries, e, "dcoach", "dcoach", final, error_a=0.0, error_b=err,
                            reps=reps) for e in envs for err in (0.2, 0.3)])
     add("D-COACH fails beyond 10% errors", comps, [c.outcome == BETTER for c in comps], "robustness_final.png",
         "(err 0 vs err 0.2/0.3: 'better' means perfect feedback ended higher, as the claim says)")
@@ -220,11 +260,11 @@ def check_claims(summaries: pd.DataFrame, trials: pd.DataFrame | None, teacher_r
     comps, supports, notes = [], [], []
     part = runs_of(summaries, lunar, "ppmp", 0.0, "partial")
     if len(part) and lunar in teacher_returns:
-        c = compare_values(part["final_eval_return"].to_numpy(np.float64), teacher_returns[lunar], env=lunar,
-                           a="ppmp", b="teacher", metric="final_eval_return", task=" partial", reps=reps)
+        c = compare_values(part[final].to_numpy(np.float64), teacher_returns[lunar], env=lunar,
+                           a="ppmp", b="teacher", metric=final, task=" partial", reps=reps)
         comps = _rows([c])
         supports.append(c is not None and c.outcome == BETTER)
-        landed = int(part["reached"].astype(bool).sum())
+        landed = int(part[measure.reached].astype(bool).sum())
         notes.append(f"{landed}/{len(part)} PPMP runs reach {part['threshold'].iloc[0]:g} (landing) within "
                      f"{int(part['budget_episodes'].max())} episodes")
         supports.append(landed == len(part))
@@ -259,18 +299,31 @@ def _sensitivity_claim(trials: pd.DataFrame | None) -> Claim:
     return Claim(text, HOLDS if ok else NOT_HOLD, evidence, "sensitivity.png")
 
 
-def markdown(claims: Sequence[Claim], figures: dict[str, str]) -> str:
-    """The README's claims table; ``figures`` maps a figure name to its path (relative to the README)."""
-    lines = ["| claim | verdict | numbers (IQM [95% CI], P(A>B) [95% CI]) | figure |", "|---|---|---|---|"]
-    for c in claims:
+def markdown(train: Sequence[Claim], greedy: Sequence[Claim], figures: dict[str, str]) -> str:
+    """The README's claims table: each claim's verdict on the training return (the paper's measure)
+    with its numbers, and its verdict on the greedy policy (numbers in claims-greedy.md);
+    ``figures`` maps a figure name to its path (relative to the table's file)."""
+    lines = ["| claim | verdict (training return, as the paper) | verdict (greedy eval) "
+             "| numbers: training return or feedback, IQM [95% CI], P(A>B) [95% CI] | figure |",
+             "|---|---|---|---|---|"]
+    for c, g in zip(train, greedy):
         fig = f"[{c.figure}]({figures[c.figure]})" if c.figure in figures else c.figure
-        lines.append(f"| {c.claim} | **{c.verdict}** | {c.evidence} | {fig} |")
+        lines.append(f"| {c.claim} | **{c.verdict}** | **{g.verdict}** | {c.evidence} | {fig} |")
+    return "\n".join(lines) + "\n"
+
+
+def markdown_one(claims: Sequence[Claim], measure: Measure) -> str:
+    """One measure's table with its numbers (claims-greedy.md)."""
+    lines = [f"| claim | verdict ({measure.name}) | numbers | figure |", "|---|---|---|---|"]
+    lines += [f"| {c.claim} | **{c.verdict}** | {c.evidence} | {c.figure} |" for c in claims]
     return "\n".join(lines) + "\n"
 
 
 def load(records: Path) -> tuple[pd.DataFrame, pd.DataFrame | None, dict[str, str]]:
     """Run summaries of every record under ``records``, the sensitivity trials, and where each figure is."""
-    frames, figures = [], {}
+    frames = []
+    # The combined report's figures (make results-report: RECORDS/all/) first, else each record's own.
+    figures = {png.name: str(png) for png in sorted((records / "all").glob("*.png"))}
     for table in sorted(records.glob(f"*/{TABLE}")):
         rec = read_record(table)
         frames.append(rec.frame)
@@ -282,7 +335,8 @@ def load(records: Path) -> tuple[pd.DataFrame, pd.DataFrame | None, dict[str, st
     trials = pd.read_csv(trials_file) if trials_file else None
     if trials_file:
         figures.setdefault("sensitivity.png", str(trials_file.parent / "sensitivity.png"))
-    return M.run_summaries(pd.concat(frames, ignore_index=True)), trials, figures
+    frame = pd.concat(frames, ignore_index=True)
+    return with_training_measures(M.run_summaries(frame), frame), trials, figures
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -299,12 +353,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if (summaries["teacher"] == "partial").any():
         teacher["LunarLanderContinuous-v3"] = np.asarray(cached_expert_returns(
             None, "LunarLanderContinuous-v3", "partial", args.teacher_episodes, None), dtype=np.float64)
-    claims, comps = check_claims(summaries, trials, teacher, args.reps)
+    train, train_comps = check_claims(summaries, trials, teacher, args.reps, TRAIN)
+    greedy, greedy_comps = check_claims(summaries, trials, teacher, args.reps, EVAL)
     rel = {k: str(Path(v).relative_to(args.out.parent)) if Path(v).is_relative_to(args.out.parent) else v
            for k, v in figures.items()}
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(markdown(claims, rel))
-    pd.DataFrame([{**asdict(c), "outcome": c.outcome} for c in comps]).to_csv(
+    args.out.write_text(markdown(train, greedy, rel))
+    args.out.with_name(args.out.stem + "-greedy.md").write_text(markdown_one(greedy, EVAL))
+    pd.DataFrame([{**asdict(c), "measure": m.name, "outcome": c.outcome}
+                  for m, comps in ((TRAIN, train_comps), (EVAL, greedy_comps)) for c in comps]).to_csv(
         args.out.with_suffix(".csv"), index=False)
     print(args.out.read_text())
     print(f"wrote {args.out} and {args.out.with_suffix('.csv')}", file=sys.stderr)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import pandas as pd
 
 from studies.claims import (BETTER, HOLDS, NOT_HOLD, NOT_MEASURED, PART, TIE, WORSE, check_claims, compare,
@@ -78,3 +79,14 @@ def test_sensitivity_rule_compares_the_spread_of_trials_with_seed_noise():
     s = frame(runs("ppmp", PEND, [-150.0, -160, -155]))
     assert check_claims(s, flat, {})[0][5].verdict == HOLDS
     assert check_claims(s, steep, {})[0][5].verdict == NOT_HOLD
+
+
+def test_training_measures_read_the_trailing_mean_of_the_training_return():
+    from studies.claims import with_training_measures
+
+    episodes = np.arange(1, 11)
+    train = np.where(episodes <= 6, -1000.0, -100.0)  # the 5-episode mean passes -300 at episode 10
+    frame = pd.DataFrame({"run_id": "r", "env": PEND, "episode": episodes, "train_return": train})
+    out = with_training_measures(pd.DataFrame({"run_id": ["r"]}), frame).iloc[0]
+    assert out["train_auc"] == pytest.approx(train.mean())
+    assert out["train_reached"] and out["train_episodes_to_threshold"] == 10
