@@ -33,7 +33,28 @@ def test_tracking_uri_flag_overrides_the_environment(tmp_path):
     assert (tmp_path / "other.db").exists() and not (tmp_path / "env.db").exists()
 
 
+def test_teacher_model_flags_reach_the_run_as_tag_and_params(tmp_path):
+    proc = run_cli("run", "--agent", "ppmp", "--env", "Pendulum-v1", "--episodes", "1", "--eval-every", "0",
+                   "--max-episode-steps", "20", "--set", "hidden=[8]", "--teacher-model", "delay=[2, 5]",
+                   "--teacher-model", "lapses={on: 0.7}", "--json", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    run = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").get_run(json.loads(proc.stdout.splitlines()[-1])["run_id"])
+    assert run.data.tags["teacher.model"] == "delay+lapses" and run.data.tags["teacher"] == "oracle"
+    params = run.data.params
+    assert (params["teacher.model.delay.k_min"], params["teacher.model.delay.k_max"]) == ("2", "5")
+    assert (params["teacher.model.lapses.on"], params["teacher.model.lapses.off"]) == ("0.7", "0.8")
+
+
 @pytest.mark.parametrize("args, message", [
+    (["--agent", "ppmp", "--env", "Pendulum-v1", "--teacher-model", "dealy=8"],
+     "teacher.model.dealy: unknown teacher model; expected one of"),
+    (["--agent", "ppmp", "--env", "Pendulum-v1", "--teacher-model", "lapses={on: 2}"],
+     "teacher.model.lapses.on: expected a probability in [0, 1], got 2.0"),
+    (["--agent", "ppmp", "--env", "Pendulum-v1", "--teacher-model", "delay=1", "--teacher-model", "delay=2"],
+     "--teacher-model delay is given twice"),
+    (["--agent", "ppmp", "--env", "Pendulum-v1", "--teacher-model", "delay"], "expects MODEL=VALUE"),
+    (["--agent", "ppmp", "--env", "Pendulum-v1", "--teacher", "none", "--teacher-model", "delay=3"],
+     "teacher none gives no feedback to model"),
     (["--agent", "nope", "--env", "Pendulum-v1"], "unknown agent 'nope'"),
     (["--agent", "ddpg", "--env", "Nope-v0"], "unknown env 'Nope-v0'"),
     (["--agent", "ddpg", "--env", "CartPole-v1"], "Discrete action space"),

@@ -29,13 +29,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-episode-steps", type=positive_int, default=None)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="agent config override (YAML value), e.g. --set lr_actor=0.001; repeatable")
+    p.add_argument("--teacher-model", action="append", default=[], metavar="MODEL=VALUE",
+                   help="a teacher model (YAML value, as in a grid's teachers entry), e.g. --teacher-model delay=8 "
+                        "--teacher-model 'lapses={on: 0.9, off: 0.8}'; repeatable, they compose")
     add_preset_option(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout at the end")
     add_store_options(p, "default")
     p.set_defaults(handler=handle)
 
 
-def parse_overrides(items: list[str]) -> dict:
+def parse_overrides(items: list[str], flag: str = "--set", form: str = "KEY=VALUE") -> dict:
     """``KEY=VALUE`` pairs, each value read as YAML 1.2 (so ``1e-4`` is a number)."""
     import yaml
 
@@ -45,12 +48,25 @@ def parse_overrides(items: list[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise CliError(f"--set expects KEY=VALUE, got {item!r}")
+            raise CliError(f"{flag} expects {form}, got {item!r}")
         try:
             out[key.strip()] = yaml12.load(value)
         except yaml.YAMLError:
-            raise CliError(f"--set {key.strip()}: {value!r} is not a YAML value") from None
+            raise CliError(f"{flag} {key.strip()}: {value!r} is not a YAML value") from None
     return out
+
+
+def parse_teacher_models(items: list[str]) -> dict | None:
+    """``MODEL=VALUE`` pairs (``delay=8``, ``lapses={on: 0.9}``) -> a model spec; None when there are none."""
+    if not items:
+        return None
+    models = {}
+    for item in items:
+        ((name, value),) = parse_overrides([item], "--teacher-model", "MODEL=VALUE").items()
+        if name in models:
+            raise CliError(f"--teacher-model {name} is given twice; expected each model once")
+        models[name] = value
+    return models
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -60,7 +76,8 @@ def handle(args: argparse.Namespace) -> int:
     from harness.tracking import MlflowTracker
 
     teacher = None
-    if args.teacher is not None or args.error_rate or args.error_model != "vector":
+    model = parse_teacher_models(args.teacher_model)
+    if args.teacher is not None or args.error_rate or args.error_model != "vector" or model is not None:
         from agents.registry import get_entry
 
         try:
@@ -68,7 +85,7 @@ def handle(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise CliError(str(exc)) from None
         kind = args.teacher or ("oracle" if takes else "none")
-        teacher = TeacherConfig(kind=kind, error_rate=args.error_rate, error_model=args.error_model)
+        teacher = TeacherConfig(kind=kind, error_rate=args.error_rate, error_model=args.error_model, model=model)
     config = RunConfig(env_id=args.env, agent=args.agent, seed=args.seed, episodes=args.episodes,
                        teacher=teacher, agent_overrides=parse_overrides(args.set),
                        eval_every=args.eval_every, eval_episodes=args.eval_episodes,
