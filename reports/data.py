@@ -46,9 +46,13 @@ METRICS: dict[str, str] = {
 EPISODE_METRIC = "train/return"
 #: Run-level columns, repeated on each of the run's rows.
 RUN_COLUMNS = ["run_id", "parent_run_id", "agent", "env", "error_rate", "seed", "teacher", "cell_key",
-               "participant", "variant", "episodes_planned", "max_episode_steps"]
+               "participant", "variant", "teacher_model", "teacher_model_params", "episodes_planned",
+               "max_episode_steps"]
 #: Bump when the frame's layout changes, so that old cache files are not read.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
+#: The ``teacher_model`` of runs without the tag (every run before teacher models existed).
+NO_MODEL = "none"
+_MODEL_PARAM = "teacher.model."
 #: The ``variant`` of runs without the tag (the ablation's baseline; every run before the ablation).
 DEFAULT_VARIANT = "default"
 #: The tags that make a run a training run.
@@ -83,9 +87,17 @@ class RunRecord:
             "cell_key": t.get("cell_key", ""),
             "participant": t.get("participant", ""),
             "variant": t.get("variant", "") or DEFAULT_VARIANT,
+            "teacher_model": t.get("teacher.model", "") or NO_MODEL,
+            "teacher_model_params": model_params(p),
             "episodes_planned": _planned_episodes(t, p),
             "max_episode_steps": int(p["max_episode_steps"]) if p.get("max_episode_steps", "").isdigit() else -1,
         }
+
+
+def model_params(params: dict[str, str]) -> str:
+    """The teacher-model settings among a run's params, ``delay.k_max=8,delay.k_min=8`` ("" without a model)."""
+    items = sorted((k[len(_MODEL_PARAM):], v) for k, v in params.items() if k.startswith(_MODEL_PARAM))
+    return ",".join(f"{k}={v}" for k, v in items)
 
 
 def _planned_episodes(tags: dict[str, str], params: dict[str, str]) -> int:

@@ -11,6 +11,7 @@ from pathlib import Path
 from reports import authors as A
 from reports import metrics as M
 from reports import summary as S
+from reports import teacher_models as TM
 from reports import variants as V
 from reports.data import ReportDataError, RunFrame, load_frame, load_human
 from reports.figures import FIGURES, FigureData, Skipped, save, theme
@@ -105,13 +106,17 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
 
     t0 = time.perf_counter()
     all_summaries = M.run_summaries(loaded.frame, thresholds)
-    # Several ablation variants: the ordinary figures and tables show one (default), the variants table all.
-    frame, summaries = V.primary(loaded.frame), V.primary(all_summaries)
+    # Several ablation variants: the ordinary figures and tables show one (default), the variants table all;
+    # several teacher models: they show the runs without a model, the teacher-model table all.
+    all_summaries = TM.with_models(all_summaries, loaded.frame)
+    frame, summaries = TM.primary(V.primary(loaded.frame)), TM.primary(V.primary(all_summaries))
     agg = M.aggregate(summaries, SUMMARY_METRICS, reps=cfg.reps, seed=cfg.seed)
     poi = M.improvement_table(summaries, cfg.reference, reps=cfg.reps, seed=cfg.seed)
     authors = A.load_table() if cfg.authors else None
     vs_authors = A.comparison(frame, authors, cfg.reps, cfg.seed) if authors is not None else None
     variants = V.variant_table(all_summaries, cfg.reps, cfg.seed) if V.has_variants(all_summaries) else None
+    by_model = V.primary(all_summaries)
+    models = TM.model_table(by_model, cfg.reps, cfg.seed) if TM.has_models(by_model) else None
     seconds["statistics"] = time.perf_counter() - t0
 
     data = FigureData(frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
@@ -135,6 +140,9 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     if variants is not None:
         with theme():
             files += save(V.variants_figure(variants), cfg.out, "variants", cfg.formats)
+    if models is not None:
+        with theme():
+            files += save(TM.models_figure(models), cfg.out, "robustness_models", cfg.formats)
     if progress:
         progress("figures", len(FIGURES), len(FIGURES))
     seconds["figures"] = time.perf_counter() - t0
@@ -147,10 +155,16 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
         kept = sorted(set(frame["variant"]))
         notes.append(f"The runs carry {loaded.frame['variant'].nunique()} variants; every figure and table but "
                      f"*Effect of each detail* and variants.png uses variant {', '.join(kept)} only.")
+    if models is not None:
+        notes.append(f"The runs carry {by_model['teacher_model'].nunique()} teacher models; every figure and table "
+                     "but *Robustness per teacher model* and robustness_models.png uses the runs without one.")
     sections = []
     if vs_authors is not None:
         sections += S.authors_section(vs_authors, A.capped_envs(frame))
         files += S.write_csv(vs_authors, cfg.out / "vs_authors.csv")
+    if models is not None:
+        sections += TM.models_section(models)
+        files += S.write_csv(models, cfg.out / "teacher_models.csv")
     if variants is not None:
         sections += S.variants_section(variants)
         files += S.write_csv(variants, cfg.out / "variants.csv")
