@@ -52,6 +52,9 @@ class RunConfig:
             entry = get_entry(self.agent)
             resolve_config(self.agent, self.effective_agent_overrides())
             self.resolved_teacher().validate(self.env_id)
+            envs = get_preset(self.preset).envs if self.preset is not None else ()
+            if envs and self.env_id not in envs:
+                raise ValueError(f"preset {self.preset} is defined for {', '.join(envs)} only, got {self.env_id}")
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc)) from None
         if not isinstance(self.episodes, int) or self.episodes <= 0:

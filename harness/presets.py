@@ -4,7 +4,9 @@ A preset fills in agent config fields (only those the agent's config has) and
 teacher fields (only those left at None); anything set explicitly (``--set``,
 a grid's ``overrides``, a variant's fields) wins over it. ``authors`` sets every
 switch to what the authors' code did (ARCHITECTURE.md, "Fidelity to the
-authors' code", lists each difference and its measured effect).
+authors' code", lists each difference and its measured effect). ``human-like``
+sets the teacher to what the authors' human participants did (README,
+"Teachers calibrated on people").
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ class Preset:
     """TeacherConfig fields per env id, over ``teacher``."""
     teacher_by_config: dict[type, dict[str, dict[str, Any]]] = field(default_factory=dict)
     """TeacherConfig fields per env id for agents whose config class is (a subclass of) the key, over both."""
+    envs: tuple[str, ...] = ()
+    """The env ids the preset is defined for; empty: every env."""
 
     def agent_fields(self, config_cls: type) -> dict[str, Any]:
         """The preset's values for an agent whose config dataclass is ``config_cls``."""
@@ -73,7 +77,28 @@ def _authors() -> Preset:
     )
 
 
-_BUILDERS = {"authors": _authors}
+def _human_like() -> Preset:
+    from agents.dcoach import DCOACHConfig
+
+    # Fitted by studies/human_calibration.py to the authors' 24 human Pendulum sessions
+    # (janscholten/ppmp human_analysis/csv; reports/authors/human_calibration.json, "preset", which
+    # tests/test_human_calibration.py checks these equal): the median initial share of steps with
+    # feedback on a flat schedule, the median fatigue half-life (events), and for PPMP the quit
+    # threshold that explains the most sessions (4 of 12). No delay or lapses: they need per-step
+    # events, and no recorded ppmp teach session of a person exists yet.
+    flat = {"end": 1e9, "span": 1.0}
+    return Preset(
+        name="human-like",
+        summary="the teacher as the authors' participants were: their feedback rate, fatigue and quitting (Pendulum)",
+        teacher_by_env={"Pendulum-v1": {"amount": 0.58, **flat, "model": {
+            "fatigue": {"half_life": 1640.0}, "quit": {"threshold": -268.0, "window": 1}}}},
+        teacher_by_config={DCOACHConfig: {"Pendulum-v1": {"amount": 0.66, **flat, "model": {
+            "fatigue": {"half_life": 24900.0}}}}},
+        envs=("Pendulum-v1",),
+    )
+
+
+_BUILDERS = {"authors": _authors, "human-like": _human_like}
 
 
 def preset_names() -> list[str]:

@@ -38,8 +38,8 @@ def add_preset_option(p: argparse.ArgumentParser) -> None:
     from harness.presets import preset_names
 
     p.add_argument("--preset", default=None, choices=preset_names(),
-                   help="fidelity switches as a set: authors = as the authors' code did (explicit --set wins; "
-                        "`ppmp agents` lists the switches)")
+                   help="switches as a set: authors = as the authors' code did, human-like = a teacher fitted to "
+                        "the authors' participants (Pendulum) (explicit --set wins; `ppmp agents` lists them)")
 
 
 def existing_store(tracking_uri: str | None, hint: str) -> str:

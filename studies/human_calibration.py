@@ -1,0 +1,326 @@
+"""The authors' human runs -> feedback statistics, teacher-model fits, and the human-like preset's values.
+
+    python -m studies.human_calibration derive DIR --commit SHA   # DIR: janscholten/ppmp's human_analysis/csv
+    python -m studies.human_calibration simulate --store sqlite:////tmp/calib.db [-j 2]   # our teachers, same stats
+    python -m studies.human_calibration figure --store sqlite:////tmp/calib.db           # docs/teachers/
+
+``derive`` writes reports/authors/human_logs.csv.gz, a compact copy of the 48
+per-session logs (one row per episode: env, agent, participant, run, episode,
+return, gain, feedback share), and reports/authors/human_calibration.json:
+where the files came from (repository, commit, each file's SHA-256), the
+statistics per run and per (env, agent), and the fits that
+harness/presets.py's ``human-like`` preset copies (tests/test_human_calibration.py
+checks that they agree). What the source files are, read from them:
+
+- one file per session, named ``{env}_{agent}_{participant}{5 digits}.csv``
+  (``pd`` Pendulum-v0, ``mc`` MountainCarContinuous-v0; ``ppmp`` or ``dcoach``;
+  four participants per env, two letters each); whitespace-separated columns
+  Environment, Seed (the file's tag), Algorithm, Error, Episode (from 0),
+  Reward, Gain (PPMP only), Feedback;
+- Feedback is the share of the episode's steps with feedback (their loop
+  counts a step when the person gave h != 0); there are no per-step events;
+- Pendulum episodes are 200 steps; Mountain Car episodes end at the goal, and
+  their lengths are not logged, so fatigue there is fitted in episodes of full
+  feedback, not in events, and the preset has no fatigue for it.
+
+``simulate`` runs PPMP and D-COACH on Pendulum-v1 with the plain oracle and
+with ``--preset human-like`` (a grid with two variants) into a store, and
+``figure`` reads both and draws docs/teachers/calibration.png: the human and
+the simulated feedback share per episode, and when each teacher went silent,
+measured by the same functions (harness/teachers/feedback_stats.py and
+calibration.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from harness.teachers.calibration import fit_fatigue, fit_quit, quit_bounds
+from harness.teachers.feedback_stats import EpisodeLog, quit_episode
+
+ROOT = Path(__file__).resolve().parent.parent
+TABLE = ROOT / "reports" / "authors" / "human_logs.csv.gz"
+FITS = ROOT / "reports" / "authors" / "human_calibration.json"
+FIGURE = ROOT / "docs" / "teachers" / "calibration.png"
+SOURCE_REPO = "https://github.com/janscholten/ppmp"
+SOURCE_DIR = "human_analysis/csv"
+#: Their gym ids -> ours (same dynamics and limits).
+ENVS = {"pd": ("Pendulum-v0", "Pendulum-v1"), "mc": ("MountainCarContinuous-v0", "MountainCarContinuous-v0")}
+#: Steps per episode where every episode has the same length (Pendulum's time limit).
+FIXED_LENGTH = {"Pendulum-v1": 200}
+AGENTS = {"ppmp": "ppmp", "dcoach": "dcoach"}
+NAME = re.compile(r"^(pd|mc)_(ppmp|dcoach)_([a-z]{2})(\d{5})\.csv$")
+#: The quit windows tried; the fit keeps the one that explains the most runs (ties: the smaller).
+QUIT_WINDOWS = (1, 3, 5)
+COLUMNS = ["env", "source_env", "agent", "participant", "run", "episode", "return", "gain", "feedback"]
+
+
+# -- derive ----------------------------------------------------------------------------------------
+
+def read_logs(folder: Path) -> tuple[pd.DataFrame, list[dict]]:
+    """Every session file of ``folder`` -> the compact table, and each file's name, rows and SHA-256."""
+    frames, files = [], []
+    for path in sorted(folder.iterdir()):
+        m = NAME.match(path.name)
+        if m is None:
+            continue
+        env_tag, agent, participant, digits = m.groups()
+        raw = pd.read_csv(path, sep=r"\s+")
+        source_env, env = ENVS[env_tag]
+        if set(raw["Environment"]) != {source_env} or not (raw["Episode"].to_numpy() == np.arange(len(raw))).all():
+            raise ValueError(f"{path.name}: expected one {source_env} run with episodes 0, 1, 2, ...")
+        frames.append(pd.DataFrame({
+            "env": env, "source_env": source_env, "agent": AGENTS[agent], "participant": participant,
+            "run": f"{participant}{digits}", "episode": raw["Episode"].to_numpy() + 1,
+            "return": raw["Reward"].astype(float), "gain": raw["Gain"].astype(float) if "Gain" in raw else math.nan,
+            "feedback": raw["Feedback"].astype(float)}))
+        files.append({"file": f"{SOURCE_DIR}/{path.name}", "episodes": len(raw),
+                      "sha256": hashlib.sha256(path.read_bytes()).hexdigest()})
+    if not frames:
+        raise ValueError(f"no session files (pd_ppmp_js12345.csv, ...) in {folder}")
+    return pd.concat(frames, ignore_index=True)[COLUMNS], files
+
+
+def episode_logs(table: pd.DataFrame) -> dict[tuple[str, str, str], EpisodeLog]:
+    """(env, agent, run) -> the run's EpisodeLog (lengths where the env fixes them)."""
+    out = {}
+    for (env, agent, run), rows in table.sort_values("episode").groupby(["env", "agent", "run"], sort=True):
+        n = len(rows)
+        lengths = np.full(n, FIXED_LENGTH[env]) if env in FIXED_LENGTH else None
+        out[(env, agent, run)] = EpisodeLog(rows["return"].to_numpy(np.float64),
+                                            rows["feedback"].to_numpy(np.float64), lengths)
+    return out
+
+
+def run_statistics(log: EpisodeLog) -> dict:
+    """What one run's feedback did: its start, its total, when it stopped and where the return was then."""
+    q = quit_episode(log.shares)
+    fit = fit_fatigue(log)
+    last = len(log.shares) if q is None else q - 1
+    return {
+        "initial_share": float(np.mean(log.shares[:5])),
+        "total_feedback": float(np.sum(log.shares * (log.lengths if log.lengths is not None else 1.0))),
+        "quit_at": q, "return_before_quit": float(log.returns[last - 1]),
+        "fatigue_initial": fit.initial, "fatigue_half_life": fit.half_life, "fatigue_rmse": fit.rmse,
+    }
+
+
+def _quartiles(values: Sequence[float]) -> list[float]:
+    return [float(v) for v in np.percentile(np.asarray(values, np.float64), [25, 50, 75])]
+
+
+def group_fits(logs: dict[tuple[str, str, str], EpisodeLog]) -> dict:
+    """Per (env, agent): the fits pooled over its runs (medians of the per-run fatigue fits; one quit fit)."""
+    out: dict = {}
+    for env, agent in sorted({(e, a) for e, a, _ in logs}):
+        mine = {r: log for (e, a, r), log in logs.items() if (e, a) == (env, agent)}
+        stats = {r: run_statistics(log) for r, log in mine.items()}
+        quits = [fit_quit(list(mine.values()), w) for w in QUIT_WINDOWS]
+        best = max(quits, key=lambda f: (f.consistent, -f.window))
+        out.setdefault(env, {})[agent] = {
+            "runs": len(mine), "participants": sorted({r[:2] for r in mine}),
+            "half_life_unit": "feedback events" if env in FIXED_LENGTH else "episodes of full feedback",
+            "initial_share_quartiles": _quartiles([s["initial_share"] for s in stats.values()]),
+            "fatigue_initial_quartiles": _quartiles([s["fatigue_initial"] for s in stats.values()]),
+            "fatigue_half_life_quartiles": _quartiles([s["fatigue_half_life"] for s in stats.values()]),
+            "quit_at_quartiles": _quartiles([s["quit_at"] or len(mine[r].shares) + 1 for r, s in stats.items()]),
+            "quit": {"threshold": best.threshold, "window": best.window, "consistent": best.consistent,
+                     "runs": best.runs},
+            "quit_by_window": {str(f.window): {"threshold": f.threshold, "consistent": f.consistent} for f in quits},
+            "per_run": stats,
+        }
+    return out
+
+
+def preset_models(fits: dict) -> dict:
+    """The human-like preset's teacher fields per (our env, agent), from the fits (rounded as the preset has them).
+
+    ``amount``: the median fitted initial share, on a flat schedule (people did not
+    anneal theirs); ``fatigue``: the median half-life; ``quit``: the threshold that
+    explains the most runs, only where it explains at least a third of them. Only
+    envs whose episode lengths are known (Pendulum) get an entry: elsewhere the
+    half-life has no unit of events, and the preset refuses the env.
+    """
+    out: dict = {}
+    for env, per_agent in fits.items():
+        for agent, f in per_agent.items():
+            if f["half_life_unit"] != "feedback events":
+                continue
+            model: dict = {"fatigue": {"half_life": float(round(f["fatigue_half_life_quartiles"][1], -1))}}
+            if f["quit"]["consistent"] * 3 >= f["quit"]["runs"]:
+                model["quit"] = {"threshold": float(round(f["quit"]["threshold"])), "window": f["quit"]["window"]}
+            out.setdefault(env, {})[agent] = {"amount": round(f["fatigue_initial_quartiles"][1], 2),
+                                              "end": FLAT_END, "span": 1.0, "model": model}
+    return out
+
+
+#: A schedule end no run reaches: the rate stays at ``amount`` (people have no schedule).
+FLAT_END = 1e9
+
+
+def derive(folder: Path, commit: str) -> dict:
+    table, files = read_logs(folder)
+    TABLE.parent.mkdir(parents=True, exist_ok=True)
+    table.to_csv(TABLE, index=False, float_format="%.6g", compression={"method": "gzip", "mtime": 0})
+    fits = group_fits(episode_logs(table))
+    doc = {
+        "source": {"repository": SOURCE_REPO, "commit": commit, "folder": SOURCE_DIR, "files": files,
+                   "read_by": "studies/human_calibration.py derive"},
+        "table": str(TABLE.relative_to(ROOT)),
+        "recorded_ppmp_teach_sessions": 0,
+        "per_step_note": ("The authors' logs hold no per-step events, so delay and lapses are not fitted to them; "
+                          "no recorded ppmp teach session of a person exists in this project yet, so those fits "
+                          "rest on 0 sessions and the human-like preset has neither model."),
+        "preset_rules": " ".join(preset_models.__doc__.split("\n\n", 1)[1].split()),
+        "fits": fits,
+        "preset": preset_models(fits),
+    }
+    FITS.write_text(json.dumps(doc, indent=1) + "\n")
+    return doc
+
+
+# -- simulate and draw -----------------------------------------------------------------------------
+
+SIM_YAML = """\
+# Our teachers beside the authors' participants (studies/human_calibration.py simulate).
+agents: [ppmp, dcoach]
+envs: [Pendulum-v1]
+error_rates: [0.0]
+seeds: [{seeds}]
+episodes: {episodes}
+eval_every: 0
+checkpoint: false
+variants:
+  oracle: {{}}
+  human-like: {{preset: human-like}}
+"""
+
+
+def simulate(store: str, seeds: int, episodes: int, jobs: int) -> int:
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "calibration.yaml"
+        path.write_text(SIM_YAML.format(seeds=", ".join(str(s) for s in range(seeds)), episodes=episodes))
+        return subprocess.call([sys.executable, "-m", "harness.cli", "grid", str(path), "--experiment",
+                                "calibration", "--tracking-uri", store, "-j", str(jobs)])
+
+
+def simulated_logs(store: str) -> dict[tuple[str, str, str], EpisodeLog]:
+    """(variant, agent, run id) -> EpisodeLog of each simulated run, from its logged feedback/rate."""
+    from reports.data import load_frame
+
+    frame = load_frame(store, "calibration").frame
+    out = {}
+    for (variant, agent, run), rows in frame.sort_values("episode").groupby(["variant", "agent", "run_id"]):
+        out[(variant, agent, run)] = EpisodeLog(rows["train_return"].to_numpy(np.float64),
+                                                rows["feedback_rate"].to_numpy(np.float64),
+                                                rows["episode_length"].to_numpy(np.int64))
+    return out
+
+
+def draw(human: dict, simulated: dict, out: Path) -> Path:
+    from matplotlib.figure import Figure
+
+    from reports.figures import theme
+    from reports.style import agent_color, agent_label
+
+    env = "Pendulum-v1"
+    agents = ["ppmp", "dcoach"]
+    teachers = [("authors' participants", "human", "-"), ("our human-like preset", "human-like", "--"),
+                ("our oracle (default schedule)", "oracle", ":")]
+    with theme():
+        fig = Figure(figsize=(11, 6.6), layout="constrained")
+        axes = fig.subplots(2, 2, squeeze=False)
+        for j, agent in enumerate(agents):
+            color = agent_color(agent)
+            for label, key, ls in teachers:
+                logs = ([log for (e, a, _), log in human.items() if e == env and a == agent] if key == "human"
+                        else [log for (v, a, _), log in simulated.items() if v == key and a == agent])
+                if not logs:
+                    continue
+                n = min(len(log.shares) for log in logs)
+                shares = np.vstack([log.shares[:n] for log in logs])
+                if key == "human":
+                    for row in shares:
+                        axes[0, j].plot(np.arange(1, n + 1), row, color=color, lw=0.5, alpha=0.25)
+                axes[0, j].plot(np.arange(1, n + 1), np.median(shares, 0), color=color if key != "oracle" else "0.3",
+                                ls=ls, lw=1.8, label=f"{label} (median of {len(logs)})")
+                quits = np.sort([quit_episode(log.shares) or len(log.shares) + 1 for log in logs])
+                axes[1, j].step(quits, np.arange(1, len(quits) + 1) / len(quits), where="post",
+                                color=color if key != "oracle" else "0.3", ls=ls, lw=1.8, label=label)
+            axes[0, j].set_title(f"{env} · {agent_label(agent)} · feedback per episode")
+            axes[0, j].set_xlabel("episode")
+            axes[0, j].set_ylabel("share of steps with feedback")
+            axes[0, j].set_xlim(0, 100)
+            axes[0, j].legend(fontsize="small")
+            axes[1, j].set_title(f"{env} · {agent_label(agent)} · when the teacher went silent for good")
+            axes[1, j].set_xlabel("first episode of the final silence")
+            axes[1, j].set_ylabel("share of runs (ECDF)")
+            axes[1, j].set_xlim(0, 200)
+        fig.suptitle("Real (janscholten/ppmp human_analysis/csv, thin: each session) against simulated feedback")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=110)
+    return out
+
+
+def simulated_summary(simulated: dict) -> dict:
+    """Per (variant, agent): the same statistics as the human runs', for the docs."""
+    out: dict = {}
+    for variant, agent in sorted({(v, a) for v, a, _ in simulated}):
+        logs = [log for (v, a, _), log in simulated.items() if (v, a) == (variant, agent)]
+        stats = [run_statistics(log) for log in logs]
+        out.setdefault(variant, {})[agent] = {
+            "runs": len(logs),
+            "initial_share_quartiles": _quartiles([s["initial_share"] for s in stats]),
+            "quit_at_quartiles": _quartiles([s["quit_at"] or len(logs[0].shares) + 1 for s in stats]),
+            "fatigue_half_life_quartiles": _quartiles([s["fatigue_half_life"] for s in stats]),
+            "total_feedback_quartiles": _quartiles([s["total_feedback"] for s in stats]),
+        }
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m studies.human_calibration", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("derive")
+    d.add_argument("folder", type=Path)
+    d.add_argument("--commit", required=True, help="the janscholten/ppmp commit the files are from")
+    s = sub.add_parser("simulate")
+    s.add_argument("--store", required=True)
+    s.add_argument("--seeds", type=int, default=3)
+    s.add_argument("--episodes", type=int, default=100)
+    s.add_argument("-j", type=int, default=2)
+    f = sub.add_parser("figure")
+    f.add_argument("--store", required=True)
+    f.add_argument("--out", type=Path, default=FIGURE)
+    args = p.parse_args(argv)
+    if args.command == "derive":
+        doc = derive(args.folder, args.commit)
+        print(json.dumps(doc["preset"], indent=1))
+        return 0
+    if args.command == "simulate":
+        return simulate(args.store, args.seeds, args.episodes, args.j)
+    table = pd.read_csv(TABLE)
+    sim = simulated_logs(args.store)
+    path = draw(episode_logs(table), sim, args.out)
+    summary = simulated_summary(sim)
+    (args.out.parent / "simulated.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(path)
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
