@@ -14,7 +14,7 @@ checks that they agree). What the source files are, read from them:
 
 - one file per session, named ``{env}_{agent}_{participant}{5 digits}.csv``
   (``pd`` Pendulum-v0, ``mc`` MountainCarContinuous-v0; ``ppmp`` or ``dcoach``;
-  four participants per env, two letters each); whitespace-separated columns
+  three participants per env, two letters each, four sessions per agent); whitespace-separated columns
   Environment, Seed (the file's tag), Algorithm, Error, Episode (from 0),
   Reward, Gain (PPMP only), Feedback;
 - Feedback is the share of the episode's steps with feedback (their loop
@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from harness.teachers.calibration import fit_fatigue, fit_quit, quit_bounds
+from harness.teachers.calibration import fit_fatigue, fit_quit
 from harness.teachers.feedback_stats import EpisodeLog, quit_episode
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -131,7 +131,8 @@ def test_step_fit_finds_the_delay_of_a_delay_teacher(k):
 
 
 def test_step_fit_measures_the_lapse_chain_and_its_burst_lengths():
-    inner = LapsesTeacher(oracle(np.random.default_rng(7), d=np.zeros(1)), LapsesConfig(on=0.9, off=0.8), np.random.default_rng(8))
+    inner = LapsesTeacher(oracle(np.random.default_rng(7), d=np.zeros(1)), LapsesConfig(on=0.9, off=0.8),
+                          np.random.default_rng(8))
     # the oracle always speaks (amount 1, d = 0), so "given" tracks attention
     trace = drive(TracingTeacher(inner, EXPERTS[PENDULUM], np.zeros(1), 1), 60, 200, np.random.default_rng(9))
     fit = fit_steps([trace])

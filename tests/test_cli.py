@@ -38,7 +38,8 @@ def test_teacher_model_flags_reach_the_run_as_tag_and_params(tmp_path):
                    "--max-episode-steps", "20", "--set", "hidden=[8]", "--teacher-model", "delay=[2, 5]",
                    "--teacher-model", "lapses={on: 0.7}", "--json", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    run = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").get_run(json.loads(proc.stdout.splitlines()[-1])["run_id"])
+    run_id = json.loads(proc.stdout.splitlines()[-1])["run_id"]
+    run = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}").get_run(run_id)
     assert run.data.tags["teacher.model"] == "delay+lapses" and run.data.tags["teacher"] == "oracle"
     params = run.data.params
     assert (params["teacher.model.delay.k_min"], params["teacher.model.delay.k_max"]) == ("2", "5")

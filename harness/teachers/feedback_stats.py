@@ -38,7 +38,8 @@ class EpisodeLog:
     """Steps per episode; None where the log does not say (the authors' Mountain Car logs)."""
 
     def __post_init__(self) -> None:
-        if len(self.returns) != len(self.shares) or (self.lengths is not None and len(self.lengths) != len(self.shares)):
+        n = len(self.shares)
+        if len(self.returns) != n or (self.lengths is not None and len(self.lengths) != n):
             raise ValueError("returns, shares and lengths need one entry per episode")
 
 
