@@ -25,8 +25,12 @@
 #                                      grid's envs, with a partial oracle), agents (that take feedback),
 #                                      error_rates (default [0.0]), seeds (default the grid's)
 #   imports                            modules to import first (they may register custom envs/agents)
-#   preset                             a set of fidelity switches for every cell (authors: as the
-#                                      authors' code did; `ppmp agents` lists them)
+#   preset                             a set of switches for every cell (authors: as the authors'
+#                                      code did; human-like: a teacher fitted to the authors'
+#                                      participants, Pendulum only; `ppmp agents` lists them)
+#   teachers                           teacher-model axis for agents that take feedback, crossed with
+#                                      the error rates: [oracle, {delay: 8}, {lapses: {on: 0.9}}, ...]
+#                                      (default [oracle]; studies/teachers.yaml is an example)
 #   variants                           named override sets, one grid pass each, tagged `variant`:
 #                                      {NAME: {preset, agent: {fields}, teacher: {resolution, amount,
 #                                      end, span, zero_feedback}, agents: [subset], seeds: [...]}}
