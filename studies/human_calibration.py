@@ -1,8 +1,9 @@
 """The authors' human runs -> feedback statistics, teacher-model fits, and the human-like preset's values.
 
     python -m studies.human_calibration derive DIR --commit SHA   # DIR: janscholten/ppmp's human_analysis/csv
-    python -m studies.human_calibration simulate --store sqlite:////tmp/calib.db [-j 2]   # our teachers, same stats
-    python -m studies.human_calibration figure --store sqlite:////tmp/calib.db           # docs/teachers/
+    python -m studies.human_calibration figure                 # docs/teachers/calibration.png (seconds)
+    python -m studies.human_calibration simulate --store sqlite:////tmp/calib.db [-j 2]   # learning agents
+    python -m studies.human_calibration figure --store sqlite:////tmp/calib.db           # ... drawn instead
 
 ``derive`` writes reports/authors/human_logs.csv.gz, a compact copy of the 48
 per-session logs (one row per episode: env, agent, participant, run, episode,
@@ -23,12 +24,15 @@ checks that they agree). What the source files are, read from them:
   their lengths are not logged, so fatigue there is fitted in episodes of full
   feedback, not in events, and the preset has no fatigue for it.
 
-``simulate`` runs PPMP and D-COACH on Pendulum-v1 with the plain oracle and
-with ``--preset human-like`` (a grid with two variants) into a store, and
-``figure`` reads both and draws docs/teachers/calibration.png: the human and
-the simulated feedback share per episode, and when each teacher went silent,
-measured by the same functions (harness/teachers/feedback_stats.py and
-calibration.py).
+``figure`` draws docs/teachers/calibration.png (and its numbers,
+docs/teachers/calibration.json): the participants' feedback share per episode
+and when it stopped, against our human-like teacher and our default oracle
+driven through the same sessions' returns (``teacher_on_returns``: the real
+model wrappers, no training), all measured by the same functions
+(harness/teachers/feedback_stats.py and calibration.py). ``simulate`` runs
+the learning-agent counterpart (PPMP and D-COACH on Pendulum-v1 with the
+plain oracle and with ``--preset human-like``, a grid with two variants) into
+a store, and ``figure --store`` draws those runs instead.
 """
 
 from __future__ import annotations
@@ -191,8 +195,109 @@ def derive(folder: Path, commit: str) -> dict:
 
 # -- simulate and draw -----------------------------------------------------------------------------
 
+def teacher_on_returns(log: EpisodeLog, fields: dict, seed: int, steps: int = 200) -> EpisodeLog:
+    """Our teacher (schedule ``fields`` and teacher models) driven through a logged run's own returns.
+
+    The inner oracle always finds fault (its expert is out of the action range),
+    so its share is the schedule's rate: an upper bound on what a real oracle
+    says, which is silent where the agent is within d. The models are the real
+    wrappers (harness.teachers.models.apply_models), fed the run's returns as
+    their past returns, so quitting reacts to what the participants' agents did.
+    """
+    from harness.teachers.base import FeedbackContext
+    from harness.teachers.models import apply_models, resolve_models
+    from harness.teachers.oracle import OracleTeacher
+    from harness.teachers.schedule import RateSchedule
+
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    schedule = RateSchedule(fields["amount"], fields["end"], fields["span"])
+    oracle = OracleTeacher(lambda obs: np.array([10.0]), np.array([0.5]), schedule, 0.0, "vector", rng, act_dim=1)
+    teacher = apply_models(oracle, resolve_models(fields.get("model")), rng, np.array([4.0]))
+    shares = []
+    for e in range(1, len(log.returns) + 1):
+        past = tuple(float(r) for r in log.returns[: e - 1])
+        given = sum(teacher.feedback(np.zeros(3), np.zeros(1), FeedbackContext(e, k, 0.0, past)) is not None
+                    for k in range(steps))
+        shares.append(given / steps)
+    return EpisodeLog(log.returns, np.asarray(shares), np.full(len(shares), steps))
+
+
+#: The default oracle's schedule on Pendulum (harness/teachers/schedule.py), for comparison.
+DEFAULT_FIELDS = {"amount": 0.3, "end": 50.0, "span": 40.0}
+
+
+def counterfactuals(human: dict, preset: dict) -> dict[str, dict[tuple[str, str, str], EpisodeLog]]:
+    """Per teacher (human-like, oracle): every Pendulum human run's returns, taught by that teacher instead."""
+    out: dict = {"human-like": {}, "oracle": {}}
+    for i, ((env, agent, run), log) in enumerate(sorted(human.items())):
+        if env not in preset:
+            continue
+        out["human-like"][(env, agent, run)] = teacher_on_returns(log, preset[env][agent], seed=i)
+        out["oracle"][(env, agent, run)] = teacher_on_returns(log, DEFAULT_FIELDS, seed=i)
+    return out
+
+
+def summarize(logs: dict) -> dict:
+    """Per agent: the quartiles over runs of the statistics the figure shows."""
+    out: dict = {}
+    for agent in sorted({a for _, a, _ in logs}):
+        stats = [run_statistics(log) for (_, a, _), log in logs.items() if a == agent]
+        n = len(next(iter(logs.values())).shares)
+        out[agent] = {
+            "runs": len(stats),
+            "initial_share_quartiles": _quartiles([s["initial_share"] for s in stats]),
+            "quit_at_quartiles": _quartiles([s["quit_at"] or n + 1 for s in stats]),
+            "total_feedback_quartiles": _quartiles([s["total_feedback"] for s in stats]),
+        }
+    return out
+
+
+def draw(human: dict, simulated: dict[str, dict], out: Path) -> Path:
+    from matplotlib.figure import Figure
+
+    from reports.figures import theme
+    from reports.style import agent_color, agent_label
+
+    env = "Pendulum-v1"
+    agents = ["ppmp", "dcoach"]
+    teachers = [("authors' participants", human, "-"), ("our human-like preset", simulated["human-like"], "--"),
+                ("our default oracle schedule", simulated["oracle"], ":")]
+    with theme():
+        fig = Figure(figsize=(11, 6.8), layout="constrained")
+        axes = fig.subplots(2, 2, squeeze=False)
+        for j, agent in enumerate(agents):
+            color = agent_color(agent)
+            for k, (label, logs, ls) in enumerate(teachers):
+                mine = [log for (e, a, _), log in logs.items() if e == env and a == agent]
+                shares = np.vstack([log.shares for log in mine])
+                x = np.arange(1, shares.shape[1] + 1)
+                c = color if k < 2 else "0.35"
+                if k == 0:
+                    for row in shares:
+                        axes[0, j].plot(x, row, color=color, lw=0.5, alpha=0.25)
+                axes[0, j].plot(x, np.median(shares, 0), color=c, ls=ls, lw=1.8,
+                                label=f"{label} (median of {len(mine)})")
+                quits = np.sort([quit_episode(log.shares) or len(log.shares) + 1 for log in mine])
+                axes[1, j].step(np.r_[0, quits], np.r_[0, np.arange(1, len(quits) + 1) / len(quits)], where="post",
+                                color=c, ls=ls, lw=1.8, label=label)
+            axes[0, j].set_title(f"{env} · {agent_label(agent)} · feedback per episode")
+            axes[0, j].set_xlabel("episode")
+            axes[0, j].set_ylabel("share of steps with feedback")
+            axes[0, j].set_xlim(0, 100)
+            axes[0, j].legend(fontsize="small")
+            axes[1, j].set_title(f"{env} · {agent_label(agent)} · when feedback stopped for good")
+            axes[1, j].set_xlabel("first episode of the final silence (201: never)")
+            axes[1, j].set_ylabel("share of sessions (ECDF)")
+            axes[1, j].set_xlim(0, 205)
+        fig.suptitle("Real feedback (janscholten/ppmp human_analysis/csv; thin lines: each session) against our "
+                     "teachers on the same sessions' returns")
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out, dpi=110)
+    return out
+
+
 SIM_YAML = """\
-# Our teachers beside the authors' participants (studies/human_calibration.py simulate).
+# Our teachers on learning agents (studies/human_calibration.py simulate), beside the participants.
 agents: [ppmp, dcoach]
 envs: [Pendulum-v1]
 error_rates: [0.0]
@@ -207,6 +312,7 @@ variants:
 
 
 def simulate(store: str, seeds: int, episodes: int, jobs: int) -> int:
+    """The learning-agent counterpart (minutes of CPU per run): a grid into ``store``, read by ``figure --store``."""
     import subprocess
     import tempfile
 
@@ -217,77 +323,17 @@ def simulate(store: str, seeds: int, episodes: int, jobs: int) -> int:
                                 "calibration", "--tracking-uri", store, "-j", str(jobs)])
 
 
-def simulated_logs(store: str) -> dict[tuple[str, str, str], EpisodeLog]:
-    """(variant, agent, run id) -> EpisodeLog of each simulated run, from its logged feedback/rate."""
+def simulated_logs(store: str) -> dict[str, dict[tuple[str, str, str], EpisodeLog]]:
+    """variant -> (env, agent, run id) -> EpisodeLog of each simulated run, from its logged feedback/rate."""
     from reports.data import load_frame
 
     frame = load_frame(store, "calibration").frame
-    out = {}
-    for (variant, agent, run), rows in frame.sort_values("episode").groupby(["variant", "agent", "run_id"]):
-        out[(variant, agent, run)] = EpisodeLog(rows["train_return"].to_numpy(np.float64),
-                                                rows["feedback_rate"].to_numpy(np.float64),
-                                                rows["episode_length"].to_numpy(np.int64))
-    return out
-
-
-def draw(human: dict, simulated: dict, out: Path) -> Path:
-    from matplotlib.figure import Figure
-
-    from reports.figures import theme
-    from reports.style import agent_color, agent_label
-
-    env = "Pendulum-v1"
-    agents = ["ppmp", "dcoach"]
-    teachers = [("authors' participants", "human", "-"), ("our human-like preset", "human-like", "--"),
-                ("our oracle (default schedule)", "oracle", ":")]
-    with theme():
-        fig = Figure(figsize=(11, 6.6), layout="constrained")
-        axes = fig.subplots(2, 2, squeeze=False)
-        for j, agent in enumerate(agents):
-            color = agent_color(agent)
-            for label, key, ls in teachers:
-                logs = ([log for (e, a, _), log in human.items() if e == env and a == agent] if key == "human"
-                        else [log for (v, a, _), log in simulated.items() if v == key and a == agent])
-                if not logs:
-                    continue
-                n = min(len(log.shares) for log in logs)
-                shares = np.vstack([log.shares[:n] for log in logs])
-                if key == "human":
-                    for row in shares:
-                        axes[0, j].plot(np.arange(1, n + 1), row, color=color, lw=0.5, alpha=0.25)
-                axes[0, j].plot(np.arange(1, n + 1), np.median(shares, 0), color=color if key != "oracle" else "0.3",
-                                ls=ls, lw=1.8, label=f"{label} (median of {len(logs)})")
-                quits = np.sort([quit_episode(log.shares) or len(log.shares) + 1 for log in logs])
-                axes[1, j].step(quits, np.arange(1, len(quits) + 1) / len(quits), where="post",
-                                color=color if key != "oracle" else "0.3", ls=ls, lw=1.8, label=label)
-            axes[0, j].set_title(f"{env} · {agent_label(agent)} · feedback per episode")
-            axes[0, j].set_xlabel("episode")
-            axes[0, j].set_ylabel("share of steps with feedback")
-            axes[0, j].set_xlim(0, 100)
-            axes[0, j].legend(fontsize="small")
-            axes[1, j].set_title(f"{env} · {agent_label(agent)} · when the teacher went silent for good")
-            axes[1, j].set_xlabel("first episode of the final silence")
-            axes[1, j].set_ylabel("share of runs (ECDF)")
-            axes[1, j].set_xlim(0, 200)
-        fig.suptitle("Real (janscholten/ppmp human_analysis/csv, thin: each session) against simulated feedback")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=110)
-    return out
-
-
-def simulated_summary(simulated: dict) -> dict:
-    """Per (variant, agent): the same statistics as the human runs', for the docs."""
     out: dict = {}
-    for variant, agent in sorted({(v, a) for v, a, _ in simulated}):
-        logs = [log for (v, a, _), log in simulated.items() if (v, a) == (variant, agent)]
-        stats = [run_statistics(log) for log in logs]
-        out.setdefault(variant, {})[agent] = {
-            "runs": len(logs),
-            "initial_share_quartiles": _quartiles([s["initial_share"] for s in stats]),
-            "quit_at_quartiles": _quartiles([s["quit_at"] or len(logs[0].shares) + 1 for s in stats]),
-            "fatigue_half_life_quartiles": _quartiles([s["fatigue_half_life"] for s in stats]),
-            "total_feedback_quartiles": _quartiles([s["total_feedback"] for s in stats]),
-        }
+    for (variant, env, agent, run), rows in frame.sort_values("episode").groupby(
+            ["variant", "env", "agent", "run_id"]):
+        out.setdefault(variant, {})[(env, agent, run)] = EpisodeLog(
+            rows["train_return"].to_numpy(np.float64), rows["feedback_rate"].to_numpy(np.float64),
+            rows["episode_length"].to_numpy(np.int64))
     return out
 
 
@@ -303,7 +349,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     s.add_argument("--episodes", type=int, default=100)
     s.add_argument("-j", type=int, default=2)
     f = sub.add_parser("figure")
-    f.add_argument("--store", required=True)
+    f.add_argument("--store", default=None, help="a store written by simulate: its runs replace the "
+                                                 "counterfactual teachers in the figure")
     f.add_argument("--out", type=Path, default=FIGURE)
     args = p.parse_args(argv)
     if args.command == "derive":
@@ -312,11 +359,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "simulate":
         return simulate(args.store, args.seeds, args.episodes, args.j)
-    table = pd.read_csv(TABLE)
-    sim = simulated_logs(args.store)
-    path = draw(episode_logs(table), sim, args.out)
-    summary = simulated_summary(sim)
-    (args.out.parent / "simulated.json").write_text(json.dumps(summary, indent=1) + "\n")
+    human = episode_logs(pd.read_csv(TABLE))
+    preset = json.loads(FITS.read_text())["preset"]
+    sim = simulated_logs(args.store) if args.store else counterfactuals(human, preset)
+    path = draw(human, sim, args.out)
+    pendulum = {k: v for k, v in human.items() if k[0] == "Pendulum-v1"}
+    summary = {"source": "learning agents, " + args.store if args.store else
+               "our teachers on the participants' own returns (teacher_on_returns)",
+               "participants": summarize(pendulum), **{name: summarize(logs) for name, logs in sim.items()}}
+    (args.out.parent / "calibration.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(path)
     print(json.dumps(summary, indent=1))
     return 0

@@ -75,3 +75,29 @@ def test_drop_interval_covers_a_known_difference():
     base, mine = rng.normal(10.0, 1.0, 400), rng.normal(7.0, 1.0, 400)
     point, low, high = TM._drop(base, mine, 1000, np.random.default_rng(1))
     assert low < 3.0 < high and high - low < 0.6 and point == pytest.approx(3.0, abs=0.25)
+
+
+def test_teachers_table_prints_the_reports_numbers_as_markdown(store, tmp_path):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    out = tmp_path / "out"
+    assert run_cli("report", "--experiment", EXPERIMENT, "--tracking-uri", store["uri"], "--out", str(out),
+                   "--reps", "300", "--formats", "png", "--no-log", "--no-authors").returncode == 0
+    proc = subprocess.run([sys.executable, "-m", "studies.teachers_table", "--experiment", EXPERIMENT,
+                           "--tracking-uri", store["uri"], "--reps", "300", "--csv", str(tmp_path / "t.csv")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "t.csv"), pd.read_csv(out / "teacher_models.csv"))
+    lines = proc.stdout.strip().splitlines()
+    assert lines[0] == "| env | agent | teacher | runs | final return | drop | eval AUC | AUC drop |"
+    assert len(lines) == 2 + 6
+    assert any(ln.startswith("| Pendulum-v1 | PPMP | delay | 2 |") for ln in lines)
+    oracle = next(ln for ln in lines if ln.startswith("| Pendulum-v1 | D-COACH | oracle |"))
+    assert oracle.split(" | ")[5] == "-"  # the perfect oracle has no drop from itself
+
+    bad = subprocess.run([sys.executable, "-m", "studies.teachers_table", "--experiment", "nope",
+                          "--tracking-uri", store["uri"]], cwd=ROOT, capture_output=True, text=True, timeout=240)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "nope" in bad.stderr
