@@ -289,8 +289,8 @@ def draw(human: dict, simulated: dict[str, dict], out: Path) -> Path:
             axes[1, j].set_xlabel("first episode of the final silence (201: never)")
             axes[1, j].set_ylabel("share of sessions (ECDF)")
             axes[1, j].set_xlim(0, 205)
-        fig.suptitle("Real feedback (janscholten/ppmp human_analysis/csv; thin lines: each session) against our "
-                     "teachers on the same sessions' returns")
+        fig.suptitle("Real feedback (the authors' participants, janscholten/ppmp human_analysis/csv; thin lines: "
+                     "each session)\nagainst our teachers driven through the same sessions' returns")
         out.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(out, dpi=110)
     return out

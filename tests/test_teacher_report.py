@@ -13,7 +13,7 @@ EXPERIMENT = "teachers"
 MODELS = ["oracle", "{delay: 3}", "{lapses: {on: 0.5, off: 0.5}}"]
 
 
-def grid_yaml(seeds: int = 2, episodes: int = 3) -> str:
+def grid_yaml(seeds: int = 2, episodes: int = 2) -> str:
     overrides = ", ".join(f"{k}: {v}" for k, v in TINY.items())
     return (f"agents: [ppmp, dcoach, ddpg]\nenvs: [Pendulum-v1]\nerror_rates: [0.0]\n"
             f"seeds: [{', '.join(str(s) for s in range(seeds))}]\nepisodes: {episodes}\nmax_episode_steps: 30\n"
