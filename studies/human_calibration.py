@@ -123,6 +123,19 @@ def _quartiles(values: Sequence[float]) -> list[float]:
     return [float(v) for v in np.percentile(np.asarray(values, np.float64), [25, 50, 75])]
 
 
+def per_participant(stats: dict[str, dict], episodes: dict[str, int]) -> dict:
+    """Per participant (the run tag's two letters): medians over their sessions."""
+    out = {}
+    for who in sorted({r[:2] for r in stats}):
+        mine = {r: s for r, s in stats.items() if r[:2] == who}
+        out[who] = {"sessions": len(mine),
+                    "initial_share": float(np.median([s["initial_share"] for s in mine.values()])),
+                    "quit_at": float(np.median([s["quit_at"] or episodes[r] + 1 for r, s in mine.items()])),
+                    "total_feedback": float(np.median([s["total_feedback"] for s in mine.values()])),
+                    "fatigue_half_life": float(np.median([s["fatigue_half_life"] for s in mine.values()]))}
+    return out
+
+
 def group_fits(logs: dict[tuple[str, str, str], EpisodeLog]) -> dict:
     """Per (env, agent): the fits pooled over its runs (medians of the per-run fatigue fits; one quit fit)."""
     out: dict = {}
@@ -141,6 +154,7 @@ def group_fits(logs: dict[tuple[str, str, str], EpisodeLog]) -> dict:
             "quit": {"threshold": best.threshold, "window": best.window, "consistent": best.consistent,
                      "runs": best.runs},
             "quit_by_window": {str(f.window): {"threshold": f.threshold, "consistent": f.consistent} for f in quits},
+            "per_participant": per_participant(stats, {r: len(log.shares) for r, log in mine.items()}),
             "per_run": stats,
         }
     return out
