@@ -21,29 +21,13 @@ log = logging.getLogger(__name__)
 def expert_returns(env_id: str, kind: str = "partial", episodes: int = 10,
                    max_episode_steps: int | None = None) -> np.ndarray:
     """Return of each of ``episodes`` rollouts of the ``kind`` expert (oracle or partial)."""
-    from harness.envs import make_env
     from harness.teachers.experts import EXPERTS, PARTIAL_EXPERTS
+    from reports.normalization import policy_returns
 
     experts = PARTIAL_EXPERTS if kind == "partial" else EXPERTS
     if env_id not in experts:
         raise ValueError(f"no {kind} expert for {env_id!r}; there is one for: {', '.join(experts)}")
-    expert = experts[env_id]
-    env = make_env(env_id)
-    out = []
-    try:
-        for seed in range(episodes):
-            obs, _ = env.reset(seed=seed)
-            total, k = 0.0, 0
-            while True:
-                obs, reward, term, trunc, _ = env.step(expert(obs))
-                total += float(reward)
-                k += 1
-                if term or trunc or (max_episode_steps is not None and k >= max_episode_steps):
-                    break
-            out.append(total)
-    finally:
-        env.close()
-    return np.asarray(out)
+    return policy_returns(env_id, lambda _: experts[env_id], episodes, max_episode_steps)
 
 
 def cached_expert_returns(cache_dir: Path | None, env_id: str, kind: str, episodes: int,
