@@ -13,6 +13,10 @@ statistical precipice") without depending on the package:
   (x_i, y_j) with x_i > y_j, ties counting 1/2 (the Mann-Whitney U statistic
   over N*M); averaged over tasks. Its CI resamples X's and Y's runs
   independently within each task.
+- Across tasks (rliable's metrics.py, on normalised scores): IQM and
+  optimality gap over the pooled runs, mean and median over the per-task
+  means; the performance profile is the pooled fraction of runs with
+  score > tau. Array shapes are in each docstring.
 
 Everything here is a pure function of arrays or frames.
 """
@@ -35,6 +39,9 @@ DEFAULT_THRESHOLDS: dict[str, float] = {
     "MountainCarContinuous-v0": 90.0,
     "LunarLanderContinuous-v3": 200.0,
 }
+#: A run summary column -> how figures and tables name it.
+SCORE_LABELS: dict[str, str] = {"final_eval_return": "final greedy eval return",
+                                "final_train_return": "final training return"}
 #: The paper's curves: trailing moving average of the training return over 5 episodes.
 SMOOTHING_WINDOW = 5
 #: "Final return" = the mean over the last 10% of the episodes.
@@ -135,6 +142,129 @@ def poi_interval(x: Sequence[np.ndarray] | np.ndarray, y: Sequence[np.ndarray] |
     low, high = np.quantile(replicates, [alpha, 1.0 - alpha])
     return Estimate(probability_of_improvement(xs, ys), float(low), float(high),
                     int(sum(a.size for a in xs)))
+
+
+# -- across tasks: rliable's aggregate metrics and performance profiles -----------------------------
+#
+# rliable's library takes ``scores`` as an (N runs, M tasks) matrix; here a task may have its own run
+# count, so ``scores`` is that matrix or a list of M arrays, array m of shape (N_m,). Each statistic
+# below is vectorised over bootstrap replicates: it takes M arrays of shape (R, N_m) and returns (R,).
+# With equal N_m they are rliable's metrics.py definitions exactly.
+
+TaskStatistic = Callable[[Sequence[np.ndarray]], np.ndarray]
+
+
+def as_tasks(scores: Sequence[np.ndarray] | np.ndarray) -> list[np.ndarray]:
+    """(N, M) matrix (rliable's layout, N runs of M tasks) or M arrays (N_m,) -> M float arrays (N_m,)."""
+    if isinstance(scores, np.ndarray) and scores.ndim == 2:
+        return _strata([scores[:, m] for m in range(scores.shape[1])])
+    return _strata(list(scores) if not isinstance(scores, np.ndarray) else scores)
+
+
+def normalized_score(returns: np.ndarray | float, random: float, oracle: float) -> np.ndarray:
+    """(R - R_random) / (R_oracle - R_random): 0 = the random policy, 1 = the oracle expert."""
+    if not oracle > random:
+        raise ValueError(f"R_oracle {oracle:g} must be above R_random {random:g}")
+    return (np.asarray(returns, np.float64) - random) / (oracle - random)
+
+
+def aggregate_iqm(tasks: Sequence[np.ndarray]) -> np.ndarray:
+    """IQM of all runs of all tasks pooled: M arrays (R, N_m) -> (R,). rliable: trim_mean(scores, 0.25, axis=None)."""
+    return trim_mean(np.concatenate(tasks, axis=-1), proportiontocut=0.25, axis=-1)
+
+
+def aggregate_mean(tasks: Sequence[np.ndarray]) -> np.ndarray:
+    """Mean over tasks of each task's mean run score: M arrays (R, N_m) -> (R,)."""
+    return np.mean([t.mean(axis=-1) for t in tasks], axis=0)
+
+
+def aggregate_median(tasks: Sequence[np.ndarray]) -> np.ndarray:
+    """Median over tasks of each task's mean run score (rliable's aggregate_median): M arrays (R, N_m) -> (R,)."""
+    return np.median([t.mean(axis=-1) for t in tasks], axis=0)
+
+
+def aggregate_optimality_gap(tasks: Sequence[np.ndarray], gamma: float = 1.0) -> np.ndarray:
+    """gamma - mean over all runs of min(score, gamma): how far below the oracle (gamma = 1) runs fall.
+    M arrays (R, N_m) -> (R,); lower is better."""
+    return gamma - np.mean(np.minimum(np.concatenate(tasks, axis=-1), gamma), axis=-1)
+
+
+#: rliable's four aggregate metrics, in its plots' order.
+AGGREGATE_METRICS: dict[str, TaskStatistic] = {
+    "median": aggregate_median,
+    "IQM": aggregate_iqm,
+    "mean": aggregate_mean,
+    "optimality gap": aggregate_optimality_gap,
+}
+
+
+def _bootstrap_tasks(tasks: list[np.ndarray], reps: int, rng: np.random.Generator) -> list[np.ndarray]:
+    """rliable's StratifiedBootstrap: M arrays (reps, N_m), each task's runs resampled with replacement."""
+    return np.split(stratified_resample(tasks, reps, rng), np.cumsum([t.size for t in tasks])[:-1], axis=1)
+
+
+def _percentiles(replicates: np.ndarray, confidence: float) -> tuple[np.ndarray, np.ndarray]:
+    """Percentile interval over axis 0 of the replicates."""
+    alpha = (1.0 - confidence) / 2.0
+    low, high = np.quantile(replicates, [alpha, 1.0 - alpha], axis=0)
+    return low, high
+
+
+def aggregate_intervals(scores: Sequence[np.ndarray] | np.ndarray,
+                        statistics: Mapping[str, TaskStatistic] | None = None, reps: int = 2000,
+                        confidence: float = 0.95, rng: np.random.Generator | None = None) -> dict[str, Estimate]:
+    """Each statistic on the runs, with a stratified-bootstrap percentile CI (strata = tasks).
+
+    ``scores``: (N, M) or M arrays (N_m,) of normalised run scores. Every statistic is computed on the
+    same ``reps`` resamples, as rliable's ``get_interval_estimates`` does with a vector-valued function.
+    """
+    tasks = as_tasks(scores)
+    statistics = AGGREGATE_METRICS if statistics is None else statistics
+    rng = rng if rng is not None else np.random.default_rng(0)
+    resampled = _bootstrap_tasks(tasks, reps, rng)
+    n = int(sum(t.size for t in tasks))
+    out = {}
+    for name, stat in statistics.items():
+        low, high = _percentiles(stat(resampled), confidence)
+        out[name] = Estimate(float(stat([t[None, :] for t in tasks])[0]), float(low), float(high), n)
+    return out
+
+
+def score_distribution(tasks: Sequence[np.ndarray], taus: np.ndarray) -> np.ndarray:
+    """Fraction of all runs (pooled over tasks) with score > tau: M arrays (R, N_m), taus (T,) -> (R, T).
+    rliable's run-score distribution, ``mean(scores > tau)``; strictly above."""
+    pooled = np.concatenate(tasks, axis=-1)
+    return (pooled[:, :, None] > np.asarray(taus, np.float64)[None, None, :]).mean(axis=1)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A performance profile: at each tau, the fraction of runs above it, with its CI band."""
+
+    taus: np.ndarray
+    """(T,) thresholds on the normalised score."""
+    fraction: np.ndarray
+    """(T,) fraction of runs with score > tau."""
+    low: np.ndarray
+    """(T,) lower end of the stratified-bootstrap percentile CI."""
+    high: np.ndarray
+    """(T,) upper end."""
+    n: int
+    """Runs pooled over tasks."""
+
+
+def performance_profile(scores: Sequence[np.ndarray] | np.ndarray, taus: np.ndarray, reps: int = 2000,
+                        confidence: float = 0.95, rng: np.random.Generator | None = None) -> Profile:
+    """rliable's ``create_performance_profile`` (run-score distribution) for one algorithm.
+
+    ``scores``: (N, M) or M arrays (N_m,); ``taus``: (T,). The band resamples runs within tasks.
+    """
+    tasks = as_tasks(scores)
+    taus = np.asarray(taus, np.float64)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    low, high = _percentiles(score_distribution(_bootstrap_tasks(tasks, reps, rng), taus), confidence)
+    point = score_distribution([t[None, :] for t in tasks], taus)[0]
+    return Profile(taus, point, low, high, int(sum(t.size for t in tasks)))
 
 
 # -- per-run summaries -----------------------------------------------------------------------------
