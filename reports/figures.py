@@ -486,6 +486,109 @@ def human_sessions(data: FigureData) -> Figure:
     return fig
 
 
+# -- 6. aggregate over envs (rliable) ----------------------------------------------------------------
+
+AGGREGATE_NOTE = ("score 0: random actions, 1: the oracle expert; bars: 95% stratified bootstrap CI "
+                  "(runs resampled within each env)")
+
+
+def _aggregate_title(agg, what: str) -> str:
+    from reports.aggregate import describe_condition
+
+    return f"{what} over {len(agg.envs)} envs ({', '.join(agg.envs)})\n{describe_condition(agg.base)}"
+
+
+def _interval_rows(ax, rows: list[tuple[str, float, float, float, str]]) -> None:
+    """One horizontal CI bar per row (label, value, low, high, colour), a dark tick at the value, top to bottom."""
+    for y, (_, value, low, high, color) in enumerate(rows):
+        ax.barh(y, high - low, left=low, height=0.6, color=color, alpha=0.75, lw=0)
+        ax.vlines(value, y - 0.34, y + 0.34, color="0.1", lw=1.8)
+    ax.set_yticks(range(len(rows)), [r[0] for r in rows])
+    ax.set_ylim(len(rows) - 0.4, -0.6)
+    ax.grid(axis="y", visible=False)
+
+
+def aggregate_intervals_figure(agg) -> Figure:
+    """rliable's interval-estimate plot: median, IQM, mean and optimality gap per agent, with CIs.
+
+    ``agg``: a reports.aggregate.Aggregate; its table's base-condition rows are drawn.
+    """
+    base = agg.table[(agg.table["teacher"] == agg.base[0])
+                     & ((agg.table["error_rate"] == agg.base[1]) | pd.isna(agg.base[1]))]
+    if base.empty:
+        raise Skipped("no agent has runs on every env with a normalised score")
+    agents = sort_agents(base["agent"].unique())
+    metrics = list(M.AGGREGATE_METRICS)
+    fig = Figure(figsize=(3.1 * len(metrics) + 1.2, 0.55 * len(agents) + 2.0), layout="constrained")
+    axes = fig.subplots(1, len(metrics), sharey=True, squeeze=False)[0]
+    for ax, metric in zip(axes, metrics):
+        rows = []
+        for agent in agents:
+            r = base[(base["agent"] == agent) & (base["metric"] == metric)].iloc[0]
+            rows.append((f"{agent_label(agent)} ({int(r['runs'])} runs)", r["value"], r["ci_low"], r["ci_high"],
+                         agent_color(agent)))
+        _interval_rows(ax, rows)
+        ax.set_title(metric)
+        ax.set_xlabel("normalised score" + (" (lower is better)" if metric == "optimality gap" else ""))
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+    fig.suptitle(_aggregate_title(agg, f"Normalised {M.SCORE_LABELS.get(agg.metric, agg.metric)}: aggregates"))
+    fig.text(0.5, 0, AGGREGATE_NOTE + "; tick: point estimate", ha="center", va="top", fontsize="small")
+    return fig
+
+
+def performance_profile_figure(agg) -> Figure:
+    """rliable's performance profile: per agent, the fraction of runs whose normalised score exceeds tau."""
+    if not agg.profiles:
+        raise Skipped("no agent has runs on every env with a normalised score")
+    fig = Figure(figsize=(6.4, 4.6), layout="constrained")
+    ax = fig.subplots()
+    counts: dict[str, set[int]] = {}
+    for agent in sort_agents(agg.profiles):
+        prof = agg.profiles[agent]
+        color = agent_color(agent)
+        ax.plot(prof.taus, prof.fraction, color=color, drawstyle="steps-post")
+        ax.fill_between(prof.taus, prof.low, prof.high, color=color, alpha=BAND_ALPHA, lw=0, step="post")
+        counts[agent] = {prof.n}
+    for tau, who in ((0.0, "random"), (1.0, "oracle")):
+        ax.axvline(tau, color="0.35", ls=":", lw=1.2)
+        ax.annotate(who, (tau, 1.0), xytext=(3, -2), textcoords="offset points", fontsize="x-small",
+                    color="0.35", va="top")
+    ax.set_ylim(-0.02, 1.04)
+    ax.set_xlabel("normalised score τ")
+    ax.set_ylabel("fraction of runs with score > τ")
+    ax.set_title(_aggregate_title(agg, "Performance profile"), fontsize="medium")
+    _legend(fig, counts, note="lines: fraction of runs (all envs pooled); bands: 95% stratified bootstrap CI")
+    return fig
+
+
+def poi_figure(agg) -> Figure:
+    """rliable's probability-of-improvement plot: P(reference > baseline) over the envs, with CIs."""
+    if agg.poi.empty:
+        raise Skipped(f"no runs of the reference agent {agg.reference!r} on every env")
+    ref = agg.reference
+    rows = [(f"P({agent_label(ref)} > {agent_label(r.baseline)})", r.poi, r.ci_low, r.ci_high,
+             agent_color(r.baseline)) for r in agg.poi.itertuples()]
+    fig = Figure(figsize=(6.4, 0.55 * len(rows) + 2.0), layout="constrained")
+    ax = fig.subplots()
+    _interval_rows(ax, rows)
+    ax.axvline(0.5, color="0.35", ls="--", lw=1.2)
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("probability of improvement")
+    ax.set_title(_aggregate_title(agg, "Probability of improvement"), fontsize="medium")
+    fig.text(0.5, 0, "per env: share of run pairs where the first scores higher (ties half), averaged over envs;"
+                     "\nbars: 95% CI, each agent's runs resampled within each env; tick: point estimate; "
+                     "bar colour: the baseline's", ha="center", va="top", fontsize="small")
+    return fig
+
+
+#: File stem -> figure function of the aggregate over envs (reports.aggregate), drawn when the runs span 2+ envs.
+AGGREGATE_FIGURES: dict[str, Callable] = {
+    "aggregate_intervals": aggregate_intervals_figure,
+    "performance_profile": performance_profile_figure,
+    "aggregate_poi": poi_figure,
+}
+
+
 #: File stem -> figure function, in the order of the issue.
 FIGURES: dict[str, Callable[[FigureData], Figure]] = {
     "sample_efficiency": sample_efficiency,

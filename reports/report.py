@@ -8,12 +8,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from reports import aggregate as AG
 from reports import authors as A
 from reports import metrics as M
 from reports import summary as S
 from reports import variants as V
 from reports.data import ReportDataError, RunFrame, load_frame, load_human
-from reports.figures import FIGURES, FigureData, Skipped, save, theme
+from reports.figures import AGGREGATE_FIGURES, FIGURES, FigureData, Skipped, ordered_envs, save, theme
 from reports.provenance import append_code_versions
 from reports.summary import write_summary
 
@@ -112,6 +113,7 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     authors = A.load_table() if cfg.authors else None
     vs_authors = A.comparison(frame, authors, cfg.reps, cfg.seed) if authors is not None else None
     variants = V.variant_table(all_summaries, cfg.reps, cfg.seed) if V.has_variants(all_summaries) else None
+    over_envs = AG.build(summaries, frame, ordered_envs(frame), cfg.reference, cfg.reps, cfg.seed, cfg.cache)
     seconds["statistics"] = time.perf_counter() - t0
 
     data = FigureData(frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
@@ -135,6 +137,12 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     if variants is not None:
         with theme():
             files += save(V.variants_figure(variants), cfg.out, "variants", cfg.formats)
+    for stem, draw in (AGGREGATE_FIGURES.items() if over_envs is not None else ()):
+        with theme():
+            try:
+                files += save(draw(over_envs), cfg.out, stem, cfg.formats)
+            except Skipped as why:
+                skipped[stem] = str(why)
     if progress:
         progress("figures", len(FIGURES), len(FIGURES))
     seconds["figures"] = time.perf_counter() - t0
@@ -151,6 +159,9 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     if vs_authors is not None:
         sections += S.authors_section(vs_authors, A.capped_envs(frame))
         files += S.write_csv(vs_authors, cfg.out / "vs_authors.csv")
+    if over_envs is not None:
+        sections += S.aggregate_section(over_envs)
+        files += AG.write_files(over_envs, cfg.out)
     if variants is not None:
         sections += S.variants_section(variants)
         files += S.write_csv(variants, cfg.out / "variants.csv")

@@ -147,6 +147,56 @@ def variants_section(table: pd.DataFrame) -> list[str]:
             "Figure: variants.png; table: variants.csv.", "", _markdown(variants_markdown(table)), ""]
 
 
+def _interval(value: float, low: float, high: float) -> str:
+    return f"{value:.2f} [{low:.2f}, {high:.2f}]".replace("-", "−")
+
+
+def aggregate_section(agg) -> list[str]:
+    """'Aggregate over envs': rliable's aggregates of the normalised scores (reports.aggregate.Aggregate)."""
+    from reports.aggregate import describe_condition
+    from reports.metrics import AGGREGATE_METRICS, SCORE_LABELS
+
+    score = SCORE_LABELS.get(agg.metric, agg.metric)
+    parts = ["## Aggregate over envs", "",
+             f"Normalised score of a run: (R − R_random) / (R_oracle − R_random), R its {score}; 0 is random "
+             "actions, 1 the env's oracle expert (references below and in normalization.json, per-run scores in "
+             "normalized_scores.csv). Over all env × seed runs, as rliable defines them: *IQM* of the pooled runs, "
+             "*mean* and *median* of the per-env mean scores, *optimality gap* = mean of max(0, 1 − score) "
+             "(lower is better); [95% CI] from a stratified bootstrap (runs resampled within each env). "
+             "One table per teacher and error rate; an agent without a teacher stands in under each. "
+             "Figures: aggregate_intervals.png, performance_profile.png (fraction of runs with score > τ), "
+             "aggregate_poi.png; tables: aggregate.csv, aggregate_poi.csv.", ""]
+    parts += [f"- {n}" for n in agg.notes] + ([""] if agg.notes else [])
+    if not agg.table.empty:
+        for (teacher, err), rows in agg.table.groupby(["teacher", "error_rate"], sort=False, dropna=False):
+            figures = teacher == agg.base[0] and (err == agg.base[1] or pd.isna(err))
+            parts += [f"**{describe_condition((teacher, err))}**" + (" (the figures)" if figures else ""), ""]
+            out = []
+            for agent in sort_agents(rows["agent"].unique()):
+                mine = rows[rows["agent"] == agent].set_index("metric")
+                out.append({"agent": agent_label(agent), "runs": int(mine["runs"].iloc[0]),
+                            **{m: _interval(mine.loc[m, "value"], mine.loc[m, "ci_low"], mine.loc[m, "ci_high"])
+                               for m in AGGREGATE_METRICS}})
+            parts += [_markdown(pd.DataFrame(out)), ""]
+    if not agg.poi.empty:
+        ref = agent_label(agg.reference)
+        poi = pd.DataFrame({"baseline": agg.poi["baseline"].map(agent_label),
+                            f"P({ref} > baseline)": [_interval(r.poi, r.ci_low, r.ci_high) for r in agg.poi.itertuples()],
+                            "runs": [f"{r.n_reference} vs {r.n_baseline}" for r in agg.poi.itertuples()]})
+        parts += [f"P({ref} > baseline) over the {len(agg.envs)} envs at {describe_condition(agg.base)}: per env the "
+                  "share of run pairs where it scores higher (ties half), averaged over envs.", "", _markdown(poi), ""]
+    order = {e: i for i, e in enumerate(agg.envs)}
+    keyed = sorted(agg.references.items(), key=lambda kv: (order.get(kv[0][0], len(order)), kv[0][0], kv[0][1] or 0))
+    refs = pd.DataFrame([{"env": r.env, "episode cap": r.max_episode_steps or "env's own",
+                          "R_random": _num(r.random), "R_oracle": _num(r.oracle), "episodes": r.episodes,
+                          "from": "committed table" if r.source == "table" else "measured at the runs' cap"}
+                         for _, r in keyed])
+    if len(refs):
+        parts += ["References: mean return of random actions and of the oracle expert over the episodes "
+                  "(reset seeds 0 .. episodes − 1) at the runs' episode cap.", "", _markdown(refs), ""]
+    return parts
+
+
 def write_summary(out: Path, agg: pd.DataFrame, poi: pd.DataFrame, runs: pd.DataFrame, reference: str,
                   header: Sequence[str], notes: Sequence[str], sections: Sequence[str] = ()) -> list[Path]:
     """summary.md, summary.csv (the aggregates, long), probability_of_improvement.csv, runs.csv.
