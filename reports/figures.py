@@ -505,6 +505,8 @@ def _interval_rows(ax, rows: list[tuple[str, float, float, float, str]]) -> None
         ax.vlines(value, y - 0.34, y + 0.34, color="0.1", lw=1.8)
     ax.set_yticks(range(len(rows)), [r[0] for r in rows])
     ax.set_ylim(len(rows) - 0.4, -0.6)
+    ax.use_sticky_edges = False  # bars stick to their left end otherwise, and touch the frame
+    ax.margins(x=0.06)
     ax.grid(axis="y", visible=False)
 
 
