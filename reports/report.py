@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.provenance import NOT_A_CHECKOUT
+from reports import aggregate as AG
 from reports import authors as A
 from reports import metrics as M
 from reports import record as R
@@ -16,7 +17,7 @@ from reports import summary as S
 from reports import teacher_models as TM
 from reports import variants as V
 from reports.data import ReportDataError, RunFrame, load_frame, load_human
-from reports.figures import FIGURES, FigureData, Skipped, save, theme
+from reports.figures import AGGREGATE_FIGURES, FIGURES, FigureData, Skipped, ordered_envs, save, theme
 from reports.provenance import UNRECORDED, append_code_versions
 from reports.summary import write_summary
 
@@ -122,6 +123,7 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     variants = V.variant_table(all_summaries, cfg.reps, cfg.seed) if V.has_variants(all_summaries) else None
     by_model = V.primary(all_summaries)
     models = TM.model_table(by_model, cfg.reps, cfg.seed) if TM.has_models(by_model) else None
+    over_envs = AG.build(summaries, frame, ordered_envs(frame), cfg.reference, cfg.reps, cfg.seed, cfg.cache)
     seconds["statistics"] = time.perf_counter() - t0
 
     data = FigureData(frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
@@ -149,6 +151,12 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     if models is not None:
         with theme():
             files += save(TM.models_figure(models), cfg.out, "robustness_models", cfg.formats)
+    for stem, draw in (AGGREGATE_FIGURES.items() if over_envs is not None else ()):
+        with theme():
+            try:
+                files += save(draw(over_envs), cfg.out, stem, cfg.formats)
+            except Skipped as why:
+                skipped[stem] = str(why)
     if progress:
         progress("figures", len(FIGURES), len(FIGURES))
     seconds["figures"] = time.perf_counter() - t0
@@ -171,6 +179,9 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     if models is not None:
         sections += TM.models_section(models)
         files += S.write_csv(models, cfg.out / "teacher_models.csv")
+    if over_envs is not None:
+        sections += S.aggregate_section(over_envs)
+        files += AG.write_files(over_envs, cfg.out)
     if variants is not None:
         sections += S.variants_section(variants)
         files += S.write_csv(variants, cfg.out / "variants.csv")
