@@ -39,16 +39,22 @@ class RunConfig:
     eval_episodes: int = 3
     """Episodes per greedy evaluation (fixed start states, shared by all agents)."""
     max_episode_steps: int | None = None
-    """Cut episodes shorter than the env's own time limit (tests, quick looks)."""
+    """The episodes' time limit, in place of the env's registered one (shorter or longer; gymnasium's
+    ``max_episode_steps``); None: the env's own."""
     checkpoint: bool = True
     """Save the final networks as an artifact."""
     preset: str | None = None
     """A named set of fidelity switches (``authors``) under ``agent_overrides`` and the teacher's set fields."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict, metadata={"implicit": {}})
+    """Keyword arguments of ``gymnasium.make`` for the env's constructor (e.g. Pendulum's ``g``)."""
 
     def validate(self) -> None:
         """Raise ConfigError with a one-line reason for any bad value."""
         try:
-            check_env_id(self.env_id)
+            if not isinstance(self.env_kwargs, dict) or not all(isinstance(k, str) for k in self.env_kwargs):
+                raise ConfigError(f"env_kwargs must be a mapping of keyword names to values, got "
+                                  f"{self.env_kwargs!r}")
+            check_env_id(self.env_id, self.env_kwargs)
             entry = get_entry(self.agent)
             resolve_config(self.agent, self.effective_agent_overrides())
             self.resolved_teacher().validate(self.env_id)
@@ -89,11 +95,15 @@ class RunConfig:
             "episodes": self.episodes,
             "eval": {"every": self.eval_every, "episodes": self.eval_episodes},
             "max_episode_steps": self.max_episode_steps,
+            "env_kwargs": dict(self.env_kwargs),
         }
 
     def cell_key(self) -> str:
         """The hash of the resolved config, without fields at their ``implicit`` value (see below)."""
         resolved = self.resolved()
+        for name, value in implicit_values(RunConfig).items():
+            if resolved.get(name, value) == value:
+                resolved.pop(name, None)
         agent_cls = get_entry(self.agent).cls.config_cls  # type: ignore[attr-defined]
         for section, cls in (("agent", agent_cls), ("teacher", TeacherConfig)):
             for name, value in implicit_values(cls).items():

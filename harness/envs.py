@@ -1,8 +1,17 @@
-"""Environment construction: the paper's three tasks and any continuous-action gymnasium id."""
+"""Environment construction: the paper's three tasks and any continuous-action gymnasium id.
+
+An id may name the module that registers it, as gymnasium's ``module:id``
+convention does (``my_package.envs:MyEnv-v0``): the module is imported first,
+here and in every worker, because the id travels with the run's config.
+"""
 
 from __future__ import annotations
 
 import functools
+import importlib
+import json
+from collections.abc import Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -18,15 +27,46 @@ class EnvError(ValueError):
 _SUPPORTED = f"supported: {', '.join(PAPER_ENVS)} (or any gymnasium id with a continuous Box action space)"
 
 
+def split_env_id(env_id: str) -> tuple[str | None, str]:
+    """``"pkg.mod:MyEnv-v0"`` -> ``("pkg.mod", "MyEnv-v0")``; a plain id has no module."""
+    module, sep, name = env_id.rpartition(":")
+    return (module, name) if sep else (None, env_id)
+
+
+def _import_env_module(env_id: str) -> str:
+    """Import the module of a ``module:id`` env id; return the id without it."""
+    module, name = split_env_id(env_id)
+    if module is not None:
+        try:
+            importlib.import_module(module)
+        except Exception as exc:  # ImportError or whatever the module raises on import
+            detail = str(exc).splitlines()[0] if str(exc) else ""
+            raise EnvError(f"env {env_id!r}: cannot import module {module!r} ({type(exc).__name__}: "
+                           f"{detail}); expected a module on the Python path (PYTHONPATH) that registers {name!r}") from None
+    return name
+
+
+def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
+    """``gym.spec`` that also understands ``module:id`` (gymnasium's own ``spec`` does not)."""
+    return gym.spec(_import_env_module(env_id))
+
+
 @functools.lru_cache(maxsize=None)
-def _action_space_problem(env_id: str) -> str | None:
+def _action_space_problem(env_id: str, kwargs_json: str = "{}") -> str | None:
     """None if ``env_id`` makes an env with a continuous Box action space, else why not."""
-    if env_id not in gym.registry:
-        return f"unknown env {env_id!r}; {_SUPPORTED}"
     try:
-        env = gym.make(env_id)
-    except Exception as exc:  # a registered id whose dependencies are missing, say
-        return f"cannot make env {env_id!r}: {str(exc).splitlines()[0]}"
+        name = _import_env_module(env_id)
+    except EnvError as exc:
+        return str(exc)
+    if name not in gym.registry:
+        where = f" (module {split_env_id(env_id)[0]!r} did not register it)" if name != env_id else ""
+        return f"unknown env {name!r}{where}; {_SUPPORTED}"
+    kwargs = json.loads(kwargs_json)
+    try:
+        env = gym.make(env_id, **kwargs)
+    except Exception as exc:  # a registered id whose dependencies are missing, or a bad keyword
+        with_kwargs = f" with env_kwargs {kwargs}" if kwargs else ""
+        return f"cannot make env {env_id!r}{with_kwargs}: {str(exc).splitlines()[0]}"
     space = env.action_space
     env.close()
     if not isinstance(space, gym.spaces.Box) or not np.issubdtype(space.dtype, np.floating):
@@ -34,17 +74,30 @@ def _action_space_problem(env_id: str) -> str | None:
     return None
 
 
-def check_env_id(env_id: str) -> None:
-    """Raise EnvError unless ``env_id`` is registered and has a continuous Box action space."""
-    problem = _action_space_problem(env_id)
+def _kwargs_key(env_kwargs: Mapping[str, Any] | None) -> str:
+    try:
+        return json.dumps(dict(env_kwargs or {}), sort_keys=True)
+    except TypeError:
+        raise EnvError(f"env_kwargs must be plain data (numbers, strings, lists, mappings), got "
+                       f"{dict(env_kwargs or {})!r}") from None
+
+
+def check_env_id(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> None:
+    """Raise EnvError unless ``env_id`` (with ``env_kwargs``) makes an env with a continuous Box action space."""
+    problem = _action_space_problem(env_id, _kwargs_key(env_kwargs))
     if problem:
         raise EnvError(problem)
 
 
-def make_env(env_id: str, render_mode: str | None = None) -> gym.Env:
-    """Make ``env_id``; a discrete or unknown one is an EnvError naming the supported ids."""
-    check_env_id(env_id)
-    env = gym.make(env_id, render_mode=render_mode)
+def make_env(env_id: str, render_mode: str | None = None, max_episode_steps: int | None = None,
+             env_kwargs: Mapping[str, Any] | None = None) -> gym.Env:
+    """Make ``env_id``; a discrete or unknown one is an EnvError naming the supported ids.
+
+    ``max_episode_steps`` replaces the registered time limit (gymnasium's TimeLimit), so it
+    lengthens episodes as well as shortening them; ``env_kwargs`` go to the env's constructor.
+    """
+    check_env_id(env_id, env_kwargs)
+    env = gym.make(env_id, render_mode=render_mode, max_episode_steps=max_episode_steps, **dict(env_kwargs or {}))
     return KeepDisplayOnClose(env) if render_mode == "rgb_array" else env
 
 

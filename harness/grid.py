@@ -4,7 +4,9 @@ A grid names agents, envs, error rates and seeds; it expands to the cross
 product, except that an agent that takes no feedback (DDPG) runs once per env
 and seed with no teacher. ``partial`` adds cells with the partial oracle
 (LunarLander: can fly, cannot land). ``overrides`` change agent config
-fields per agent and run settings per env. Everything is checked before
+fields per agent (and per agent and env, rl-zoo style) and run settings per
+env. ``--set key.path=value`` on the command line edits the loaded file
+before validation (``apply_sets``). Everything is checked before
 anything runs; a problem is one line naming the file, the key path and what
 was expected (``GridError``).
 """
@@ -16,6 +18,7 @@ import importlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
 import yaml
@@ -23,6 +26,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 
 from harness import yaml12
 from harness.config import ConfigError, RunConfig
+from harness.setpath import SetError, apply_sets, parse_set
 
 # -- schema ----------------------------------------------------------------------------------------
 
@@ -46,7 +50,9 @@ class EnvOverrides(_Strict):
     """Run settings for every cell of one env (they replace the grid's top-level values)."""
 
     max_episode_steps: Annotated[int, Field(gt=0)] | None = None
-    """Cut training and evaluation episodes at this many steps."""
+    """Time limit of training and evaluation episodes, in place of the env's own (shorter or longer)."""
+    env_kwargs: dict[str, Any] | None = None
+    """Keyword arguments of ``gymnasium.make`` for this env (e.g. Pendulum-v1: {g: 9.81})."""
     eval_every: Annotated[int, Field(ge=0)] | None = None
     """Greedy evaluation after every this many training episodes (0: never)."""
     eval_episodes: Annotated[int, Field(ge=0)] | None = None
@@ -100,13 +106,14 @@ class GridSpec(_Strict):
     episodes: Any
     """Training episodes: one number, or a map with an entry for every env (checked by ``expand``)."""
     overrides: dict[str, dict[str, Any]] = Field(default_factory=dict)
-    """Per agent name: agent config fields; per env id: run settings (EnvOverrides)."""
+    """Per agent name: agent config fields, and under an env id the fields for that env only
+    ({ppmp: {n_q: 2000, MountainCarContinuous-v0: {n_p: 100}}}); per env id: run settings (EnvOverrides)."""
     eval_every: Annotated[int, Field(ge=0)] = 5
     """Greedy evaluation after every this many training episodes (0: never)."""
     eval_episodes: Annotated[int, Field(ge=0)] = 3
     """Episodes per greedy evaluation."""
     max_episode_steps: Annotated[int, Field(gt=0)] | None = None
-    """Cut episodes shorter than the env's own limit (tests, quick looks)."""
+    """Episodes' time limit in place of the envs' own, shorter or longer (default: each env's)."""
     error_model: Literal["vector", "per_dim"] = "vector"
     """How an erroneous signal is made: negate the whole h (vector) or flip components (per_dim)."""
     checkpoint: bool = True
@@ -177,8 +184,8 @@ class Grid:
 # -- loading ---------------------------------------------------------------------------------------
 
 
-def load_grid(path: str | Path) -> Grid:
-    """Read, validate and expand a grid file; any problem is a one-line GridError."""
+def load_grid(path: str | Path, sets: Sequence[str] = ()) -> Grid:
+    """Read, edit with ``--set`` items, validate and expand a grid file; any problem is a one-line GridError."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -186,10 +193,10 @@ def load_grid(path: str | Path) -> Grid:
         raise GridError(f"{path}: no such grid file") from None
     except OSError as exc:
         raise GridError(f"{path}: cannot read ({exc.strerror})") from None
-    return parse_grid(text, path)
+    return parse_grid(text, path, sets)
 
 
-def parse_grid(text: str, path: Path) -> Grid:
+def parse_grid(text: str, path: Path, sets: Sequence[str] = ()) -> Grid:
     try:
         data = yaml12.load(text)
     except yaml.YAMLError as exc:
@@ -200,6 +207,16 @@ def parse_grid(text: str, path: Path) -> Grid:
     if not isinstance(data, dict):
         got = "an empty file" if data is None else f"a {type(data).__name__}"
         raise GridError(f"{path}: expected a mapping with the keys {', '.join(_required(GridSpec))}, got {got}")
+    if sets:
+        try:
+            # episodes: 30 is 30 for every env, so --set episodes.Pendulum-v1=50 can go below it.
+            per_env = {"episodes": lambda n, d: {e: n for e in d.get("envs") or [] if isinstance(e, str)}}
+            data = apply_sets(data, [parse_set(item) for item in sets], per_env)
+        except SetError as exc:
+            raise GridError(f"{path}: {exc}") from None
+        # What the parent run logs as grid.yaml: the grid that ran, which reruns as it is.
+        text = f"# {path} with " + " ".join(f"--set {item}" for item in sets) + "\n" \
+            + yaml.safe_dump(data, sort_keys=False)
     try:
         spec = GridSpec.model_validate(data)
     except ValidationError as exc:
@@ -339,7 +356,7 @@ def expand(spec: GridSpec) -> list[Cell]:
         _no_duplicates(partial.error_rates, "partial.error_rates")
         _no_duplicates(partial.seeds or [], "partial.seeds")
 
-    agent_overrides, env_overrides = _overrides(spec)
+    agent_overrides, agent_env_overrides, env_overrides = _overrides(spec)
     _check_preset(spec.preset, "preset")
     variants = _variants(spec)
     teacher_models = _teacher_models(spec)
@@ -348,7 +365,7 @@ def expand(spec: GridSpec) -> list[Cell]:
         env_over = env_overrides.get(env_id, EnvOverrides())
         pick = lambda name: getattr(env_over, name) if getattr(env_over, name) is not None \
             else getattr(spec, name)  # noqa: E731
-        overrides = dict(agent_overrides.get(agent, {}))
+        overrides = {**agent_overrides.get(agent, {}), **agent_env_overrides.get((agent, env_id), {})}
         preset = spec.preset
         if variant is not None:
             v = variant[1]
@@ -357,7 +374,7 @@ def expand(spec: GridSpec) -> list[Cell]:
         config = RunConfig(env_id=env_id, agent=agent, seed=seed, episodes=episodes[env_id], teacher=teacher,
                            agent_overrides=overrides, eval_every=pick("eval_every"),
                            eval_episodes=pick("eval_episodes"), max_episode_steps=pick("max_episode_steps"),
-                           checkpoint=spec.checkpoint, preset=preset)
+                           checkpoint=spec.checkpoint, preset=preset, env_kwargs=dict(env_over.env_kwargs or {}))
         where = f"cell {agent} x {env_id} x seed {seed}" + (f" [{variant[0]}]" if variant else "")
         try:
             config.validate()
@@ -517,27 +534,48 @@ def _episodes(spec: GridSpec) -> dict[str, int]:
     return dict(spec.episodes)
 
 
-def _overrides(spec: GridSpec) -> tuple[dict[str, dict[str, Any]], dict[str, EnvOverrides]]:
-    """Split ``overrides`` into agent fields and env settings, each checked.
+def _overrides(spec: GridSpec) -> tuple[dict[str, dict[str, Any]], dict[tuple[str, str], dict[str, Any]],
+                                        dict[str, EnvOverrides]]:
+    """Split ``overrides`` into agent fields, agent fields per (agent, env), and env settings, each checked.
 
     A key may name any registered agent or valid env id, in the grid or not (so a
     trimmed copy of a grid still loads); it is checked either way and applies where
-    it matches a cell.
+    it matches a cell. Under an agent, a key that is not one of its config fields and
+    holds a mapping is an env id: those fields apply to that env's cells only, over
+    the agent's own.
     """
     from agents.registry import agent_names, resolve_config
     from harness.envs import check_env_id
 
     agent_over: dict[str, dict[str, Any]] = {}
+    agent_env_over: dict[tuple[str, str], dict[str, Any]] = {}
     env_over: dict[str, EnvOverrides] = {}
     for key, values in spec.overrides.items():
         where = f"overrides.{key}"
         if key in agent_names():
-            normalised = {name: _field_value(key, name, value, f"{where}.{name}") for name, value in values.items()}
+            fields = _config_fields(key)
+            per_env = {k: v for k, v in values.items() if k not in fields and isinstance(v, dict)}
+            normalised = {name: _field_value(key, name, value, f"{where}.{name}") for name, value in values.items()
+                          if name not in per_env}
             try:
                 resolve_config(key, normalised)
             except (ValueError, TypeError) as exc:
                 raise _PathError(where, str(exc)) from None
             agent_over[key] = normalised
+            for env_id, env_values in per_env.items():
+                try:
+                    check_env_id(env_id)
+                except ValueError:
+                    raise _PathError(f"{where}.{env_id}", f"not a field of {key}'s config or an env id; expected "
+                                     f"a field, or an env id such as {', '.join(spec.envs)} holding fields "
+                                     "for that env") from None
+                specific = {name: _field_value(key, name, value, f"{where}.{env_id}.{name}")
+                            for name, value in env_values.items()}
+                try:
+                    resolve_config(key, {**normalised, **specific})
+                except (ValueError, TypeError) as exc:
+                    raise _PathError(f"{where}.{env_id}", str(exc)) from None
+                agent_env_over[(key, env_id)] = specific
             continue
         try:
             check_env_id(key)
@@ -554,7 +592,12 @@ def _overrides(spec: GridSpec) -> tuple[dict[str, dict[str, Any]], dict[str, Env
             else:
                 msg = _describe(exc).split(": ", 1)[1]
             raise _PathError(f"{where}.{sub}", msg) from None
-    return agent_over, env_over
+        if env_over[key].env_kwargs:
+            try:
+                check_env_id(key, env_over[key].env_kwargs)
+            except ValueError as exc:
+                raise _PathError(f"{where}.env_kwargs", str(exc)) from None
+    return agent_over, agent_env_over, env_over
 
 
 def _field_value(agent: str, name: str, value: Any, where: str) -> Any:
@@ -592,7 +635,7 @@ def _field_value(agent: str, name: str, value: Any, where: str) -> Any:
 
 
 def _step_limit(env_id: str, max_episode_steps: int | None) -> int:
-    import gymnasium as gym
+    """Steps per episode at most: ``max_episode_steps`` replaces the env's time limit (gym.make)."""
+    from harness.envs import env_spec
 
-    limit = gym.spec(env_id).max_episode_steps or 1000
-    return min(limit, max_episode_steps) if max_episode_steps else limit
+    return max_episode_steps or env_spec(env_id).max_episode_steps or 1000

@@ -172,8 +172,9 @@ class Run:
         self.config, self.tracker, self.on_episode = config, tracker, on_episode
         self.start = time.perf_counter()
         self.streams = Streams.from_seed(config.seed)
-        self.env = make_env(config.env_id, render_mode=render_mode)
-        self.eval_env = make_env(config.env_id)
+        # The time limit is the env's TimeLimit (gym.make), so it can lengthen episodes too.
+        self.env = make_env(config.env_id, render_mode, config.max_episode_steps, config.env_kwargs)
+        self.eval_env = make_env(config.env_id, None, config.max_episode_steps, config.env_kwargs)
         self.agent = make_agent(config.agent, self.env.observation_space, self.env.action_space,
                                 rng=self.streams.agent, **config.effective_agent_overrides())
         if teacher is None:

@@ -57,6 +57,10 @@ class Checkpoint:
         value = self.config.get("max_episode_steps")
         return int(value) if value is not None else None
 
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        return dict(self.config.get("env_kwargs") or {})
+
 
 def read_checkpoint(path: Path, source: str | None = None) -> Checkpoint:
     """Load a checkpoint file safely; a one-line PlayError for anything but a ppmp checkpoint."""

@@ -49,16 +49,37 @@ def test_report_without_experiment_finds_the_grids_experiment(quick_store, capsy
     assert (tmp_path / "out" / "summary.md").is_file()
 
 
-def test_two_experiments_with_runs_are_one_line_naming_both(quick_store, capsys, tmp_path):
-    # after the test above (file order): it adds a second experiment with runs to the shared store
-    uri, _ = quick_store
+def test_with_several_experiments_the_last_grids_is_reported_and_named(quick_store, capsys, tmp_path):
+    # after the test above (file order): it adds experiments with runs to the shared store
+    uri, root = quick_store
+    tiny_run(uri, "default")  # a later single run is not a grid: the grid's experiment is still the one
+    capsys.readouterr()
+    args = ("report", "--tracking-uri", uri, "--no-log", "--formats", "png", "--reps", "20")
+    status, err = cli(capsys, *args, "--out", str(tmp_path / "a"))
+    assert status == 0, err
+    assert "ppmp report: experiment 'quick', the last grid's (also with runs: default;" in err
+    assert "report on 1 runs of 'quick'" in err
+    # a later grid into another experiment: that one is now the last grid's
+    grid = yaml.safe_load((root / "quick.yaml").read_text())
+    (root / "later.yaml").write_text(yaml.safe_dump({**grid, "seeds": [1]}))
+    assert main(["grid", str(root / "later.yaml"), "-j", "1", "--tracking-uri", uri]) == 0
+    capsys.readouterr()
+    status, err = cli(capsys, *args, "--out", str(tmp_path / "b"))
+    assert status == 0, err
+    assert "experiment 'later', the last grid's (also with runs: default, quick;" in err
+    assert "report on 1 runs of 'later'" in err
+
+
+def test_several_experiments_and_no_grid_are_one_line_naming_them(tmp_path, capsys):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     tiny_run(uri, "default")
+    tiny_run(uri, "mine")
     capsys.readouterr()
     status, err = cli(capsys, "report", "--tracking-uri", uri, "--out", str(tmp_path / "out"), "--no-log")
     lines = err.strip().splitlines()
     assert status == 2 and len(lines) == 1, err
-    assert lines[0] == (f"ppmp report: error: 2 experiments in {uri} have finished training runs (default, quick); "
-                        "pick one with --experiment NAME")
+    assert lines[0] == (f"ppmp report: error: 2 experiments in {uri} have finished training runs (default, mine) "
+                        "and none was written by ppmp grid; pick one with --experiment NAME")
     assert not (tmp_path / "out").exists()
 
 

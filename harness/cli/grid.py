@@ -33,6 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="local: worker processes on this machine; ray: Ray tasks (pip install '.[ray]')")
     p.add_argument("--ray-address", default=None,
                    help="Ray cluster to use, e.g. ray://head:10001 or auto (default: start a local Ray)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="edit the grid before it is validated, with the file's key paths and a YAML value, e.g. "
+                        "--set seeds=[0,1,2] --set episodes.Pendulum-v1=50 --set overrides.ppmp.n_q=2000; "
+                        "repeatable")
     p.add_argument("--dry-run", action="store_true", help="print the cells and which are done; run nothing")
     p.add_argument("--rerun-other-code", action="store_true",
                    help="also rerun finished cells whose runs were made by another git commit (tag "
@@ -52,7 +56,7 @@ def handle(args: argparse.Namespace) -> int:
 
     if args.ray_address and args.executor != "ray":
         raise CliError("--ray-address needs --executor ray")
-    grid = load_grid(args.file)
+    grid = load_grid(args.file, args.set)
     experiment = args.experiment or Path(args.file).stem
     uri = resolve_tracking_uri(args.tracking_uri)
     check_tracking_uri(uri)

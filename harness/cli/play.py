@@ -48,7 +48,8 @@ def handle(args: argparse.Namespace) -> int:
         video = args.video
         if video is None and args.log:
             video = Path(tmp) / f"play-seed{args.seed}.mp4"
-        env = make_env(ckpt.env_id, render_mode="rgb_array" if video is not None else None)
+        env = make_env(ckpt.env_id, render_mode="rgb_array" if video is not None else None,
+                       max_episode_steps=ckpt.max_episode_steps, env_kwargs=ckpt.env_kwargs)
         try:
             agent = rebuild_agent(ckpt, env.observation_space, env.action_space, seed=args.seed)
             if video is None:

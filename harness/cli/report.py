@@ -36,14 +36,15 @@ SIDE_EXPERIMENTS = ("sensitivity", "human")
 
 
 def default_experiment(uri: str) -> str:
-    """The experiment to report on when --experiment is not given: the only one (sensitivity and human aside)
-    with a finished training run (a run with a ``cell_key``), as after ``ppmp grid studies/quick.yaml``;
-    else a one-line CliError naming the experiments there."""
+    """The experiment to report on when --experiment is not given, among those (sensitivity and human aside)
+    with a finished training run (a run with a ``cell_key``): the only one, as after ``ppmp grid
+    studies/quick.yaml``; else the one the last ``ppmp grid`` wrote (its parent run started last); else a
+    one-line CliError naming the experiments there."""
     from harness.tracking import get_client, with_retry
 
     client = get_client(uri)
     experiments = with_retry(lambda: client.search_experiments(), "search experiments")
-    candidates = []
+    candidates = {}
     for exp in experiments:
         if exp.name in SIDE_EXPERIMENTS:
             continue
@@ -51,12 +52,22 @@ def default_experiment(uri: str) -> str:
             [exp.experiment_id], "attributes.status = 'FINISHED' and tags.cell_key LIKE '%'", max_results=1),
             "search runs")
         if found:
-            candidates.append(exp.name)
+            candidates[exp.experiment_id] = exp.name
     if len(candidates) == 1:
-        return candidates[0]
+        return next(iter(candidates.values()))
     if candidates:
+        last = with_retry(lambda: client.search_runs(
+            list(candidates), "tags.grid_file LIKE '%'", order_by=["attributes.start_time DESC"], max_results=1),
+            "search runs")
+        if last:
+            name = candidates[last[0].info.experiment_id]
+            others = ", ".join(sorted(n for n in candidates.values() if n != name))
+            print(f"ppmp report: experiment {name!r}, the last grid's (also with runs: {others}; "
+                  "--experiment NAME picks another)", file=sys.stderr)
+            return name
         raise CliError(f"{len(candidates)} experiments in {uri} have finished training runs "
-                       f"({', '.join(sorted(candidates))}); pick one with --experiment NAME")
+                       f"({', '.join(sorted(candidates.values()))}) and none was written by ppmp grid; pick one "
+                       "with --experiment NAME")
     known = ", ".join(sorted(e.name for e in experiments)) or "none"
     raise CliError(f"no experiment in {uri} has finished training runs (experiments there: {known}); "
                    "run a grid first (ppmp grid studies/quick.yaml) or pass --experiment NAME")

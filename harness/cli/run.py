@@ -17,7 +17,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="train one agent on one env, tracked in MLflow",
                        description="Train one agent on one env with a synthetic teacher and log the run to MLflow.")
     p.add_argument("--agent", required=True, help=f"one of: {', '.join(agent_names())}")
-    p.add_argument("--env", required=True, help="gymnasium id, e.g. Pendulum-v1")
+    p.add_argument("--env", required=True,
+                   help="gymnasium id, e.g. Pendulum-v1, or module:id to import the module that registers it "
+                        "(my_package.envs:MyEnv-v0)")
+    p.add_argument("--env-kwargs", default=None, metavar="YAML",
+                   help="keyword arguments of gymnasium.make as a YAML mapping, e.g. '{g: 9.81}'")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=positive_int, default=100)
     p.add_argument("--error-rate", type=probability, default=0.0, help="erroneous-feedback rate in [0, 1]")
@@ -26,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="oracle (default for agents that take feedback), partial (LunarLander), none")
     p.add_argument("--eval-every", type=int, default=5, help="greedy evaluation every N episodes (0: never)")
     p.add_argument("--eval-episodes", type=int, default=3)
-    p.add_argument("--max-episode-steps", type=positive_int, default=None)
+    p.add_argument("--max-episode-steps", type=positive_int, default=None,
+                   help="episode time limit in place of the env's own, shorter or longer")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="agent config override (YAML value), e.g. --set lr_actor=0.001; repeatable")
     add_preset_option(p)
@@ -53,6 +58,24 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
+def parse_env_kwargs(text: str | None) -> dict:
+    """``--env-kwargs '{g: 9.81}'`` -> {"g": 9.81}; anything but a YAML mapping is a CliError."""
+    import yaml
+
+    from harness import yaml12
+
+    if text is None:
+        return {}
+    try:
+        value = yaml12.load(text)
+    except yaml.YAMLError:
+        raise CliError(f"--env-kwargs: {text!r} is not YAML; expected a mapping such as '{{g: 9.81}}'") from None
+    if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+        raise CliError(f"--env-kwargs: expected a mapping of keyword names to values such as '{{g: 9.81}}', "
+                       f"got {value!r}")
+    return value
+
+
 def handle(args: argparse.Namespace) -> int:
     from harness.config import ConfigError, RunConfig
     from harness.loop import run_name, train
@@ -72,7 +95,8 @@ def handle(args: argparse.Namespace) -> int:
     config = RunConfig(env_id=args.env, agent=args.agent, seed=args.seed, episodes=args.episodes,
                        teacher=teacher, agent_overrides=parse_overrides(args.set),
                        eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                       max_episode_steps=args.max_episode_steps, preset=args.preset)
+                       max_episode_steps=args.max_episode_steps, preset=args.preset,
+                       env_kwargs=parse_env_kwargs(args.env_kwargs))
     try:
         config.validate()
     except ConfigError as exc:
