@@ -4,9 +4,9 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
-EXTRAS ?= dev,ray,bench,video
+EXTRAS ?= dev,ray,bench,video,dashboard
 
-.PHONY: venv test test-slow run play grid teach bench bench-learning study clean
+.PHONY: venv test test-slow run play grid teach bench bench-learning study dashboard clean
 
 venv: $(STAMP)
 
@@ -91,7 +91,13 @@ report: $(STAMP)
 # Optuna sensitivity study of PPMP's N_Q x N_P (paper Fig. 5, top right), the small default: 3 x 3 grid,
 # 2 seeds, 6,000-step budget, 2 worker processes on ./optuna.db; figures in reports/figures/sensitivity/.
 study: $(STAMP)
-	$(PPMP) study --config studies/sensitivity.yaml -j 2
+	$(PPMP) study studies/sensitivity.yaml -j 2
+
+# optuna-dashboard on the study's storage (./optuna.db, or STORAGE=...); prints the URL, Ctrl-C stops it.
+DASHBOARD_PORT ?= 8080
+STORAGE ?=
+dashboard: $(STAMP)
+	$(PPMP) study studies/sensitivity.yaml --dashboard --port $(DASHBOARD_PORT) $(if $(STORAGE),--storage $(STORAGE))
 
 clean:
 	rm -rf $(VENV) *.egg-info

@@ -10,21 +10,28 @@
 #   ppmp grid studies/paper.yaml --executor ray --ray-address auto   (workers never open the store)
 # It is resumable: started again, it skips every cell that already has a FINISHED run.
 #
-# Keys (every one is validated before anything runs):
+# Keys (every one is validated before anything runs; `--set KEY.PATH=VALUE` edits any of them from the
+# command line, e.g. ppmp grid studies/paper.yaml --set seeds=[0,1] --set overrides.ppmp.n_q=2000):
 #   agents, envs, error_rates, seeds   the axes; an agent that takes no feedback ignores error_rates
 #   episodes                           one number, or a map with an entry for every env
 #   eval_every, eval_episodes          greedy evaluation cadence (defaults 5 and 3)
-#   max_episode_steps                  cut episodes shorter than the env's limit (default: the env's)
+#   max_episode_steps                  the episodes' time limit in place of the env's, shorter or longer
+#                                      (gymnasium's max_episode_steps; default: the env's)
 #   error_model                        vector (negate h, the reference code) or per_dim (default vector)
 #   checkpoint                         save each cell's final networks (default true)
 #   overrides                          per agent name: agent config fields (see `ppmp agents`), e.g.
 #                                        ppmp: {n_q: 2000}
-#                                      per env id: max_episode_steps, eval_every, eval_episodes, e.g.
+#                                      and under an env id, fields for that env's cells (over the agent's):
+#                                        ppmp: {n_q: 2000, MountainCarContinuous-v0: {n_p: 100}}
+#                                      per env id: max_episode_steps, env_kwargs (for gymnasium.make),
+#                                      eval_every, eval_episodes, e.g.
 #                                        MountainCarContinuous-v0: {eval_every: 10}
+#                                        Pendulum-v1: {env_kwargs: {g: 9.81}}
 #   partial                            extra cells taught by the partial oracle: envs (each one of the
 #                                      grid's envs, with a partial oracle), agents (that take feedback),
 #                                      error_rates (default [0.0]), seeds (default the grid's)
-#   imports                            modules to import first (they may register custom envs/agents)
+#   imports                            modules to import first (they may register custom envs/agents);
+#                                      an env id may also be module:id (gymnasium's convention)
 #   preset                             a set of fidelity switches for every cell (authors: as the
 #                                      authors' code did; `ppmp agents` lists them)
 #   variants                           named override sets, one grid pass each, tagged `variant`:

@@ -3,7 +3,7 @@
 # 10 seeds each (the paper's ten runs per setting). No pruning: a sensitivity study wants every point's
 # whole distribution. The figure's axis values are not in the paper's text; this grid spans the defaults
 # (N_Q = 4000, N_P = 1500) from about a quarter to twice or three times.
-#   ppmp study --config studies/sensitivity-paper.yaml -j 16 --storage postgresql://USER@HOST/optuna
+#   ppmp study studies/sensitivity-paper.yaml -j 16 --storage postgresql://USER@HOST/optuna
 study:
   name: ppmp-sensitivity
   sampler: grid

@@ -216,9 +216,9 @@ class StudyConfig:
         """Steps per episode at most: ``max_episode_steps`` or the env's own time limit."""
         if self.max_episode_steps is not None:
             return self.max_episode_steps
-        import gymnasium as gym
+        from harness.envs import env_spec
 
-        limit = gym.spec(self.env_id).max_episode_steps
+        limit = env_spec(self.env_id).max_episode_steps
         if not limit:
             raise StudyConfigError(f"{self.env_id} has no time limit; set run.max_episode_steps")
         return int(limit)

@@ -76,7 +76,7 @@ def test_budget_return_averages_the_episodes_that_start_within_the_budget():
 
 def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(tmp_path):
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 80], "n_p": [10, 40]})
-    proc = run_cli("study", "--config", str(config), *store_args(tmp_path))
+    proc = run_cli("study", str(config), "-j", "1", *store_args(tmp_path))
     assert proc.returncode == 0, proc.stderr
     assert f"optuna-dashboard sqlite:///{tmp_path / 'optuna.db'}" in proc.stderr
 
@@ -119,7 +119,7 @@ def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(
 def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplicated(tmp_path):
     """A 3 x 3 grid capped at 6 trials, run by two `ppmp study` processes started together."""
     config = write_config(tmp_path / "s.yaml", study={"seeds": 1}, run={"budget_steps": 60})
-    cmd = [sys.executable, "-m", "harness.cli", "study", "--config", str(config), "--trials", "6",
+    cmd = [sys.executable, "-m", "harness.cli", "study", str(config), "-j", "1", "--trials", "6",
            *store_args(tmp_path)]
     procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
@@ -182,7 +182,7 @@ def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_p
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]},
                           study={"seeds": 1}, run={"budget_steps": 300, "max_episode_steps": 100})
     env = {**os.environ, "PPMP_STUDY_HEARTBEAT_S": "1"}
-    cmd = [sys.executable, "-m", "harness.cli", "study", "--config", str(config), *store_args(tmp_path)]
+    cmd = [sys.executable, "-m", "harness.cli", "study", str(config), "-j", "1", *store_args(tmp_path)]
     victim = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 120
@@ -225,7 +225,7 @@ def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_p
 def test_a_bad_search_space_is_one_line_before_any_trial(tmp_path, monkeypatch, capsys, space, study, message):
     monkeypatch.chdir(tmp_path)  # the default stores (./optuna.db, ./mlflow.db) must not appear
     config = write_config(tmp_path / "s.yaml", space=space, study=study)
-    status = ppmp(["study", "--config", str(config)])
+    status = ppmp(["study", str(config)])
     err = capsys.readouterr().err
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert status != 0 and len(lines) == 1, err
@@ -235,9 +235,9 @@ def test_a_bad_search_space_is_one_line_before_any_trial(tmp_path, monkeypatch, 
 
 def test_a_study_refuses_another_configuration_and_keeps_its_trials(tmp_path, capsys):
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30]}, study={"seeds": 1})
-    assert ppmp(["study", "--config", str(config), *store_args(tmp_path)]) == 0
+    assert ppmp(["study", str(config), "-j", "1", *store_args(tmp_path)]) == 0
     capsys.readouterr()
-    status = ppmp(["study", "--config", str(config), "--budget-steps", "60", *store_args(tmp_path)])
+    status = ppmp(["study", str(config), "-j", "1", "--budget-steps", "60", *store_args(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
     assert status != 0 and len(err) == 1 and "was created with a different budget_steps" in err[0]
     assert len(load(tmp_path).get_trials()) == 1
@@ -245,7 +245,7 @@ def test_a_study_refuses_another_configuration_and_keeps_its_trials(tmp_path, ca
 
 def test_report_only_needs_an_existing_study(tmp_path, capsys):
     config = write_config(tmp_path / "s.yaml")
-    status = ppmp(["study", "--config", str(config), "--report-only", *store_args(tmp_path)])
+    status = ppmp(["study", str(config), "--report-only", *store_args(tmp_path)])
     err = capsys.readouterr().err.strip().splitlines()
     assert status != 0 and len(err) == 1 and "no study 't'" in err[0]
 
@@ -281,7 +281,28 @@ def test_random_trials_are_seeded_by_trial_number(tmp_path):
 ])
 def test_a_bad_storage_is_one_line_and_creates_no_store(tmp_path, monkeypatch, capsys, storage, message):
     monkeypatch.chdir(tmp_path)
-    status = ppmp(["study", "--config", str(write_config(tmp_path / "s.yaml")), "--storage", storage])
+    status = ppmp(["study", str(write_config(tmp_path / "s.yaml")), "--storage", storage])
     err = capsys.readouterr().err.strip().splitlines()
     assert status != 0 and len(err) == 1 and message in err[0], err
     assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_the_old_config_option_still_works_with_a_deprecation_note(tmp_path, capsys):
+    config = write_config(tmp_path / "s.yaml")
+    status = ppmp(["study", "--config", str(config), "--report-only", *store_args(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status != 0 and len(err) == 2, err  # the note, then the file's own outcome (no study yet)
+    assert err[0] == f"ppmp study: --config is deprecated; pass the file as the first argument: ppmp study {config}"
+    assert "no study 't'" in err[1]
+    status = ppmp(["study", str(config), "--config", str(config), *store_args(tmp_path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and err == [f"ppmp study: error: give the study file once: {config} or --config {config}, "
+                                   "not both"]
+
+
+def test_workers_default_to_the_cpus_as_in_grids_but_never_more_than_trials():
+    from harness.cli.study import worker_count
+    from harness.executors import default_workers
+
+    assert worker_count(None, 1000) == default_workers()
+    assert worker_count(None, 1) == 1 and worker_count(5, 3) == 3 and worker_count(2, 9) == 2

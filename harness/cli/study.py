@@ -7,19 +7,20 @@ import sys
 import time
 from pathlib import Path
 
-from harness.cli.common import CliError, add_store_options, one_torch_thread, positive_int, progress_bar
+from harness.cli.common import CliError, add_store_options, one_torch_thread, port_number, positive_int, progress_bar
 
 DEFAULT_OUT = Path("reports/figures/sensitivity")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from studies.sensitivity import DEFAULT_CONFIG, SAMPLERS
+    from studies.sensitivity import SAMPLERS
 
     p = sub.add_parser("study", help="Optuna sensitivity study (N_Q x N_P by default), tracked in MLflow",
                        description="Run (or join) an Optuna study whose trials train an agent over several "
                        "seeds; several processes on one --storage share the study and its trial cap.")
-    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+    p.add_argument("file", nargs="?", type=Path, default=None,
                    help="study YAML: search space, budget, seeds (default: studies/sensitivity.yaml)")
+    p.add_argument("--config", type=Path, default=None, help=argparse.SUPPRESS)  # the old spelling of FILE
     p.add_argument("--trials", type=positive_int, default=None,
                    help="global trial cap over all processes (default: the config's; grid: at most its size)")
     p.add_argument("--storage", default=None,
@@ -29,25 +30,53 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=positive_int, default=None, help="seeds per trial: 0..S-1 (default: the config's)")
     p.add_argument("--budget-steps", type=positive_int, default=None,
                    help="env steps the objective averages over (default: the config's; the paper: 15000)")
-    p.add_argument("-j", "--jobs", type=positive_int, default=1,
-                   help="worker processes started here (more can join from anywhere with the same --storage)")
+    p.add_argument("-j", "--jobs", type=positive_int, default=None,
+                   help="worker processes started here (default: the CPU count, at most the trial cap; more can "
+                        "join from anywhere with the same --storage)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT,
                    help=f"folder for trials.csv and the figures (default: {DEFAULT_OUT})")
     p.add_argument("--report-only", action="store_true", help="run no trial; write the outputs of the stored study")
+    p.add_argument("--dashboard", action="store_true",
+                   help="run no trial; serve optuna-dashboard on the stored study and print its URL (Ctrl-C stops it)")
+    p.add_argument("--host", default="127.0.0.1", help="--dashboard: interface to listen on (default: 127.0.0.1)")
+    p.add_argument("--port", type=port_number, default=8080, help="--dashboard: port (default: 8080)")
     add_store_options(p, "sensitivity")
     p.set_defaults(handler=handle)
+
+
+def config_file(args: argparse.Namespace) -> Path:
+    """FILE, or the deprecated --config FILE (with a note on stderr), or the default study."""
+    from studies.sensitivity import DEFAULT_CONFIG
+
+    if args.config is not None:
+        if args.file is not None:
+            raise CliError(f"give the study file once: {args.file} or --config {args.config}, not both")
+        print(f"ppmp study: --config is deprecated; pass the file as the first argument: ppmp study {args.config}",
+              file=sys.stderr)
+        return args.config
+    return args.file if args.file is not None else DEFAULT_CONFIG
+
+
+def worker_count(jobs: int | None, trial_cap: int) -> int:
+    """-j, or as ``ppmp grid`` does the CPU count; never more workers than trials."""
+    from harness.executors import default_workers
+
+    return max(1, min(jobs or default_workers(), trial_cap))
 
 
 def handle(args: argparse.Namespace) -> int:
     from studies import distributed as D
     from studies import sensitivity as S
 
-    config = S.load_config(args.config, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
+    args.file, args.config = config_file(args), None  # the note once, and _finish names the file again
+    config = S.load_config(args.file, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
                            seeds=args.seeds, budget_steps=args.budget_steps)
     storage_url = args.storage or D.default_storage_url()
     D.check_storage_url(storage_url)
     from harness.tracking import MlflowTracker
 
+    if args.dashboard:
+        return _dashboard(args, D.load_study(config, storage_url), storage_url)
     if args.report_only:
         study = D.load_study(config, storage_url)
         tracker = MlflowTracker(args.tracking_uri, args.experiment)
@@ -61,11 +90,49 @@ def handle(args: argparse.Namespace) -> int:
     study = D.open_study(config, storage, storage_url, lock)
     D.study_run_id(study, tracker, storage_url, lock)
     errors: list[str] = []
-    if args.jobs == 1:
+    jobs = worker_count(args.jobs, config.trial_cap)
+    if jobs == 1:
         _run_here(config, storage_url, tracker, study)
     else:
-        errors = _run_spawned(args.jobs, config, storage_url, tracker, study)
+        errors = _run_spawned(jobs, config, storage_url, tracker, study)
     return _finish(args, config, study, storage_url, tracker, errors)
+
+
+def _dashboard(args: argparse.Namespace, study, storage_url: str) -> int:
+    """Serve optuna-dashboard on the study's storage until Ctrl-C or SIGTERM; exit 0, no traceback."""
+    import signal
+
+    from harness.dashboard import DashboardConfig, make_dashboard, serve
+    from harness.ui import UiError
+    from studies.distributed import redact
+
+    config = DashboardConfig(args.host, args.port)
+    try:
+        server = make_dashboard(storage_url, config)
+    except UiError as exc:
+        raise CliError(str(exc)) from None
+    from studies.distributed import open_storage
+
+    study_id = open_storage(storage_url).get_study_id_from_name(study.study_name)
+
+    def ready() -> None:
+        print(f"optuna-dashboard for study {study.study_name!r} in {redact(storage_url)}: "
+              f"{config.study_url(study_id)}", flush=True)
+        print(f"  trials: {config.study_url(study_id, 'trials')}", flush=True)
+        print(f"  all studies: {config.base_url}/dashboard", flush=True)
+        print("Ctrl-C stops it.", file=sys.stderr, flush=True)
+
+    def interrupt(signum, frame) -> None:
+        raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        serve(server, ready)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    print("optuna-dashboard stopped.", file=sys.stderr)
+    return 0
 
 
 def _done(study) -> int:
@@ -180,7 +247,9 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
         print(f"best objective {best['value']:.1f} at {label} (trial {int(best['number'])})", file=err)
     for out in outputs:
         print(f"  {out.name}: {out.path}" if out.path else f"  {out.name}: {out.note}", file=err)
-    print(f"open the study: {D.dashboard_command(storage_url)}   (pip install optuna-dashboard)", file=err)
+    again = f"ppmp study {args.file}" + (f" --study-name {args.study_name}" if args.study_name else "") \
+        + (f" --storage {D.redact(storage_url)}" if args.storage else "")
+    print(f"open the study in optuna-dashboard: {again} --dashboard  (or: make dashboard)", file=err)
     print(f"MLflow: experiment {tracker.experiment!r} in {tracker.uri} (ppmp ui --tracking-uri {tracker.uri})",
           file=err)
     if errors:
