@@ -388,40 +388,48 @@ class RayExecutor(Executor):
         if workers is not None and workers < 1:
             raise ExecutorError(f"-j must be at least 1, got {workers}")
         self.address = address
-        # With an address: 0 = the cluster's CPU count, known once connected.
+        self._owns_ray = False
         self.workers = workers or (0 if address else default_workers())
+        if address and not workers:
+            # The grid's header and parent run name the cluster's CPUs, so connect now to count them.
+            self._connect()
+            self.workers = self.cluster_cpus()
 
-    def _connect(self) -> bool:
-        """Connect (or start a local Ray); True if this call started it and must shut it down."""
+    def cluster_cpus(self) -> int:
+        """The CPUs of the connected cluster (at least 1)."""
+        return max(1, int(self.ray.cluster_resources().get("CPU", 1)))
+
+    def _connect(self) -> None:
+        """Connect to the cluster (or start a local Ray) unless connected; remember whether we started it."""
         ray = self.ray
         if ray.is_initialized():
-            return False
+            return
         quiet = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING,
                      configure_logging=True)
-        # Local workers import the harness from wherever this process does.
-        runtime_env = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p),
-                                    "OMP_NUM_THREADS": "1"}}
         try:
             if self.address:
-                ray.init(address=self.address, **quiet)
+                ray.init(address=self.address, runtime_env=cluster_runtime_env(), **quiet)
             else:
+                # Local workers import the harness from wherever this process does.
+                runtime_env = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p),
+                                            "OMP_NUM_THREADS": "1"}}
                 ray.init(num_cpus=self.workers, runtime_env=runtime_env, **quiet)
         except Exception as exc:
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             where = f"the Ray cluster at {self.address}" if self.address else "a local Ray"
             raise ExecutorError(f"cannot start {where}: {first}") from None
-        return True
+        self._owns_ray = True
 
     def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
         ray = self.ray
-        shutdown = self._connect()
+        self._connect()
         inflight: dict[Any, Task] = {}
         events = None
         try:
             from ray.util.queue import Empty, Queue
 
             if not self.workers:
-                self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+                self.workers = self.cluster_cpus()
             events = Queue(actor_options={"num_cpus": 0})
             remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
             pending = deque(tasks)
@@ -465,8 +473,28 @@ class RayExecutor(Executor):
                 ray.cancel(ref, force=True)
             if events is not None:
                 events.shutdown()
-            if shutdown:
+            if self._owns_ray:
                 ray.shutdown()
+                self._owns_ray = False
+
+
+#: The packages a cell runs; shipped to a cluster's nodes with every grid (see ``cluster_runtime_env``).
+PACKAGES = ("agents", "harness", "studies", "reports")
+
+
+def cluster_runtime_env() -> dict[str, Any]:
+    """Ray's runtime_env for a grid on a cluster: this checkout's packages as ``py_modules``.
+
+    Ray uploads them once per grid and puts them first on every worker's path, so the
+    nodes run the driver's code (the commit its runs are tagged with) and need only the
+    dependencies installed, not this package. ``PPMP_RAY_PY_MODULES=0`` turns it off
+    (nodes with the package installed at the same commit).
+    """
+    env: dict[str, Any] = {"env_vars": {"OMP_NUM_THREADS": "1"}}
+    if os.environ.get("PPMP_RAY_PY_MODULES", "1") != "0":
+        root = Path(__file__).resolve().parents[1]
+        env["py_modules"] = [str(root / name) for name in PACKAGES if (root / name).is_dir()]
+    return env
 
 
 def make_executor(kind: str, workers: int | None, ray_address: str | None = None) -> Executor:

@@ -27,8 +27,9 @@ from tests.browser import Chromium, chromium_path
 from tests.conftest import ROOT, TINY
 
 pytest.importorskip("optuna_dashboard", reason="pip install optuna-dashboard (the `dashboard` extra)")
-#: A study, then a server that imports optuna-dashboard: minutes on a machine shared with a long grid.
-pytestmark = pytest.mark.timeout(900)
+#: A study, then a server process that imports torch, sklearn and optuna-dashboard: its start took 111 s
+#: at load 11 on this 2-core machine (py-spy: all of it imports), so the limits are generous.
+pytestmark = pytest.mark.timeout(1500)
 
 NAME = "dash"
 #: 2 x 2 grid points of N_Q x N_P, one seed each: four COMPLETE trials, enough for fANOVA importances.
@@ -74,13 +75,13 @@ def dashboard(study):
     out: queue.Queue = queue.Queue()
     threading.Thread(target=_pump, args=(proc.stdout, out), daemon=True).start()
     lines: list[str] = []
-    deadline = time.monotonic() + 300
+    deadline = time.monotonic() + 600
     while not any("all studies:" in ln for ln in lines):
         try:
             line = out.get(timeout=max(deadline - time.monotonic(), 0.1))
         except queue.Empty:
             proc.kill()
-            pytest.fail(f"ppmp study --dashboard printed no URL in 300 s: {proc.communicate()[1]}")
+            pytest.fail(f"ppmp study --dashboard printed no URL in 600 s: {proc.communicate()[1]}")
         if line is None:
             pytest.fail(f"ppmp study --dashboard exited with {proc.wait()}: {proc.stderr.read()}")
         lines.append(line)
@@ -97,7 +98,7 @@ def api(config: DashboardConfig, path: str) -> dict:
 
 def test_the_dashboard_prints_the_studys_url_and_serves_its_trials(dashboard, study):
     _, config, lines = dashboard
-    studies = api(config, "/api/studies")["studies"]
+    studies = api(config, "/api/studies")["study_summaries"]
     assert [s["study_name"] for s in studies] == [NAME]
     study_id = studies[0]["study_id"]
     assert lines[0] == (f"optuna-dashboard for study {NAME!r} in {study[1]}: {config.study_url(study_id)}")
@@ -125,7 +126,7 @@ def screenshots(tmp_path_factory) -> Path:
 
 def test_browser_shows_the_trials_and_the_importances(dashboard, browser, screenshots):
     _, config, _ = dashboard
-    study_id = api(config, "/api/studies")["studies"][0]["study_id"]
+    study_id = api(config, "/api/studies")["study_summaries"][0]["study_id"]
     browser.goto(config.study_url(study_id))
     # the study page: its name, the history and the parameter importances of n_q and n_p
     browser.wait_for_text(NAME, "Hyperparameter Importance", "n_q", "n_p")
@@ -140,7 +141,8 @@ def test_browser_shows_the_trials_and_the_importances(dashboard, browser, screen
 def test_ctrl_c_stops_the_dashboard_cleanly(dashboard):
     proc, config, _ = dashboard
     proc.send_signal(signal.SIGINT)
-    assert proc.wait(timeout=30) == 0
+    # the server stops at once; the interpreter's teardown (torch, pandas) takes seconds more under load
+    assert proc.wait(timeout=120) == 0
     err = proc.stderr.read()
     assert "Traceback" not in err and "optuna-dashboard stopped." in err, err
     check_port(config.host, config.port)  # free again: raises if anything still listens
