@@ -51,12 +51,12 @@ class EnvOverrides(_Strict):
 
     max_episode_steps: Annotated[int, Field(gt=0)] | None = None
     """Time limit of training and evaluation episodes, in place of the env's own (shorter or longer)."""
-    env_kwargs: dict[str, Any] | None = None
-    """Keyword arguments of ``gymnasium.make`` for this env (e.g. Pendulum-v1: {g: 9.81})."""
     eval_every: Annotated[int, Field(ge=0)] | None = None
     """Greedy evaluation after every this many training episodes (0: never)."""
     eval_episodes: Annotated[int, Field(ge=0)] | None = None
     """Episodes per greedy evaluation."""
+    env_kwargs: dict[str, Any] | None = None
+    """Keyword arguments of ``gymnasium.make`` for this env (e.g. Pendulum-v1: {g: 9.81})."""
 
 
 class PartialSpec(_Strict):

@@ -128,14 +128,28 @@ def test_browser_shows_the_trials_and_the_importances(dashboard, browser, screen
     _, config, _ = dashboard
     study_id = api(config, "/api/studies")["study_summaries"][0]["study_id"]
     browser.goto(config.study_url(study_id))
-    # the study page: its name, the history and the parameter importances of n_q and n_p
-    browser.wait_for_text(NAME, "Hyperparameter Importance", "n_q", "n_p")
+    # the study page: its name, the history, and the importances chart with a bar per parameter
+    browser.wait_for_text(NAME, "History", "Hyperparameter Importance")
+    labels = _chart_labels(browser, "graph-hyperparameter-importances", {"n_q", "n_p"})
+    assert {"n_q", "n_p"} <= labels, labels
+    browser.evaluate("document.getElementById('graph-hyperparameter-importances').scrollIntoView()")
     png = browser.screenshot(screenshots / "dashboard-study.png")
     assert png.stat().st_size > 20_000
     browser.goto(config.study_url(study_id, "trials"))
     text = browser.wait_for_text(*(f"Trial {n}" for n in range(4)))
     assert "Complete" in text or "COMPLETE" in text
     browser.screenshot(screenshots / "dashboard-trials.png")
+
+
+def _chart_labels(browser, element_id: str, wanted: set[str], timeout: float = 120.0) -> set[str]:
+    """The SVG texts plotly drew in the chart ``element_id`` once they include ``wanted`` (or the timeout)."""
+    js = (f"[...document.querySelectorAll('#{element_id} svg text')].map(t => t.textContent.trim())")
+    deadline = time.monotonic() + timeout
+    while True:
+        labels = set(browser.evaluate(js) or [])
+        if wanted <= labels or time.monotonic() >= deadline:
+            return labels
+        time.sleep(0.5)
 
 
 def test_ctrl_c_stops_the_dashboard_cleanly(dashboard):
