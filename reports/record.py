@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from harness import provenance as P
-from reports.data import METRICS, RUN_COLUMNS, ReportDataError, RunFrame, RunRecord, Selection
+from reports.data import METRICS, NO_MODEL, RUN_COLUMNS, ReportDataError, RunFrame, RunRecord, Selection
 
 TABLE = "episodes.csv.gz"
 PROVENANCE = "provenance.json"
@@ -35,8 +35,11 @@ FORMAT = 1
 """Version of the record's layout (``provenance.json``'s ``format``)."""
 
 RECORD_COLUMNS: list[str] = RUN_COLUMNS + ["episode"] + list(METRICS.values())
-STRING_COLUMNS = ("run_id", "parent_run_id", "agent", "env", "teacher", "cell_key", "participant", "variant")
 INT_COLUMNS = ("seed", "episodes_planned", "max_episode_steps", "episode")
+STRING_COLUMNS = tuple(c for c in RUN_COLUMNS if c not in INT_COLUMNS + ("error_rate",))
+#: Columns added to the frame after records were first written, with the value they mean in an older
+#: record (one made before teacher models existed has no model): such a record still reads.
+LATER_COLUMNS: dict[str, str] = {"teacher_model": NO_MODEL, "teacher_model_params": ""}
 #: Provenance tags kept per run (the rest are the same for a grid's runs and kept once).
 PER_RUN_TAGS = (P.GIT_COMMIT, P.GIT_DIRTY, P.HOST)
 
@@ -162,14 +165,18 @@ def read_record(path: Path) -> Record:
         raise ReportDataError(f"--from {table}: not a results record ({type(exc).__name__}: "
                               f"{str(exc).splitlines()[0] if str(exc) else 'unreadable'}); expected the "
                               f"{TABLE} that `ppmp report --record` writes") from None
-    missing = [c for c in RECORD_COLUMNS if c not in head.columns]
+    missing = [c for c in RECORD_COLUMNS if c not in head.columns and c not in LATER_COLUMNS]
     if missing:
         raise ReportDataError(f"--from {table}: not a results record: missing columns {', '.join(missing)}; "
                               f"expected the {TABLE} that `ppmp report --record` writes")
     numeric = [c for c in RECORD_COLUMNS if c not in STRING_COLUMNS]
     try:
-        frame = pd.read_csv(table, dtype={c: str for c in STRING_COLUMNS}, keep_default_na=False,
-                            na_values={c: [""] for c in numeric}, float_precision="round_trip")
+        frame = pd.read_csv(table, dtype={c: str for c in STRING_COLUMNS if c in head.columns},
+                            keep_default_na=False, na_values={c: [""] for c in numeric if c in head.columns},
+                            float_precision="round_trip")
+        for col, value in LATER_COLUMNS.items():
+            if col not in frame:
+                frame[col] = value
         frame = frame[RECORD_COLUMNS]
         for col in numeric:
             frame[col] = pd.to_numeric(frame[col], errors="raise")

@@ -149,3 +149,13 @@ def test_record_needs_exactly_one_experiment(recorded, tmp_path):
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+def test_a_record_from_before_teacher_models_still_reads(recorded, tmp_path):
+    from reports.record import LATER_COLUMNS
+
+    frame = read_record(recorded["out"]).frame
+    frame.drop(columns=list(LATER_COLUMNS)).to_csv(tmp_path / TABLE, index=False)
+    old = read_record(tmp_path).frame
+    assert (old["teacher_model"] == "none").all() and (old["teacher_model_params"] == "").all()
+    pd.testing.assert_frame_equal(old, frame)
