@@ -41,8 +41,8 @@ def _import_env_module(env_id: str) -> str:
             importlib.import_module(module)
         except Exception as exc:  # ImportError or whatever the module raises on import
             detail = str(exc).splitlines()[0] if str(exc) else ""
-            raise EnvError(f"env {env_id!r}: cannot import module {module!r} ({type(exc).__name__}: "
-                           f"{detail}); expected a module on the Python path (PYTHONPATH) that registers {name!r}") from None
+            raise EnvError(f"env {env_id!r}: cannot import module {module!r} ({type(exc).__name__}: {detail}); "
+                           f"expected a module on the Python path (PYTHONPATH) that registers {name!r}") from None
     return name
 
 
