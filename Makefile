@@ -116,7 +116,7 @@ results: $(STAMP)
 # The combined report and the claims table again from the committed records (no training, no MLflow).
 results-report: $(STAMP)
 	@test -n "$(wildcard $(RESULTS_DIR)/results-*/episodes.csv.gz)" || { echo "make results-report: no records in $(RESULTS_DIR)/results-*/; run make results first" >&2; exit 2; }
-	$(PPMP) report $(foreach p,$(wildcard $(RESULTS_DIR)/results-*),--from $(p)) --out $(RESULTS_DIR)/all --formats png
+	$(PPMP) report $(foreach p,$(wildcard $(RESULTS_DIR)/results-*),--from $(p)) --out $(RESULTS_DIR)/all --formats png --no-cache
 	$(PY) -m studies.claims --records $(RESULTS_DIR) --out $(RESULTS_DIR)/claims.md
 
 clean:
