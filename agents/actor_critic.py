@@ -15,9 +15,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents import losses
 from agents.base import Agent, Proposal, Transition
-from agents.networks import INIT_SCHEMES, Critic, MultiHeadActor, adam, make_generator, soft_update
+from agents.compute import Compute
+from agents.fused import ActorCriticLearner, Precision
+from agents.networks import INIT_SCHEMES, Critic, MultiHeadActor, make_generator
 from agents.noise import OrnsteinUhlenbeck
 from agents.replay import ReplayBuffer
 
@@ -74,23 +75,24 @@ class ActorCriticAgent(Agent):
     config: ActorCriticConfig
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
-                 config: ActorCriticConfig, rng: np.random.Generator) -> None:
+                 config: ActorCriticConfig, rng: np.random.Generator, compute: Compute | None = None) -> None:
         if config.init not in INIT_SCHEMES:
             raise ValueError(f"init must be one of {', '.join(INIT_SCHEMES)}, got {config.init!r}")
-        super().__init__(observation_space, action_space, config, rng)
+        super().__init__(observation_space, action_space, config, rng, compute)
         g = make_generator(rng)
         c = config
+        # Built on the CPU from the CPU generator (the same weights on every device), then moved.
+        dev = self.compute.device
         self.actor = MultiHeadActor(self.obs_dim, self.act_dim, self.low, self.high, g,
-                                    c.hidden, c.heads, c.actor_init, c.init)
-        self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.critic_init, c.init)
+                                    c.hidden, c.heads, c.actor_init, c.init).to(dev)
+        self.critic = Critic(self.obs_dim, self.act_dim, g, c.hidden, c.critic_init, c.init).to(dev)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        # Parameter lists fetched once: walking the modules every step is measurable overhead.
-        self._critic_params = list(self.critic.parameters())
-        self._pairs = [(list(self.critic_target.parameters()), self._critic_params),
-                       (list(self.actor_target.parameters()), list(self.actor.parameters()))]
-        self.actor_opt = adam(self.actor.parameters(), c.lr_actor)
-        self.critic_opt = adam(self.critic.parameters(), c.lr_critic)
+        # The learning step (agents/fused.py): flat parameters, hand-written backward, fused Adam.
+        self.learner = ActorCriticLearner(self.actor, self.critic, self.actor_target, self.critic_target,
+                                          c.lr_actor, c.lr_critic, c.gamma, c.tau, c.heads,
+                                          Precision(self.compute.precision))
+        self.actor_opt, self.critic_opt = self.learner.actor_opt, self.learner.critic_opt
         self.buffer = ReplayBuffer(c.buffer_size, self.obs_dim, self.act_dim)
         self.noise = OrnsteinUhlenbeck(self.act_dim, rng, c.ou_sigma, c.ou_theta, c.ou_dt)
         self.head = 0
@@ -105,7 +107,7 @@ class ActorCriticAgent(Agent):
     def _policy_heads(self, obs: np.ndarray) -> np.ndarray:
         """All K heads' actions at ``obs``, shape (K, act_dim)."""
         with torch.inference_mode():
-            return self.actor(torch.as_tensor(obs, dtype=torch.float32).view(1, -1))[0].numpy()
+            return self.to_numpy(self.actor(self.obs_tensor(obs))[0])
 
     def propose(self, obs: np.ndarray) -> Proposal:
         heads = self._policy_heads(obs)
@@ -133,36 +135,15 @@ class ActorCriticAgent(Agent):
     def update(self) -> dict[str, float]:
         if not self.ready_to_update():
             return {}
-        batch = self.buffer.sample(self.config.batch_size, self.rng)
-        critic_loss = self._critic_step(batch)
-        actor_loss = self._actor_step(batch["obs"])
-        for target, source in self._pairs:
-            soft_update(target, source, self.config.tau)
+        batch = self.buffer.sample(self.config.batch_size, self.rng, self.compute.device)
+        critic_loss, actor_loss = self.learner.step(batch)
         self.updates += 1
         return {"loss/critic": critic_loss, "loss/actor": actor_loss}
 
-    def td_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-        return losses.td_target(self.actor_target, self.critic_target, batch, self.config.gamma)
-
-    def _critic_step(self, batch: dict[str, torch.Tensor]) -> float:
-        loss = losses.critic_loss(self.critic, batch, self.td_target(batch))
-        self.critic_opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.critic_opt.step()
-        return float(loss.detach())
-
-    def _actor_step(self, obs: torch.Tensor) -> float:
-        for p in self._critic_params:  # the actor step must not accumulate critic gradients
-            p.requires_grad_(False)
-        try:
-            loss = losses.actor_loss(self.actor, self.critic.state_features, self.critic.q_many, obs)
-            self.actor_opt.zero_grad(set_to_none=True)
-            loss.backward()
-            self.actor_opt.step()
-        finally:
-            for p in self._critic_params:
-                p.requires_grad_(True)
-        return float(loss.detach()) / self.config.heads
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # deepcopy and unpickling clone each nn.Parameter apart from the flat tensors it aliased
+        self.__dict__.update(state)
+        self.learner.rebind(self.actor, self.critic, self.actor_target, self.critic_target)
 
     # -- checkpoints ----------------------------------------------------------
     def _modules(self) -> dict[str, Any]:

@@ -12,6 +12,9 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+import torch
+
+from agents.compute import DEVICES, PRECISIONS, Compute, check
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,10 @@ class Agent(abc.ABC):
     """Whether the agent learns from a teacher (if not, runs default to no teacher)."""
     assumes_resolution: ClassVar[bool] = True
     """Whether the synthetic teacher applies the resolution d (D-COACH: no)."""
+    devices: ClassVar[tuple[str, ...]] = DEVICES
+    """The device kinds the agent runs on."""
+    precisions: ClassVar[tuple[str, ...]] = PRECISIONS
+    """The matmul precisions the agent's learning step implements (agents/compute.py)."""
 
     def __init__(
         self,
@@ -64,7 +71,11 @@ class Agent(abc.ABC):
         action_space: gym.spaces.Box,
         config: Any,
         rng: np.random.Generator,
+        compute: Compute | None = None,
     ) -> None:
+        self.compute = compute or Compute()
+        check(self.compute, self.name, self.devices, self.precisions)
+        self.device = torch.device(self.compute.device)
         self.observation_space = observation_space
         self.action_space = action_space
         self.config = config
@@ -108,6 +119,15 @@ class Agent(abc.ABC):
     @abc.abstractmethod
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore from ``state_dict``."""
+
+    def obs_tensor(self, obs: np.ndarray) -> torch.Tensor:
+        """One observation as a (1, obs_dim) float32 tensor on the agent's device."""
+        t = torch.as_tensor(obs, dtype=torch.float32).view(1, -1)
+        return t if self.device.type == "cpu" else t.to(self.device)
+
+    @staticmethod
+    def to_numpy(t: torch.Tensor) -> np.ndarray:
+        return t.numpy() if t.device.type == "cpu" else t.cpu().numpy()
 
     def clip(self, action: np.ndarray) -> np.ndarray:
         return np.clip(action, self.low, self.high).astype(np.float32)

@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from agents.base import Agent, Proposal, Transition
+from agents.compute import Compute
 from agents.networks import MultiHeadActor, adam, make_generator
 from agents.replay import ReplayBuffer
 
@@ -170,10 +171,13 @@ class DCOACH(Agent):
     assumes_resolution = False  # the paper runs D-COACH's oracle with d = 0
     config_cls = DCOACHConfig
     config: DCOACHConfig
+    # One small update per correction: nothing for a GPU or bf16 to speed up, so not implemented.
+    devices = ("cpu",)
+    precisions = ("fp32",)
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
-                 config: DCOACHConfig, rng: np.random.Generator) -> None:
-        super().__init__(observation_space, action_space, config, rng)
+                 config: DCOACHConfig, rng: np.random.Generator, compute: Compute | None = None) -> None:
+        super().__init__(observation_space, action_space, config, rng, compute)
         self.policy = build_policy(self.obs_dim, self.act_dim, self.low, self.high, make_generator(rng), config)
         if config.optimizer == "sgd":
             self.opt: torch.optim.Optimizer = torch.optim.SGD(self.policy.parameters(), lr=config.lr)

@@ -18,10 +18,11 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents import losses
 from agents.actor_critic import ActorCriticAgent, ActorCriticConfig
 from agents.base import Proposal, Transition
-from agents.networks import Predictor, adam, make_generator
+from agents.compute import Compute
+from agents.fused import Precision, RegressionLearner
+from agents.networks import Predictor, make_generator
 from agents.replay import ReplayBuffer
 from agents.selector import correction_matrix, corrected, policy_covariance, selector_gain
 
@@ -78,7 +79,7 @@ class PPMP(ActorCriticAgent):
     config: PPMPConfig
 
     def __init__(self, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
-                 config: PPMPConfig, rng: np.random.Generator) -> None:
+                 config: PPMPConfig, rng: np.random.Generator, compute: Compute | None = None) -> None:
         if config.offset_mode not in ("paper", "diagonal"):
             raise ValueError(f"offset_mode must be 'paper' or 'diagonal', got {config.offset_mode!r}")
         for name, allowed in (("predictor_noise", PREDICTOR_NOISE), ("standby_rule", STANDBY_RULES)):
@@ -86,7 +87,7 @@ class PPMP(ActorCriticAgent):
                 raise ValueError(f"{name} must be one of {', '.join(allowed)}, got {getattr(config, name)!r}")
         if config.heads < 2:
             raise ValueError(f"PPMP needs at least 2 heads to estimate Sigma_p, got heads={config.heads}")
-        super().__init__(observation_space, action_space, config, rng)
+        super().__init__(observation_space, action_space, config, rng, compute)
         c = config
         span = (self.high - self.low).astype(np.float64)
         self.center = (self.high + self.low).astype(np.float64) / 2
@@ -96,8 +97,9 @@ class PPMP(ActorCriticAgent):
         self.sigma_hh = c.sigma_hh * np.eye(self.act_dim)
         self.predictor_std = c.predictor_sigma * span
         self.predictor = Predictor(self.obs_dim, self.act_dim, self.low, self.high, make_generator(rng), c.hidden,
-                                   init=c.init)
-        self.predictor_opt = adam(self.predictor.parameters(), c.lr_predictor)
+                                   init=c.init).to(self.device)
+        self.predictor_learner = RegressionLearner(self.predictor, c.lr_predictor, Precision(self.compute.precision))
+        self.predictor_opt = self.predictor_learner.opt
         self.corrections = ReplayBuffer(c.buffer_corrections, self.obs_dim, self.act_dim)
         self.samples = 0
         self.uncorrected = 0
@@ -123,15 +125,15 @@ class PPMP(ActorCriticAgent):
         return self.predictor_std * self.rng.standard_normal(self.act_dim)
 
     def propose(self, obs: np.ndarray) -> Proposal:
-        obs_t = torch.as_tensor(obs, dtype=torch.float32).view(1, -1)
+        obs_t = self.obs_tensor(obs)
         stage = self.stage()
         with torch.inference_mode():
-            heads = self.actor(obs_t)[0].numpy()
+            heads = self.to_numpy(self.actor(obs_t)[0])
             a_p = self.clip(heads[self.head] + self.noise())
             a_c = None
             source = "policy"
             if stage != STANDBY:
-                pred = self.predictor(obs_t)[0].numpy()
+                pred = self.to_numpy(self.predictor(obs_t)[0])
                 a_c = self.clip(pred + self.predictor_noise())
                 if stage == PREDICTOR:
                     source = "predictor"
@@ -147,14 +149,15 @@ class PPMP(ActorCriticAgent):
         """Q(s, a) for each candidate action, sharing the critic's state layer."""
         with torch.inference_mode():
             features = self.critic.state_features(obs_t).expand(len(candidates), -1)
-            return self.critic.q_from_features(features, torch.as_tensor(candidates)).view(-1).numpy()
+            actions = torch.as_tensor(candidates, device=self.device)
+            return self.to_numpy(self.critic.q_from_features(features, actions).view(-1))
 
     # -- Algorithm 1, lines 8-12: the Selector ---------------------------------------------------
     def policy_covariance(self, obs: np.ndarray) -> np.ndarray:
         """Sigma_p from the K heads at s, in normalised action units as in the authors' code."""
         actor = self.actor_target if self.config.covariance_from_target else self.actor
         with torch.inference_mode():
-            heads = actor(torch.as_tensor(obs, dtype=torch.float32).view(1, -1))[0].numpy()
+            heads = self.to_numpy(actor(self.obs_tensor(obs))[0])
         return policy_covariance((heads - self.center) / self.half_range)
 
     def correct(self, proposal: Proposal, h: np.ndarray | None) -> np.ndarray:
@@ -188,12 +191,12 @@ class PPMP(ActorCriticAgent):
         return out
 
     def _predictor_step(self) -> float:
-        batch = self.corrections.sample(self.config.batch_size, self.rng)
-        loss = losses.predictor_loss(self.predictor, batch)
-        self.predictor_opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.predictor_opt.step()
-        return float(loss.detach())
+        batch = self.corrections.sample(self.config.batch_size, self.rng, self.compute.device)
+        return self.predictor_learner.step(batch)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        super().__setstate__(state)
+        self.predictor_learner.rebind()
 
     # -- bookkeeping --------------------------------------------------------------------------------
     def _note(self, key: str, value: float) -> None:

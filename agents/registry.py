@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.base import Agent
+from agents.compute import Compute
 from agents.dcoach import AUTHORS_DCOACH, DCOACH
 from agents.ddpg import DDPG
 from agents.ppmp import PPMP
@@ -91,9 +92,14 @@ def _same_kind(default: Any, value: Any) -> bool:
 
 def make_agent(name: str, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
                rng: np.random.Generator | None = None, seed: int | None = None,
-               **overrides: Any) -> Agent:
-    """Build a registered agent; randomness from ``rng`` (or a fresh stream from ``seed``)."""
+               compute: Compute | None = None, **overrides: Any) -> Agent:
+    """Build a registered agent; randomness from ``rng`` (or a fresh stream from ``seed``).
+
+    ``compute`` (device, matmul precision; default cpu, fp32) is passed only when given, so an
+    agent class that predates it still builds on the CPU.
+    """
     if rng is None:
         rng = np.random.default_rng(seed)
     entry = get_entry(name)
-    return entry.cls(observation_space, action_space, resolve_config(name, overrides), rng)
+    extra = {} if compute is None or compute == Compute() else {"compute": compute}
+    return entry.cls(observation_space, action_space, resolve_config(name, overrides), rng, **extra)

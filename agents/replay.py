@@ -5,31 +5,44 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+#: The float columns of a stored row, in order (``head`` is kept apart, as int64).
+FIELDS = ("obs", "action", "reward", "next_obs", "done")
+
 
 class ReplayBuffer:
-    """FIFO buffer of (s, a, r, s', terminal, head) with uniform sampling."""
+    """FIFO buffer of (s, a, r, s', terminal, head) with uniform sampling.
+
+    The float fields live side by side in one row-major array (``obs``, ``action``, ... are views
+    of its columns), so a minibatch is one gather and one tensor whose columns the update reads.
+    """
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int) -> None:
         self.capacity = int(capacity)
+        self.widths = {"obs": obs_dim, "action": act_dim, "reward": 1, "next_obs": obs_dim, "done": 1}
         # Grow lazily so a 1M-capacity buffer costs memory only for what is stored.
         self._alloc = min(self.capacity, 4096)
-        self.obs = np.zeros((self._alloc, obs_dim), np.float32)
-        self.action = np.zeros((self._alloc, act_dim), np.float32)
-        self.reward = np.zeros((self._alloc, 1), np.float32)
-        self.next_obs = np.zeros((self._alloc, obs_dim), np.float32)
-        self.done = np.zeros((self._alloc, 1), np.float32)
+        self.rows = np.zeros((self._alloc, sum(self.widths.values())), np.float32)
         self.head = np.zeros((self._alloc,), np.int64)
+        self._bind()
         self.size = 0
         self.pos = 0
 
+    def _bind(self) -> None:
+        """The field attributes as column views of ``rows``; ``slices`` the same for tensors."""
+        start, self.slices = 0, {}
+        for name in FIELDS:
+            self.slices[name] = slice(start, start + self.widths[name])
+            setattr(self, name, self.rows[:, self.slices[name]])
+            start += self.widths[name]
+
     def _grow(self) -> None:
         new = min(self.capacity, self._alloc * 2)
-        for name in ("obs", "action", "reward", "next_obs", "done", "head"):
-            old = getattr(self, name)
-            arr = np.zeros((new,) + old.shape[1:], old.dtype)
-            arr[: self._alloc] = old
-            setattr(self, name, arr)
-        self._alloc = new
+        rows = np.zeros((new, self.rows.shape[1]), np.float32)
+        rows[: self._alloc] = self.rows
+        head = np.zeros((new,), np.int64)
+        head[: self._alloc] = self.head
+        self.rows, self.head, self._alloc = rows, head, new
+        self._bind()
 
     def add(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
             terminal: bool, head: int = 0) -> None:
@@ -45,16 +58,17 @@ class ReplayBuffer:
         self.pos = (self.pos + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+    def sample(self, batch_size: int, rng: np.random.Generator, device: str | torch.device = "cpu",
+               ) -> dict[str, torch.Tensor]:
+        """A uniform minibatch (with replacement) as column views of one tensor on ``device``."""
         idx = rng.integers(0, self.size, size=batch_size)
-        return {
-            "obs": torch.from_numpy(self.obs[idx]),
-            "action": torch.from_numpy(self.action[idx]),
-            "reward": torch.from_numpy(self.reward[idx]),
-            "next_obs": torch.from_numpy(self.next_obs[idx]),
-            "done": torch.from_numpy(self.done[idx]),
-            "head": torch.from_numpy(self.head[idx]),
-        }
+        rows = torch.from_numpy(self.rows[idx])
+        head = torch.from_numpy(self.head[idx])
+        if str(device) != "cpu":
+            rows, head = rows.to(device, non_blocking=True), head.to(device, non_blocking=True)
+        batch = {name: rows[:, s] for name, s in self.slices.items()}
+        batch["head"] = head
+        return batch
 
     def __len__(self) -> int:
         return self.size
