@@ -140,6 +140,10 @@ class ActorCriticAgent(Agent):
         self.updates += 1
         return {"loss/critic": critic_loss, "loss/actor": actor_loss}
 
+    def td_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The critic's regression target for ``batch`` (agents/losses.py ``td_target``)."""
+        return self.learner.td_target(batch)
+
     def __setstate__(self, state: dict[str, Any]) -> None:
         # deepcopy and unpickling clone each nn.Parameter apart from the flat tensors it aliased
         self.__dict__.update(state)

@@ -261,15 +261,19 @@ class ActorCriticLearner:
         self.target.data.lerp_(self.online.data, self.tau)
         return critic_loss, actor_loss
 
-    def _critic_step(self, batch: dict[str, torch.Tensor]) -> float:
+    def td_target(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+        """y = r + gamma (1 - done) Q'(s', pi'_j(s')), the head j stored with each transition."""
         p, n = self.p, batch["obs"].shape[0]
-        # y = r + gamma (1 - done) Q'(s', pi'_j(s')), the head j stored with each transition
         at_w, ct_w = p.weights(self.at_layers), p.weights(self.ct_layers)
         pre = forward(batch["next_obs"], self.at_layers, at_w, p)[-1].view(n, self.heads, self.act_dim)
         idx = batch["head"].view(-1, 1, 1).expand(-1, 1, self.act_dim)
         next_action = torch.addcmul(self.center, self.half, torch.tanh(pre.gather(1, idx).squeeze(1)))
         q_next = self.critic_q(batch["next_obs"], next_action, self.ct_layers, ct_w)[1][-1]
-        y = torch.addcmul(batch["reward"], 1.0 - batch["done"], q_next, value=self.gamma)
+        return torch.addcmul(batch["reward"], 1.0 - batch["done"], q_next, value=self.gamma)
+
+    def _critic_step(self, batch: dict[str, torch.Tensor]) -> float:
+        p = self.p
+        y = self.td_target(batch)
         # J^Q = mean (Q(s, a) - y)^2 and its gradient
         c_w = p.weights(self.c_layers)
         f, acts = self.critic_q(batch["obs"], batch["action"], self.c_layers, c_w)

@@ -13,6 +13,7 @@ finished) is left out and its parameters, moments and step count stay untouched.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 
 import torch
@@ -88,7 +89,7 @@ class StackedAdam:
         self.lr, self.betas, self.eps = lr, betas, eps
         self.m = [torch.zeros_like(p) for p in self.params]
         self.v = [torch.zeros_like(p) for p in self.params]
-        self.steps = [[torch.zeros(()) for _ in self.params] for _ in range(seeds)]
+        self.steps = [[torch.zeros((), device=p.device) for p in self.params] for _ in range(seeds)]
 
     @torch.no_grad()
     def step(self, seeds: Sequence[int]) -> None:
@@ -118,11 +119,16 @@ class BatchedActorCritic:
     """One batched ``update`` for S agents of the same actor-critic kind (DDPG, PMP, PPMP)."""
 
     def __init__(self, agents: Sequence[ActorCriticAgent]) -> None:
-        if len({type(a) for a in agents}) != 1 or len({a.config for a in agents}) != 1:
+        if len({type(a) for a in agents}) != 1 or len({(a.config, a.compute) for a in agents}) != 1:
             raise ValueError("a seed batch needs agents of one kind with one config")
         self.agents = list(agents)
         c = self.agents[0].config
         self.config = c
+        compute = self.agents[0].compute
+        self.device = compute.device
+        # bf16: autocast's matmuls over the fp32 stacks (the maths of agents/fused.py's Precision)
+        self._cast = (lambda: torch.autocast(torch.device(compute.device).type, dtype=torch.bfloat16)) \
+            if compute.precision == "bf16" else contextlib.nullcontext
         s = len(agents)
         self.actor = StackedNet([a.actor for a in agents], True)
         self.critic = StackedNet([a.critic for a in agents], True)
@@ -161,15 +167,17 @@ class BatchedActorCritic:
         ready = [bool(on) and a.ready_to_update() for on, a in zip(active, self.agents)]
         if any(ready):
             idx, sel = self._subset(ready)
-            batches = [self.agents[s].buffer.sample(c.batch_size, self.agents[s].rng) for s in sel]
+            batches = [self.agents[s].buffer.sample(c.batch_size, self.agents[s].rng, self.device) for s in sel]
             batch = {k: torch.stack([b[k] for b in batches]) for k in batches[0]}
-            closs = self._critic_obj(self.critic.select(idx), self.actor_target.select(idx),
-                                     self.critic_target.select(idx), batch)
+            with self._cast():
+                closs = self._critic_obj(self.critic.select(idx), self.actor_target.select(idx),
+                                         self.critic_target.select(idx), batch)
             closs.sum().backward()
             self.critic_opt.step(sel)
             with torch.no_grad():
                 frozen_critic = {n: p.detach() for n, p in self.critic.select(idx).items()}
-            aloss = self._actor_obj(self.actor.select(idx), frozen_critic, batch["obs"])
+            with self._cast():
+                aloss = self._actor_obj(self.actor.select(idx), frozen_critic, batch["obs"])
             aloss.sum().backward()
             self.actor_opt.step(sel)
             _soft_update(self.critic_target, self.critic, c.tau, sel)
@@ -182,10 +190,11 @@ class BatchedActorCritic:
             pready = [bool(on) and a.predictor_ready() for on, a in zip(active, self.agents)]  # type: ignore[attr-defined]
             if any(pready):
                 idx, sel = self._subset(pready)
-                batches = [self.agents[s].corrections.sample(c.batch_size, self.agents[s].rng)  # type: ignore[attr-defined]
-                           for s in sel]
+                batches = [self.agents[s].corrections.sample(c.batch_size, self.agents[s].rng,  # type: ignore[attr-defined]
+                                                             self.device) for s in sel]
                 batch = {k: torch.stack([b[k] for b in batches]) for k in batches[0]}
-                ploss = self._predictor_obj(self.predictor.select(idx), batch)
+                with self._cast():
+                    ploss = self._predictor_obj(self.predictor.select(idx), batch)
                 ploss.sum().backward()
                 self.predictor_opt.step(sel)
                 for s, pl in zip(sel, ploss.detach().tolist()):
@@ -195,7 +204,7 @@ class BatchedActorCritic:
     def _subset(self, flags: list[bool]) -> tuple[torch.Tensor | None, list[int]]:
         """Index tensor of the flagged seeds (None: all of them, no copy) and their list."""
         sel = [s for s, f in enumerate(flags) if f]
-        return (None if len(sel) == len(flags) else torch.tensor(sel)), sel
+        return (None if len(sel) == len(flags) else torch.tensor(sel, device=self.device)), sel
 
 
 def batchable(agent: object) -> bool:

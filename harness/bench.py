@@ -1,21 +1,29 @@
-"""Throughput: env steps per second of the real training loop beside the update limit.
+"""Throughput: env steps per second of the real training loop beside the update limit and its floor.
 
 The update limit is the same agent's ``update()`` alone in a tight loop, in
 the same process, right after the loop filled its buffers: the loop can
 never be faster, so ``loop / limit`` says how much the rest of the loop
-(acting, the teacher, the env, bookkeeping) costs. Figures are ratios
+(acting, the teacher, the env, bookkeeping) costs. The fp32 matmul floor is
+the time of the update's big matrix products alone (``floor_shapes``), timed
+back to back: ``limit / floor`` says how much of the update is anything else.
+Limit, floor and the bf16 limit are measured interleaved (``rounds`` times,
+medians) so that load on a shared machine hits them alike. Figures are ratios
 measured in one process; absolute numbers depend on the machine's load.
 """
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
+import torch
 
 from agents.actor_critic import ActorCriticAgent
+from agents.compute import cpu_has_bf16
+from agents.fused import Precision
 from harness.config import RunConfig
 from harness.loop import EpisodeRecord, train
 
@@ -38,9 +46,55 @@ class BenchResult:
     """loop / limit: 1.0 means the loop costs nothing beyond the learning update."""
     steps: int
     """Steps timed in the loop (after warm-up)."""
+    floor_per_s: float | None = None
+    """The fp32 matmul floor: the update's big matrix products alone, back to back, per second."""
+    share_of_floor: float | None = None
+    """limit / floor: 1.0 would be an update that is nothing but its big products."""
+    bf16_update_per_s: float | None = None
+    """The update limit with ``precision=bf16`` (None where this CPU has no bf16 matrix units)."""
+    bf16_speedup: float | None = None
+    """bf16 limit / fp32 limit."""
 
 
-def bench_agent(agent: str, env_id: str, steps: int = 2000, warmup: int = 800, updates: int = 300) -> BenchResult:
+def floor_shapes(agent: ActorCriticAgent) -> tuple[int, int, int, int, int, int] | None:
+    """(N, h0, h1, forward, input-gradient, weight-gradient products) of the update's big layers.
+
+    The big layer is h0 -> h1 (400 -> 300). A step has it forward in the target actor, target
+    critic, critic, actor and the actor loss's state half of the critic (5), backward for the
+    critic and the actor (2 + 2); PPMP's predictor adds 1 + 1 + 1. None for a one-layer net.
+    """
+    c = agent.config
+    if len(c.hidden) < 2:
+        return None
+    pred = int(bool(getattr(c, "use_predictor", False)))
+    return c.batch_size, c.hidden[0], c.hidden[1], 5 + pred, 2 + pred, 2 + pred
+
+
+def floor_fn(n: int, h0: int, h1: int, nf: int, nx: int, nw: int) -> Callable[[], None]:
+    g = torch.Generator().manual_seed(0)
+    x, w, d = (torch.randn(*s, generator=g) for s in ((n, h0), (h0, h1), (n, h1)))
+
+    def f() -> None:
+        for _ in range(nf):
+            x @ w
+        for _ in range(nx):
+            d @ w.T
+        for _ in range(nw):
+            x.T @ d
+    return f
+
+
+def with_precision(agent: ActorCriticAgent, precision: str) -> ActorCriticAgent:
+    """A copy of ``agent`` (weights, buffers, rng) whose learning step runs in ``precision``."""
+    twin = copy.deepcopy(agent)
+    twin.learner.p = Precision(precision)
+    if hasattr(twin, "predictor_learner"):
+        twin.predictor_learner.p = Precision(precision)  # type: ignore[attr-defined]
+    return twin
+
+
+def bench_agent(agent: str, env_id: str, steps: int = 2000, warmup: int = 800, updates: int = 300,
+                rounds: int = 3) -> BenchResult:
     """Time ``steps`` loop steps after ``warmup`` steps, then the update limit.
 
     Episodes are cut to at most 100 steps so episode ends (the timing marks)
@@ -61,12 +115,26 @@ def bench_agent(agent: str, env_id: str, steps: int = 2000, warmup: int = 800, u
     loop_rate = (s1 - s0) / (t1 - t0)
     if not isinstance(result.agent, ActorCriticAgent):
         return BenchResult(agent, env_id, loop_rate, None, None, s1 - s0)
-    limit = update_limit(result.agent.update, updates)
-    return BenchResult(agent, env_id, loop_rate, limit, loop_rate / limit, s1 - s0)
+    fp32 = result.agent
+    shapes = floor_shapes(fp32)
+    bf16 = with_precision(fp32, "bf16") if cpu_has_bf16() else None
+    limits, floors, bf16s = [], [], []
+    for _ in range(rounds):  # interleaved: load on the machine hits all three alike
+        limits.append(update_limit(fp32.update, updates))
+        if shapes is not None:
+            floors.append(update_limit(floor_fn(*shapes), updates))
+        if bf16 is not None:
+            bf16s.append(update_limit(bf16.update, updates))
+    limit = float(np.median(limits))
+    floor = float(np.median(floors)) if floors else None
+    b16 = float(np.median(bf16s)) if bf16s else None
+    return BenchResult(agent, env_id, loop_rate, limit, loop_rate / limit, s1 - s0, floor,
+                       None if floor is None else limit / floor, b16, None if b16 is None else b16 / limit)
 
 
 def update_limit(update: Callable[[], object], n: int) -> float:
-    update()  # first call may allocate
+    """Calls per second of ``update`` over ``n`` calls, after one untimed call (it may allocate)."""
+    update()
     t0 = time.perf_counter()
     for _ in range(n):
         update()

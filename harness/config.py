@@ -8,6 +8,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from agents.compute import DEVICES, PRECISIONS, Compute, check
 from agents.registry import get_entry, resolve_config
 from harness.envs import check_env_id
 from harness.presets import get_preset
@@ -44,6 +45,15 @@ class RunConfig:
     """Save the final networks as an artifact."""
     preset: str | None = None
     """A named set of fidelity switches (``authors``) under ``agent_overrides`` and the teacher's set fields."""
+    precision: str = field(default="fp32", metadata={"implicit": "fp32"})
+    """Matrix products of the learning step in fp32, or bf16 (fp32 master weights and Adam state;
+    AMX CPUs or GPUs). Part of ``cell_key`` when not fp32: bf16 rounds differently."""
+    device: str = field(default="cpu", metadata={"implicit": "cpu", "cell_key": False})
+    """The torch device the agent computes on (cpu, cuda, cuda:N). Never part of ``cell_key``: a cell's
+    result is the same on every device up to float rounding."""
+
+    def compute(self) -> Compute:
+        return Compute(self.device, self.precision)
 
     def validate(self) -> None:
         """Raise ConfigError with a one-line reason for any bad value."""
@@ -52,6 +62,8 @@ class RunConfig:
             entry = get_entry(self.agent)
             resolve_config(self.agent, self.effective_agent_overrides())
             self.resolved_teacher().validate(self.env_id)
+            cls = entry.cls
+            check(self.compute(), self.agent, getattr(cls, "devices", DEVICES), getattr(cls, "precisions", PRECISIONS))
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc)) from None
         if not isinstance(self.episodes, int) or self.episodes <= 0:
@@ -89,6 +101,8 @@ class RunConfig:
             "episodes": self.episodes,
             "eval": {"every": self.eval_every, "episodes": self.eval_episodes},
             "max_episode_steps": self.max_episode_steps,
+            "precision": self.precision,
+            "device": self.device,
         }
 
     def cell_key(self) -> str:
@@ -99,6 +113,10 @@ class RunConfig:
             for name, value in implicit_values(cls).items():
                 if resolved[section].get(name, value) == value:
                     resolved[section].pop(name, None)
+        for f in dataclasses.fields(RunConfig):
+            if "implicit" in f.metadata and (not f.metadata.get("cell_key", True)
+                                             or resolved.get(f.name) == f.metadata["implicit"]):
+                resolved.pop(f.name, None)
         return cell_key(resolved)
 
 

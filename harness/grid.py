@@ -596,3 +596,21 @@ def _step_limit(env_id: str, max_episode_steps: int | None) -> int:
 
     limit = gym.spec(env_id).max_episode_steps or 1000
     return min(limit, max_episode_steps) if max_episode_steps else limit
+
+
+def with_compute(grid: Grid, device: str = "cpu", precision: str = "fp32") -> Grid:
+    """The grid with every cell on ``device`` in ``precision`` (``--device``/``--precision``).
+
+    The device leaves each cell_key as it is; a precision other than fp32 gives new keys.
+    """
+    if (device, precision) == ("cpu", "fp32"):
+        return grid
+    cells = []
+    for cell in grid.cells:
+        config = dataclasses.replace(cell.config, device=device, precision=precision)
+        try:
+            config.validate()
+        except ConfigError as exc:
+            raise GridError(f"{grid.path}: {cell.name}: {exc}") from None
+        cells.append(dataclasses.replace(cell, config=config, key=config.cell_key()))
+    return dataclasses.replace(grid, cells=tuple(cells))

@@ -175,7 +175,8 @@ class Run:
         self.env = make_env(config.env_id, render_mode=render_mode)
         self.eval_env = make_env(config.env_id)
         self.agent = make_agent(config.agent, self.env.observation_space, self.env.action_space,
-                                rng=self.streams.agent, **config.effective_agent_overrides())
+                                rng=self.streams.agent, compute=config.compute(),
+                                **config.effective_agent_overrides())
         if teacher is None:
             teacher = make_teacher(config.resolved_teacher(), config.env_id, self.env.action_space,
                                    self.streams.teacher)

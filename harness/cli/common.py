@@ -33,6 +33,24 @@ def add_store_options(p: argparse.ArgumentParser, experiment: str | None) -> Non
                    help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else sqlite:///./mlflow.db)")
 
 
+def add_compute_options(p: argparse.ArgumentParser) -> None:
+    """``--device`` and ``--precision`` (RunConfig.device / .precision; agents/compute.py checks them)."""
+    p.add_argument("--device", default="cpu", metavar="DEVICE",
+                   help="torch device of the agents: cpu (default), cuda or cuda:N; not part of cell_key")
+    p.add_argument("--precision", default="fp32", choices=["fp32", "bf16"],
+                   help="matrix products of the learning step: fp32 (default) or bf16 (AMX CPUs, GPUs; "
+                        "fp32 master weights and Adam state); bf16 cells have their own cell_key")
+
+
+def check_compute(device: str, precision: str) -> None:
+    """A one-line CliError where this machine cannot compute on ``device`` in ``precision``."""
+    from agents.compute import capability_error
+
+    error = capability_error(device, precision)
+    if error is not None:
+        raise CliError(error)
+
+
 def add_preset_option(p: argparse.ArgumentParser) -> None:
     """--preset NAME: a named set of fidelity switches; --set and teacher options win over it."""
     from harness.presets import preset_names

@@ -9,7 +9,7 @@ import time
 from collections import deque
 from pathlib import Path
 
-from harness.cli.common import CliError, add_store_options, positive_int
+from harness.cli.common import CliError, add_compute_options, add_store_options, check_compute, positive_int
 
 
 def escape(text: str) -> str:
@@ -40,19 +40,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vectorize-seeds", type=positive_int, default=1, metavar="S",
                    help="train up to S seeds of a cell together in one worker, their updates batched "
                         "(each seed still its own run; default 1: off, as on CPUs it does not pay, see README)")
+    add_compute_options(p)
     add_store_options(p, "the grid file's name, e.g. quick")
     p.set_defaults(handler=handle, experiment=None)
 
 
 def handle(args: argparse.Namespace) -> int:
-    from harness.grid import load_grid
+    from harness.grid import load_grid, with_compute
     from harness.orchestrator import plan, read_state, run_grid
     from harness.provenance import current_commit
     from harness.tracking import check_tracking_uri, resolve_tracking_uri
 
     if args.ray_address and args.executor != "ray":
         raise CliError("--ray-address needs --executor ray")
-    grid = load_grid(args.file)
+    check_compute(args.device, args.precision)
+    grid = with_compute(load_grid(args.file), args.device, args.precision)
     experiment = args.experiment or Path(args.file).stem
     uri = resolve_tracking_uri(args.tracking_uri)
     check_tracking_uri(uri)

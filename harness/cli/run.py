@@ -7,8 +7,8 @@ import json
 import sys
 
 from agents.registry import agent_names
-from harness.cli.common import (CliError, add_preset_option, add_store_options, one_torch_thread, positive_int,
-                                probability, progress_bar)
+from harness.cli.common import (CliError, add_compute_options, add_preset_option, add_store_options, one_torch_thread,
+                                positive_int, probability, progress_bar)
 from harness.teachers.errors import ERROR_MODELS
 from harness.teachers.factory import TEACHER_KINDS
 
@@ -31,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="agent config override (YAML value), e.g. --set lr_actor=0.001; repeatable")
     add_preset_option(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout at the end")
+    add_compute_options(p)
     add_store_options(p, "default")
     p.set_defaults(handler=handle)
 
@@ -72,7 +73,8 @@ def handle(args: argparse.Namespace) -> int:
     config = RunConfig(env_id=args.env, agent=args.agent, seed=args.seed, episodes=args.episodes,
                        teacher=teacher, agent_overrides=parse_overrides(args.set),
                        eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                       max_episode_steps=args.max_episode_steps, preset=args.preset)
+                       max_episode_steps=args.max_episode_steps, preset=args.preset,
+                       device=args.device, precision=args.precision)
     try:
         config.validate()
     except ConfigError as exc:
