@@ -232,8 +232,13 @@ def test_new_fields_at_their_implicit_value_keep_the_old_cell_key():
                          ("teacher", TeacherConfig)):
         for name in implicit_values(cls):
             old[section].pop(name)
+    for name in implicit_values(RunConfig):  # run-level fields added since (precision, device)
+        old.pop(name)
     blob = json.dumps(old, sort_keys=True, separators=(",", ":"), default=str)
     assert cfg.cell_key() == hashlib.sha256(blob.encode()).hexdigest()[:16]
+    # the device never enters the key (same result on every device); a precision other than fp32 does
+    assert dataclasses.replace(cfg, device="cuda:1").cell_key() == cfg.cell_key()
+    assert dataclasses.replace(cfg, precision="bf16").cell_key() != cfg.cell_key()
     # the default init (authors) is a change of behaviour, so it has a key of its own
     assert dataclasses.replace(cfg, agent_overrides={}).cell_key() != cfg.cell_key()
 
