@@ -125,3 +125,22 @@ def test_devices_and_precisions_that_cannot_run_are_one_line_errors():
     assert "precision must be" in capability_error("cpu", "fp16")
     with pytest.raises(ValueError, match="precision bf16 is not supported by agent 'dcoach'"):
         make_agent("dcoach", OBS, ACT, seed=0, compute=Compute(precision="bf16"))
+
+
+def test_grid_device_and_precision_flags_rekey_only_for_precision():
+    from pathlib import Path
+
+    from harness.grid import GridError, parse_grid, with_compute
+
+    text = "agents: [ppmp, ddpg]\nenvs: [Pendulum-v1]\nerror_rates: [0.0]\nseeds: [0, 1]\nepisodes: 2\n"
+    grid = parse_grid(text, Path("g.yaml"))
+    assert with_compute(grid) is grid
+    if not torch.cuda.is_available():
+        with pytest.raises(GridError, match="no CUDA GPU"):
+            with_compute(grid, device="cuda")
+    if cpu_has_bf16():
+        bf16 = with_compute(grid, precision="bf16")
+        assert all(c.config.precision == "bf16" for c in bf16.cells)
+        assert not {c.key for c in bf16.cells} & {c.key for c in grid.cells}
+        with pytest.raises(GridError, match="not supported by agent 'dcoach'"):
+            with_compute(parse_grid(text.replace("ddpg", "dcoach"), Path("g.yaml")), precision="bf16")

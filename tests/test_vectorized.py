@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from agents import make_agent
-from agents.base import Transition
 from agents.vectorized import BatchedActorCritic
 from tests.conftest import TINY
+from tests.test_fused import filled as filled_agent
 
 OBS = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 ACT = gym.spaces.Box(np.array([-2.0, -1.0], np.float32), np.array([2.0, 1.0], np.float32))
@@ -20,16 +19,7 @@ NETS = ["actor", "critic", "actor_target", "critic_target"]
 
 
 def filled(name: str, seed: int, steps: int = 40):
-    agent = make_agent(name, OBS, ACT, rng=np.random.default_rng(seed), **TINY)
-    rng = np.random.default_rng(100 + seed)
-    for k in range(steps):
-        obs = rng.uniform(-1, 1, 3).astype(np.float32)
-        proposal = agent.propose(obs)
-        h = np.array([1.0, -1.0], np.float32) if k % 2 else None
-        action = agent.correct(proposal, h)
-        agent.observe(Transition(obs, action, float(rng.normal()), rng.uniform(-1, 1, 3).astype(np.float32),
-                                 bool(k % 7 == 0), False, h, proposal))
-    return agent
+    return filled_agent(name, seed, steps)
 
 
 def assert_same_networks(a, b, names):
