@@ -8,6 +8,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from agents.compute import DEVICES, PRECISIONS, Compute, check
 from agents.registry import get_entry, resolve_config
 from harness.envs import check_env_id
 from harness.presets import get_preset
@@ -47,6 +48,15 @@ class RunConfig:
     """A named set of fidelity switches (``authors``) under ``agent_overrides`` and the teacher's set fields."""
     env_kwargs: dict[str, Any] = field(default_factory=dict, metadata={"implicit": {}})
     """Keyword arguments of ``gymnasium.make`` for the env's constructor (e.g. Pendulum's ``g``)."""
+    precision: str = field(default="fp32", metadata={"implicit": "fp32"})
+    """Matrix products of the learning step in fp32, or bf16 (fp32 master weights and Adam state;
+    AMX CPUs or GPUs). Part of ``cell_key`` when not fp32: bf16 rounds differently."""
+    device: str = field(default="cpu", metadata={"implicit": "cpu", "cell_key": False})
+    """The torch device the agent computes on (cpu, cuda, cuda:N). Never part of ``cell_key``: a cell's
+    result is the same on every device up to float rounding."""
+
+    def compute(self) -> Compute:
+        return Compute(self.device, self.precision)
 
     def validate(self) -> None:
         """Raise ConfigError with a one-line reason for any bad value."""
@@ -61,6 +71,8 @@ class RunConfig:
             envs = get_preset(self.preset).envs if self.preset is not None else ()
             if envs and self.env_id not in envs:
                 raise ValueError(f"preset {self.preset} is defined for {', '.join(envs)} only, got {self.env_id}")
+            cls = entry.cls
+            check(self.compute(), self.agent, getattr(cls, "devices", DEVICES), getattr(cls, "precisions", PRECISIONS))
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc)) from None
         if not isinstance(self.episodes, int) or self.episodes <= 0:
@@ -99,6 +111,8 @@ class RunConfig:
             "eval": {"every": self.eval_every, "episodes": self.eval_episodes},
             "max_episode_steps": self.max_episode_steps,
             "env_kwargs": dict(self.env_kwargs),
+            "precision": self.precision,
+            "device": self.device,
         }
 
     def cell_key(self) -> str:
@@ -112,6 +126,10 @@ class RunConfig:
             for name, value in implicit_values(cls).items():
                 if resolved[section].get(name, value) == value:
                     resolved[section].pop(name, None)
+        for f in dataclasses.fields(RunConfig):
+            if "implicit" in f.metadata and (not f.metadata.get("cell_key", True)
+                                             or resolved.get(f.name) == f.metadata["implicit"]):
+                resolved.pop(f.name, None)
         return cell_key(resolved)
 
 

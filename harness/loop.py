@@ -176,7 +176,8 @@ class Run:
         self.env = make_env(config.env_id, render_mode, config.max_episode_steps, config.env_kwargs)
         self.eval_env = make_env(config.env_id, None, config.max_episode_steps, config.env_kwargs)
         self.agent = make_agent(config.agent, self.env.observation_space, self.env.action_space,
-                                rng=self.streams.agent, **config.effective_agent_overrides())
+                                rng=self.streams.agent, compute=config.compute(),
+                                **config.effective_agent_overrides())
         if teacher is None:
             teacher = make_teacher(config.resolved_teacher(), config.env_id, self.env.action_space,
                                    self.streams.teacher)

@@ -7,8 +7,8 @@ import json
 import sys
 
 from agents.registry import agent_names
-from harness.cli.common import (CliError, add_preset_option, add_store_options, one_torch_thread, positive_int,
-                                probability, progress_bar)
+from harness.cli.common import (CliError, add_compute_options, add_preset_option, add_store_options, one_torch_thread,
+                                positive_int, probability, progress_bar)
 from harness.teachers.errors import ERROR_MODELS
 from harness.teachers.factory import TEACHER_KINDS
 
@@ -39,6 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "--teacher-model 'lapses={on: 0.9, off: 0.8}'; repeatable, they compose")
     add_preset_option(p)
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout at the end")
+    add_compute_options(p)
     add_store_options(p, "default")
     p.set_defaults(handler=handle)
 
@@ -113,7 +114,8 @@ def handle(args: argparse.Namespace) -> int:
                        teacher=teacher, agent_overrides=parse_overrides(args.set),
                        eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                        max_episode_steps=args.max_episode_steps, preset=args.preset,
-                       env_kwargs=parse_env_kwargs(args.env_kwargs))
+                       env_kwargs=parse_env_kwargs(args.env_kwargs),
+                       device=args.device, precision=args.precision)
     try:
         config.validate()
     except ConfigError as exc:
