@@ -118,9 +118,6 @@ class RunConfig:
     def cell_key(self) -> str:
         """The hash of the resolved config, without fields at their ``implicit`` value (see below)."""
         resolved = self.resolved()
-        for name, value in implicit_values(RunConfig).items():
-            if resolved.get(name, value) == value:
-                resolved.pop(name, None)
         agent_cls = get_entry(self.agent).cls.config_cls  # type: ignore[attr-defined]
         for section, cls in (("agent", agent_cls), ("teacher", TeacherConfig)):
             for name, value in implicit_values(cls).items():

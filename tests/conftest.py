@@ -40,3 +40,23 @@ def _reset_mlflow_uri():
     import mlflow
 
     mlflow.set_tracking_uri(None)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Headless Chromium for the web-page tests (tests.browser); required under CI, else skipped without it."""
+    from tests.browser import Chromium, chromium_path
+
+    if chromium_path() is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed; .ci/run installs it (apt-get install chromium)")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    with Chromium(width=1400, height=900) as b:
+        yield b
+
+
+@pytest.fixture(scope="module")
+def screenshots(tmp_path_factory) -> Path:
+    """Where the web-page tests save screenshots: $PPMP_UI_SCREENSHOTS (to refresh docs/), else a tmp folder."""
+    target = os.environ.get("PPMP_UI_SCREENSHOTS")
+    return Path(target) if target else tmp_path_factory.mktemp("screenshots")

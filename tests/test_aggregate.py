@@ -168,7 +168,7 @@ def stores(tmp_path_factory) -> dict:
 def _report(uri, experiment, out):
     from reports.report import ReportConfig, build_report
 
-    cfg = ReportConfig(experiment=experiment, out=out, tracking_uri=uri, reps=300, curve_reps=50,
+    cfg = ReportConfig(experiments=(experiment,), out=out, tracking_uri=uri, reps=300, curve_reps=50,
                        formats=("png",), log_to_mlflow=False, authors=False, teacher_episodes=2)
     return build_report(cfg)
 

@@ -6,7 +6,6 @@ The screenshots go to a temporary folder, or to $PPMP_UI_SCREENSHOTS (as tests/t
 from __future__ import annotations
 
 import json
-import os
 import queue
 import signal
 import subprocess
@@ -23,7 +22,6 @@ import yaml
 from harness.cli import main
 from harness.dashboard import DashboardConfig
 from harness.ui import check_port, free_port
-from tests.browser import Chromium, chromium_path
 from tests.conftest import ROOT, TINY
 
 pytest.importorskip("optuna_dashboard", reason="pip install optuna-dashboard (the `dashboard` extra)")
@@ -106,22 +104,6 @@ def test_the_dashboard_prints_the_studys_url_and_serves_its_trials(dashboard, st
     assert len(detail["trials"]) == 4 and {t["state"] for t in detail["trials"]} == {"Complete"}
     importances = api(config, f"/api/studies/{study_id}/param_importances")["param_importances"][0]
     assert {p["name"] for p in importances} == {"n_q", "n_p"}
-
-
-@pytest.fixture(scope="module")
-def browser():
-    if chromium_path() is None:
-        if os.environ.get("CI"):
-            pytest.fail("chromium is not installed; .ci/run installs it (apt-get install chromium)")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
-    with Chromium(width=1400, height=900) as b:
-        yield b
-
-
-@pytest.fixture(scope="module")
-def screenshots(tmp_path_factory) -> Path:
-    target = os.environ.get("PPMP_UI_SCREENSHOTS")
-    return Path(target) if target else tmp_path_factory.mktemp("screenshots")
 
 
 def test_browser_shows_the_trials_and_the_importances(dashboard, browser, screenshots):

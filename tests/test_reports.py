@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 import sqlite3
 from pathlib import Path
 
@@ -334,7 +335,9 @@ def test_human_figure_appears_when_sessions_exist(grid, tmp_path, capsys):
     assert status == 0, err
     assert (out / "human.png").stat().st_size > 5000
     assert not (out / "sensitivity.png").exists()  # the study's figure (reports/sensitivity.py), not the report's
-    assert "skipped" not in (out / "summary.md").read_text()
+    # Every figure is drawn but the cross-env PoI, which needs the reference agent on every env (it is not).
+    skipped = set(re.findall(r"Figure \*(\w+)\* skipped", (out / "summary.md").read_text()))
+    assert skipped == {"aggregate_poi"}
 
 
 def test_unknown_or_empty_experiment_says_so_in_one_line(grid, tmp_path, capsys):

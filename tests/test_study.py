@@ -78,7 +78,7 @@ def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 80], "n_p": [10, 40]})
     proc = run_cli("study", str(config), "-j", "1", *store_args(tmp_path))
     assert proc.returncode == 0, proc.stderr
-    assert f"optuna-dashboard sqlite:///{tmp_path / 'optuna.db'}" in proc.stderr
+    assert f"--storage sqlite:///{tmp_path / 'optuna.db'} --dashboard" in proc.stderr
 
     study = load(tmp_path)
     trials = study.get_trials()

@@ -30,7 +30,7 @@ from harness.cli import main
 from harness.config import RunConfig
 from harness.loop import run_name, run_tags
 from harness.ui import UiConfig, check_port, free_port
-from tests.browser import BrowserError, Chromium, chromium_path
+from tests.browser import BrowserError, Chromium
 from tests.conftest import ROOT, TINY
 
 EXPERIMENT = "tiny-grid"
@@ -230,22 +230,6 @@ def test_artifacts_are_served_from_the_stores_folder(ui: RunningUi, grid: GridSt
 
 
 # -- the browser -------------------------------------------------------------------------------------
-
-@pytest.fixture(scope="module")
-def browser():
-    if chromium_path() is None:
-        if os.environ.get("CI"):
-            pytest.fail("chromium is not installed; .ci/run installs it (apt-get install chromium)")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
-    with Chromium(width=1400, height=900) as b:
-        yield b
-
-
-@pytest.fixture(scope="module")
-def screenshots(tmp_path_factory) -> Path:
-    target = os.environ.get("PPMP_UI_SCREENSHOTS")
-    return Path(target) if target else tmp_path_factory.mktemp("screenshots")
-
 
 EXPANDER = 'button[data-component-id*="runnamecellrenderer"]'
 CLOSE_ASSISTANT = 'button[data-component-id="mlflow.assistant.chat_panel.close"]'

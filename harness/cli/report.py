@@ -132,7 +132,8 @@ def handle(args: argparse.Namespace) -> int:
     source = "cache" if loaded.from_cache else f"store in {loaded.fetch_seconds:.1f}s"
     if not experiments:
         source = "records"
-    print(f"report on {len(loaded.selection.runs)} runs of {cfg.label} (read from {source}): "
+    names = ", ".join([str(r) for r in cfg.records] + [repr(e) for e in cfg.experiments])
+    print(f"report on {len(loaded.selection.runs)} runs of {names} (read from {source}): "
           f"{len(result.files)} files in {args.out}", file=err)
     for stem, why in result.skipped.items():
         print(f"  skipped {stem}: {why}", file=err)
