@@ -48,6 +48,8 @@ EPISODE_METRIC = "train/return"
 RUN_COLUMNS = ["run_id", "parent_run_id", "agent", "env", "error_rate", "seed", "teacher", "cell_key",
                "participant", "variant", "teacher_model", "teacher_model_params", "episodes_planned",
                "max_episode_steps"]
+#: Per-episode counts: integers wherever every episode has one.
+COUNT_COLUMNS = ("feedback_count", "feedback_cumulative", "feedback_errors", "env_steps", "episode_length")
 #: Bump when the frame's layout changes, so that old cache files are not read.
 SCHEMA_VERSION = 3
 #: The ``teacher_model`` of runs without the tag (every run before teacher models existed).
@@ -271,7 +273,7 @@ def tidy(runs: Sequence[RunRecord], long: pd.DataFrame) -> tuple[pd.DataFrame, d
         return pd.DataFrame(columns=columns), dropped
     frame = pd.concat(frames, ignore_index=True)[columns]
     frame.columns.name = None
-    for col in ("feedback_count", "feedback_cumulative", "feedback_errors", "env_steps", "episode_length"):
+    for col in COUNT_COLUMNS:
         if frame[col].notna().all():
             frame[col] = frame[col].astype(np.int64)
     frame["episode"] = frame["episode"].astype(np.int64)

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from harness import provenance as P
-from reports.data import METRICS, NO_MODEL, RUN_COLUMNS, ReportDataError, RunFrame, RunRecord, Selection
+from reports.data import COUNT_COLUMNS, METRICS, NO_MODEL, RUN_COLUMNS, ReportDataError, RunFrame, RunRecord, Selection
 
 TABLE = "episodes.csv.gz"
 PROVENANCE = "provenance.json"
@@ -185,7 +185,7 @@ def read_record(path: Path) -> Record:
     except (ValueError, TypeError) as exc:
         raise ReportDataError(f"--from {table}: a value is not what a results record holds "
                               f"({str(exc).splitlines()[0]})") from None
-    for col in ("feedback_count", "feedback_cumulative", "feedback_errors", "env_steps", "episode_length"):
+    for col in COUNT_COLUMNS:
         if frame[col].notna().all():
             frame[col] = frame[col].astype(np.int64)
     if frame.empty:
@@ -222,9 +222,10 @@ def combine(sources: Sequence[tuple[str, RunFrame]]) -> RunFrame:
         if clash:
             frame["agent"] = frame["agent"].where(~frame["agent"].isin(clash), frame["agent"] + f" ({name})")
         seen_cells |= {tuple(row) for row in frame[CELL].drop_duplicates().itertuples(index=False)}
-        seen_runs |= set(frame["run_id"])
+        kept = set(frame["run_id"])
+        seen_runs |= kept
         frames.append(frame)
-        runs += [r for r in loaded.selection.runs if r.run_id in set(frame["run_id"])]
+        runs += [r for r in loaded.selection.runs if r.run_id in kept]
         skipped.update(loaded.selection.skipped)
         dropped.update(loaded.dropped)
     selection = Selection(" + ".join(n for n, _ in sources), "", runs, dict(skipped))
