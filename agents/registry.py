@@ -92,8 +92,11 @@ def _same_kind(default: Any, value: Any) -> bool:
 
 def make_agent(name: str, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,
                rng: np.random.Generator | None = None, seed: int | None = None,
-               compute: Compute | None = None, **overrides: Any) -> Agent:
+               compute: Compute | None = None, config: Any | None = None, **overrides: Any) -> Agent:
     """Build a registered agent; randomness from ``rng`` (or a fresh stream from ``seed``).
+
+    ``config`` is the agent's config already resolved (``ResolvedRun.agent_config``), in place of
+    resolving the variant's preset and ``overrides`` again.
 
     ``compute`` (device, matmul precision; default cpu, fp32) is passed only when given, so an
     agent class that predates it still builds on the CPU.
@@ -102,4 +105,7 @@ def make_agent(name: str, observation_space: gym.spaces.Box, action_space: gym.s
         rng = np.random.default_rng(seed)
     entry = get_entry(name)
     extra = {} if compute is None or compute == Compute() else {"compute": compute}
-    return entry.cls(observation_space, action_space, resolve_config(name, overrides), rng, **extra)
+    if config is not None and overrides:
+        raise ValueError("make_agent takes a resolved config or overrides, not both")
+    config = resolve_config(name, overrides) if config is None else config
+    return entry.cls(observation_space, action_space, config, rng, **extra)

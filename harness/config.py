@@ -2,39 +2,56 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass, field
 from typing import Any
 
-from agents.compute import DEVICES, PRECISIONS, Compute, check
+from agents.base import Agent
+from agents.compute import Compute, check
 from agents.registry import get_entry, resolve_config
 from harness.envs import check_env_id
-from harness.presets import get_preset
+from harness.presets import Preset, get_preset
 from harness.teachers.factory import HUMAN_KIND, TeacherConfig
 
 
 class ConfigError(ValueError):
-    """A run or grid configuration that cannot run; the message names what and what was expected."""
+    """A run or grid configuration that cannot run; the message names what and what was expected.
+
+    ``path`` names the setting at fault (``episodes``, ``teacher.error_rate``) where one is, so a
+    command can say which of its flags or keys to fix.
+    """
+
+    def __init__(self, message: str, path: str | None = None) -> None:
+        super().__init__(message)
+        self.path = path
 
 
 @dataclass(frozen=True)
 class RunConfig:
-    """One run: env x agent x teacher x seed x budget."""
+    """One run: env x agent x teacher x seed x budget.
 
-    env_id: str
-    """A gymnasium id with a continuous Box action space."""
-    agent: str
-    """A registered agent name (see ``ppmp agents``)."""
+    Each field is a setting once: ``ppmp run`` and ``ppmp teach`` make their flags from these fields
+    and docstrings (harness/cli/flags.py; ``metadata["flag"]`` only renames or reads one as YAML).
+    """
+
+    env_id: str = field(metadata={"flag": {"option": "--env", "required": True, "metavar": "ID"}})
+    """A gymnasium id with a continuous Box action space, e.g. Pendulum-v1, or module:id to import the module
+    that registers it (my_package.envs:MyEnv-v0)."""
+    agent: str = field(metadata={"flag": {"option": "--agent", "required": True, "metavar": "NAME"}})
+    """A registered agent name (``ppmp agents`` lists them)."""
     seed: int = 0
     """Master seed; env, agent, teacher and evaluation streams are spawned from it."""
     episodes: int = 100
     """Number of training episodes."""
-    teacher: TeacherConfig | None = None
+    teacher: TeacherConfig | None = field(default=None, metadata={"flag": {"skip": True}})
     """The teacher; None = the env's oracle for agents that take feedback, else none."""
-    agent_overrides: dict[str, Any] = field(default_factory=dict)
-    """Agent config fields that differ from the paper's defaults."""
+    agent_overrides: dict[str, Any] = field(default_factory=dict, metadata={
+        "flag": {"option": "--set", "kind": "pairs", "metavar": "KEY=VALUE"}})
+    """Agent config fields that differ from the paper's defaults (YAML values), e.g. --set lr_actor=1e-4;
+    repeatable."""
     eval_every: int = 5
     """Greedy evaluation after every this many training episodes (0: never)."""
     eval_episodes: int = 3
@@ -44,10 +61,11 @@ class RunConfig:
     ``max_episode_steps``); None: the env's own."""
     checkpoint: bool = True
     """Save the final networks as an artifact."""
-    preset: str | None = None
-    """A named set of fidelity switches (``authors``) under ``agent_overrides`` and the teacher's set fields."""
-    env_kwargs: dict[str, Any] = field(default_factory=dict, metadata={"implicit": {}})
-    """Keyword arguments of ``gymnasium.make`` for the env's constructor (e.g. Pendulum's ``g``)."""
+    preset: str | None = field(default=None, metadata={"flag": {"metavar": "NAME"}})
+    """A named set of switches (authors: as the authors' code did; human-like: a teacher fitted to the authors'
+    participants) under ``agent_overrides`` and the teacher's set fields, which win; ``ppmp agents`` lists them."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict, metadata={"implicit": {}, "flag": {"metavar": "YAML"}})
+    """Keyword arguments of ``gymnasium.make`` for the env's constructor, as a YAML mapping (e.g. '{g: 9.81}')."""
     precision: str = field(default="fp32", metadata={"implicit": "fp32"})
     """Matrix products of the learning step in fp32, or bf16 (fp32 master weights and Adam state;
     AMX CPUs or GPUs). Part of ``cell_key`` when not fp32: bf16 rounds differently."""
@@ -58,54 +76,36 @@ class RunConfig:
     def compute(self) -> Compute:
         return Compute(self.device, self.precision)
 
-    def validate(self) -> None:
-        """Raise ConfigError with a one-line reason for any bad value."""
+    def resolve(self) -> ResolvedRun:
+        """Check every value and fill in every default, once: what the loop, tracker and grid read.
+
+        Raises ConfigError with a one-line reason (and the setting's ``path``) for any bad value.
+        """
+        _check_budget(self)
         try:
             if not isinstance(self.env_kwargs, dict) or not all(isinstance(k, str) for k in self.env_kwargs):
-                raise ConfigError(f"env_kwargs must be a mapping of keyword names to values, got "
-                                  f"{self.env_kwargs!r}")
+                raise ConfigError(f"env_kwargs: expected a mapping of keyword names to values, got "
+                                  f"{self.env_kwargs!r}", "env_kwargs")
             check_env_id(self.env_id, self.env_kwargs)
-            entry = get_entry(self.agent)
-            resolve_config(self.agent, self.effective_agent_overrides())
-            self.resolved_teacher().validate(self.env_id)
-            envs = get_preset(self.preset).envs if self.preset is not None else ()
-            if envs and self.env_id not in envs:
-                raise ValueError(f"preset {self.preset} is defined for {', '.join(envs)} only, got {self.env_id}")
-            cls = entry.cls
-            check(self.compute(), self.agent, getattr(cls, "devices", DEVICES), getattr(cls, "precisions", PRECISIONS))
+            cls = get_entry(self.agent).cls
+            preset = get_preset(self.preset) if self.preset is not None else None
+            if preset is not None and preset.envs and self.env_id not in preset.envs:
+                raise ConfigError(f"preset {self.preset} is defined for {', '.join(preset.envs)} only, "
+                                  f"got {self.env_id}", "preset")
+            overrides = dict(self.agent_overrides) if preset is None else \
+                {**preset.agent_fields(cls.config_cls), **self.agent_overrides}
+            agent_config = resolve_config(self.agent, overrides)
+            teacher = self._teacher(cls, preset)
+            teacher.validate(self.env_id)
+            check(self.compute(), self.agent, cls.devices, cls.precisions)
+        except ConfigError:
+            raise
         except (ValueError, TypeError) as exc:
             raise ConfigError(str(exc)) from None
-        if not isinstance(self.episodes, int) or self.episodes <= 0:
-            raise ConfigError(f"episodes must be a positive integer, got {self.episodes!r}")
-        if self.eval_every < 0 or self.eval_episodes < 0:
-            raise ConfigError("eval_every and eval_episodes must be >= 0")
-        if self.max_episode_steps is not None and self.max_episode_steps <= 0:
-            raise ConfigError(f"max_episode_steps must be positive, got {self.max_episode_steps}")
-        del entry
-
-    def effective_agent_overrides(self) -> dict[str, Any]:
-        """The preset's agent fields, then ``agent_overrides`` over them (explicit settings win)."""
-        if self.preset is None:
-            return dict(self.agent_overrides)
-        config_cls = get_entry(self.agent).cls.config_cls  # type: ignore[attr-defined]
-        return {**get_preset(self.preset).agent_fields(config_cls), **self.agent_overrides}
-
-    def resolved_teacher(self) -> TeacherConfig:
-        cls = get_entry(self.agent).cls
-        teacher = self.teacher or TeacherConfig(kind="oracle" if cls.takes_feedback else "none")
-        if self.preset is not None and teacher.kind not in ("none", HUMAN_KIND):
-            fields = get_preset(self.preset).teacher_fields(self.env_id, cls.config_cls)  # type: ignore[attr-defined]
-            unset = {k: v for k, v in fields.items() if getattr(teacher, k) is None}
-            teacher = dataclasses.replace(teacher, **unset)
-        return teacher.resolved(self.env_id, cls.assumes_resolution)
-
-    def resolved(self) -> dict[str, Any]:
-        """The fully resolved configuration (every default filled in) as plain data."""
-        agent_cfg = dataclasses.asdict(resolve_config(self.agent, self.effective_agent_overrides()))
-        return {
+        data = {
             "env": self.env_id,
-            "agent": {"name": self.agent, **agent_cfg},
-            "teacher": dataclasses.asdict(self.resolved_teacher()),
+            "agent": {"name": self.agent, **dataclasses.asdict(agent_config)},
+            "teacher": dataclasses.asdict(teacher),
             "seed": self.seed,
             "episodes": self.episodes,
             "eval": {"every": self.eval_every, "episodes": self.eval_episodes},
@@ -114,20 +114,83 @@ class RunConfig:
             "precision": self.precision,
             "device": self.device,
         }
+        return ResolvedRun(self, agent_config, teacher, _hashed_key(data, cls.config_cls), data)
+
+    def validate(self) -> None:
+        """Raise ConfigError with a one-line reason for any bad value (``resolve`` without its result)."""
+        self.resolve()
+
+    def effective_agent_overrides(self) -> dict[str, Any]:
+        """The preset's agent fields, then ``agent_overrides`` over them (explicit settings win)."""
+        if self.preset is None:
+            return dict(self.agent_overrides)
+        config_cls = get_entry(self.agent).cls.config_cls
+        return {**get_preset(self.preset).agent_fields(config_cls), **self.agent_overrides}
+
+    def resolved_teacher(self) -> TeacherConfig:
+        """The teacher with every default filled in (unchecked: ``resolve`` checks it)."""
+        cls = get_entry(self.agent).cls
+        return self._teacher(cls, get_preset(self.preset) if self.preset is not None else None)
+
+    def _teacher(self, cls: type[Agent], preset: Preset | None) -> TeacherConfig:
+        teacher = self.teacher or TeacherConfig(kind="oracle" if cls.takes_feedback else "none")
+        if preset is not None and teacher.kind not in ("none", HUMAN_KIND):
+            fields = preset.teacher_fields(self.env_id, cls.config_cls)
+            unset = {k: v for k, v in fields.items() if getattr(teacher, k) is None}
+            teacher = dataclasses.replace(teacher, **unset)
+        return teacher.resolved(self.env_id, cls.assumes_resolution)
+
+    def resolved(self) -> dict[str, Any]:
+        """The fully resolved configuration (every default filled in) as plain data."""
+        return self.resolve().as_dict()
 
     def cell_key(self) -> str:
         """The hash of the resolved config, without fields at their ``implicit`` value (see below)."""
-        resolved = self.resolved()
-        agent_cls = get_entry(self.agent).cls.config_cls  # type: ignore[attr-defined]
-        for section, cls in (("agent", agent_cls), ("teacher", TeacherConfig)):
-            for name, value in implicit_values(cls).items():
-                if resolved[section].get(name, value) == value:
-                    resolved[section].pop(name, None)
-        for f in dataclasses.fields(RunConfig):
-            if "implicit" in f.metadata and (not f.metadata.get("cell_key", True)
-                                             or resolved.get(f.name) == f.metadata["implicit"]):
-                resolved.pop(f.name, None)
-        return cell_key(resolved)
+        return self.resolve().key
+
+
+@dataclass(frozen=True)
+class ResolvedRun:
+    """A RunConfig checked and resolved once (``RunConfig.resolve``); the loop, tracker and grid only read it."""
+
+    config: RunConfig
+    """The settings as given."""
+    agent_config: Any
+    """The agent's config dataclass: the paper's defaults, the variant's, the preset's, then ``agent_overrides``."""
+    teacher: TeacherConfig
+    """The teacher with every None filled in for the env and agent."""
+    key: str
+    """``cell_key``: the stable hash of the resolved settings that makes a grid resumable."""
+    data: dict[str, Any] = field(repr=False)
+    """The resolved settings as plain data; read them through ``as_dict``, which copies."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """The resolved settings as plain data (a fresh copy): env, agent fields, teacher, budget, compute."""
+        return copy.deepcopy(self.data)
+
+
+def _check_budget(config: RunConfig) -> None:
+    for name, low in (("episodes", 1), ("eval_every", 0), ("eval_episodes", 0), ("max_episode_steps", 1)):
+        value = getattr(config, name)
+        if value is None and name == "max_episode_steps":
+            continue
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            expected = "a positive integer" if low else "an integer >= 0"
+            raise ConfigError(f"{name}: expected {expected}, got {value!r}", name)
+
+
+def _hashed_key(resolved: dict[str, Any], agent_config_cls: type) -> str:
+    """``cell_key`` of resolved settings, without fields at their ``implicit`` value (see below)."""
+    resolved = copy.deepcopy(resolved)
+    for section, cls in (("agent", agent_config_cls), ("teacher", TeacherConfig)):
+        for name, value in implicit_values(cls).items():
+            if resolved[section].get(name, value) == value:
+                resolved[section].pop(name, None)
+    for f in dataclasses.fields(RunConfig):
+        if "implicit" in f.metadata and (not f.metadata.get("cell_key", True)
+                                         or resolved.get(f.name) == f.metadata["implicit"]):
+            resolved.pop(f.name, None)
+    return cell_key(resolved)
 
 
 def implicit_values(config_cls: type) -> dict[str, Any]:

@@ -8,9 +8,9 @@ give the honest learning curve beside the noisy training return.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import functools
 import io
+import json
 import logging
 import tempfile
 import time
@@ -24,7 +24,7 @@ import torch
 import yaml
 
 from agents import Agent, Transition, make_agent
-from harness.config import RunConfig, flatten
+from harness.config import ResolvedRun, RunConfig, flatten
 from harness.envs import make_env
 from harness.teachers import FeedbackContext, Teacher, make_teacher
 from harness.teachers.base import EndSession
@@ -100,26 +100,30 @@ class RunResult:
         return [(r.episode, r.eval_return) for r in self.records if r.eval_return is not None]
 
 
-def run_tags(config: RunConfig, teacher_name: str | None = None) -> dict[str, str]:
+def run_tags(config: RunConfig | ResolvedRun, teacher_name: str | None = None) -> dict[str, str]:
     """The tags every run carries (the schema of harness/tracking.py, README "What a run records")."""
-    teacher = config.resolved_teacher()
+    run = config if isinstance(config, ResolvedRun) else config.resolve()
+    teacher = run.teacher
     tags = {
-        "agent": config.agent,
-        "env": config.env_id,
+        "agent": run.config.agent,
+        "env": run.config.env_id,
         "error_rate": str(teacher.error_rate),
-        "seed": str(config.seed),
+        "seed": str(run.config.seed),
         "teacher": teacher_name or teacher.kind,
         "teacher.model": model_label(teacher.model),
-        "cell_key": config.cell_key(),
+        "cell_key": run.key,
     }
-    if config.preset is not None:
-        tags["preset"] = config.preset
+    if run.config.preset is not None:
+        tags["preset"] = run.config.preset
     return tags
 
 
-def run_name(config: RunConfig) -> str:
+def run_name(config: RunConfig | ResolvedRun) -> str:
     """Readable in the MLflow UI: ``ppmp Pendulum-v1 err=0.1 seed=3`` (then the teacher model, if any)."""
-    teacher = config.resolved_teacher()
+    if isinstance(config, ResolvedRun):
+        config, teacher = config.config, config.teacher
+    else:
+        teacher = config.resolved_teacher()
     name = f"{config.agent} {config.env_id} err={teacher.error_rate:g} seed={config.seed}"
     return name if teacher.model is None else f"{name} {model_label(teacher.model)}"
 
@@ -165,10 +169,11 @@ class Run:
     dynamics (tests check the returns are identical).
     """
 
-    def __init__(self, config: RunConfig, tracker: Tracker | None = None,
+    def __init__(self, config: RunConfig | ResolvedRun, tracker: Tracker | None = None,
                  on_episode: Callable[[EpisodeRecord], None] | None = None,
                  teacher: Teacher | None = None, render_mode: str | None = None) -> None:
-        config.validate()
+        self.resolved = resolved = config if isinstance(config, ResolvedRun) else config.resolve()
+        config = resolved.config
         self.config, self.tracker, self.on_episode = config, tracker, on_episode
         self.start = time.perf_counter()
         self.streams = Streams.from_seed(config.seed)
@@ -176,20 +181,18 @@ class Run:
         self.env = make_env(config.env_id, render_mode, config.max_episode_steps, config.env_kwargs)
         self.eval_env = make_env(config.env_id, None, config.max_episode_steps, config.env_kwargs)
         self.agent = make_agent(config.agent, self.env.observation_space, self.env.action_space,
-                                rng=self.streams.agent, compute=config.compute(),
-                                **config.effective_agent_overrides())
+                                rng=self.streams.agent, compute=config.compute(), config=resolved.agent_config)
         if teacher is None:
-            teacher = make_teacher(config.resolved_teacher(), config.env_id, self.env.action_space,
-                                   self.streams.teacher)
+            teacher = make_teacher(resolved.teacher, config.env_id, self.env.action_space, self.streams.teacher)
         self.teacher = teacher
         attach = getattr(teacher, "attach", None)
         if callable(attach):
             attach(self.env)
         self.eval_seeds = self.streams.eval.integers(0, 2**31 - 1, size=config.eval_episodes)
         if tracker is not None:
-            tracker.set_tags(run_tags(config, teacher.name))
-            tracker.log_params(flatten(config.resolved()))
-            tracker.log_text(yaml.safe_dump(config.resolved(), sort_keys=False), "config.yaml")
+            tracker.set_tags(run_tags(resolved, teacher.name))
+            tracker.log_params(flatten(resolved.as_dict()))
+            tracker.log_text(yaml.safe_dump(resolved.as_dict(), sort_keys=False), "config.yaml")
         self.records: list[EpisodeRecord] = []
         self.env_steps = self.cumulative = 0
         self.episode = 0
@@ -282,13 +285,13 @@ class Run:
         if self.tracker is not None and self.config.checkpoint:
             with tempfile.TemporaryDirectory() as tmp:
                 path = Path(tmp) / "checkpoint.pt"
-                torch.save({"agent": self.config.agent, "config": self.config.resolved(),
+                torch.save({"agent": self.config.agent, "config": self.resolved.as_dict(),
                             "state": self.agent.state_dict(include_optimizers=False)}, path)
                 self.tracker.log_file(path)
         return RunResult(self.records, self.agent, time.perf_counter() - self.start, self.ended_by)
 
 
-def train(config: RunConfig, tracker: Tracker | None = None,
+def train(config: RunConfig | ResolvedRun, tracker: Tracker | None = None,
           on_episode: Callable[[EpisodeRecord], None] | None = None,
           teacher: Teacher | None = None, render_mode: str | None = None) -> RunResult:
     """Run one configuration to the end, logging per episode to ``tracker``.
@@ -307,7 +310,7 @@ def train(config: RunConfig, tracker: Tracker | None = None,
     return run.result()
 
 
-def train_seeds(configs: Sequence[RunConfig], trackers: Sequence[Tracker | None] | None = None,
+def train_seeds(configs: Sequence[RunConfig | ResolvedRun], trackers: Sequence[Tracker | None] | None = None,
                 on_episode: Callable[[int, EpisodeRecord], None] | None = None) -> list[RunResult]:
     """Train several seeds of one cell in one process, in lockstep, their updates batched.
 
@@ -322,11 +325,12 @@ def train_seeds(configs: Sequence[RunConfig], trackers: Sequence[Tracker | None]
     trackers = list(trackers) if trackers is not None else [None] * len(configs)
     if len(trackers) != len(configs):
         raise ValueError(f"{len(configs)} configs but {len(trackers)} trackers")
-    if len({dataclasses.replace(c, seed=0).cell_key() for c in configs}) > 1:
+    resolved = [c if isinstance(c, ResolvedRun) else c.resolve() for c in configs]
+    if len({json.dumps({**r.as_dict(), "seed": 0}, sort_keys=True, default=str) for r in resolved}) > 1:
         raise ValueError("train_seeds needs configs that differ only in their seed")
     runs: list[Run] = []
     try:
-        for i, (config, tracker) in enumerate(zip(configs, trackers)):
+        for i, (config, tracker) in enumerate(zip(resolved, trackers)):
             callback = None if on_episode is None else functools.partial(on_episode, i)
             runs.append(Run(config, tracker, callback))
         batch = BatchedActorCritic([r.agent for r in runs]) if len(runs) > 1 and batchable(runs[0].agent) \

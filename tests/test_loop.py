@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from agents import make_agent
-from harness.config import RunConfig
+from harness.config import RunConfig, flatten
 from harness.loop import Streams, train
 from harness.tracking import MemoryTracker
 from tests.conftest import TINY
@@ -88,12 +88,50 @@ def test_agent_draws_nothing_from_the_global_torch_rng():
 def test_config_validation_messages():
     from harness.config import ConfigError
 
-    with pytest.raises(ConfigError, match="episodes must be a positive integer"):
+    with pytest.raises(ConfigError, match="episodes: expected a positive integer, got 0") as info:
         RunConfig("Pendulum-v1", "ddpg", episodes=0).validate()
+    assert info.value.path == "episodes"
+    with pytest.raises(ConfigError, match="eval_every: expected an integer >= 0, got -1"):
+        RunConfig("Pendulum-v1", "ddpg", eval_every=-1).validate()
     with pytest.raises(ConfigError, match="unknown agent"):
         RunConfig("Pendulum-v1", "nope").validate()
     with pytest.raises(ConfigError, match="unknown ddpg config field"):
         RunConfig("Pendulum-v1", "ddpg", agent_overrides={"lr": 1}).validate()
+
+
+def test_one_train_call_resolves_the_config_once(monkeypatch):
+    """The loop, its tags and its params read one ResolvedRun; nothing resolves the agent config again."""
+    import agents.registry
+    import harness.config
+
+    calls = []
+    real = agents.registry.resolve_config
+
+    def counting(name, overrides=None):
+        calls.append(name)
+        return real(name, overrides)
+
+    monkeypatch.setattr(harness.config, "resolve_config", counting)
+    monkeypatch.setattr(agents.registry, "resolve_config", counting)
+    config = tiny(seed=4)
+    tracker = MemoryTracker()
+    result = train(config, tracker)
+    assert calls == [config.agent]
+    resolved = config.resolve()
+    assert tracker.tags["cell_key"] == resolved.key == config.cell_key()
+    assert tracker.params == flatten(resolved.as_dict())
+    again = train(resolved)  # a ResolvedRun trains as its RunConfig does
+    assert again.train_returns == result.train_returns
+
+
+def test_resolved_run_cannot_be_changed_through_its_data():
+    resolved = tiny().resolve()
+    data = resolved.as_dict()
+    data["agent"]["lr_actor"] = 1.0
+    data["episodes"] = 999
+    assert resolved.as_dict()["episodes"] == tiny().episodes
+    assert resolved.as_dict()["agent"]["lr_actor"] != 1.0
+    assert resolved.key == tiny().cell_key()
 
 
 def test_cell_key_is_stable_and_sensitive():
