@@ -101,7 +101,7 @@ class RunConfig:
         except ConfigError:
             raise
         except (ValueError, TypeError) as exc:
-            raise ConfigError(str(exc)) from None
+            raise ConfigError(str(exc), getattr(exc, "path", None)) from None
         data = {
             "env": self.env_id,
             "agent": {"name": self.agent, **dataclasses.asdict(agent_config)},

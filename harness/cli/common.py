@@ -34,12 +34,11 @@ def add_store_options(p: argparse.ArgumentParser, experiment: str | None) -> Non
 
 
 def add_compute_options(p: argparse.ArgumentParser) -> None:
-    """``--device`` and ``--precision`` (RunConfig.device / .precision; agents/compute.py checks them)."""
-    p.add_argument("--device", default="cpu", metavar="DEVICE",
-                   help="torch device of the agents: cpu (default), cuda or cuda:N; not part of cell_key")
-    p.add_argument("--precision", default="fp32", choices=["fp32", "bf16"],
-                   help="matrix products of the learning step: fp32 (default) or bf16 (AMX CPUs, GPUs; "
-                        "fp32 master weights and Adam state); bf16 cells have their own cell_key")
+    """``--device`` and ``--precision``: RunConfig's fields, as ``ppmp run`` has them (agents/compute.py checks them)."""
+    from harness.cli.flags import add_flags, flags_of
+    from harness.config import RunConfig
+
+    add_flags(p, flags_of(RunConfig, only=("device", "precision")))
 
 
 def check_compute(device: str, precision: str) -> None:
@@ -49,15 +48,6 @@ def check_compute(device: str, precision: str) -> None:
     error = capability_error(device, precision)
     if error is not None:
         raise CliError(error)
-
-
-def add_preset_option(p: argparse.ArgumentParser) -> None:
-    """--preset NAME: a named set of fidelity switches; --set and teacher options win over it."""
-    from harness.presets import preset_names
-
-    p.add_argument("--preset", default=None, choices=preset_names(),
-                   help="switches as a set: authors = as the authors' code did, human-like = a teacher fitted to "
-                        "the authors' participants (Pendulum) (explicit --set wins; `ppmp agents` lists them)")
 
 
 def existing_store(tracking_uri: str | None, hint: str) -> str:
@@ -95,7 +85,6 @@ def bounded(cast: type, low: float | None, high: float | None, expected: str):
     return convert
 
 
-probability = bounded(float, 0.0, 1.0, "a number in [0, 1]")
 positive_int = bounded(int, 1, None, "a positive integer")
 port_number = bounded(int, 1, 65535, "a port number in 1-65535")
 

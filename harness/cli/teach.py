@@ -6,8 +6,9 @@ import argparse
 import re
 import sys
 
-from harness.cli.common import (CliError, add_preset_option, add_store_options, one_torch_thread, positive_int,
-                                progress_bar)
+from harness.cli.common import CliError, add_store_options, one_torch_thread, positive_int, progress_bar
+from harness.cli.flags import add_flags, flag_error, flags_of, values
+from harness.config import RunConfig
 from harness.teachers.keymap import help_text
 
 PARTICIPANT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -19,6 +20,14 @@ recorded run is tracked like any other (experiment 'human', tags teacher=human, 
 and every feedback event (episode, step, h, wall time) is saved on it as session.json.
 --replay runs a recorded session again without a window and checks that it gives the same returns.
 """
+
+
+#: RunConfig's fields that a teaching session takes, with the session's own defaults (the teacher is the person).
+TEACH_FLAGS = flags_of(RunConfig, defaults={"agent": "ppmp", "env_id": "Pendulum-v1", "episodes": 20},
+                       only=("agent", "env_id", "seed", "episodes", "eval_every", "eval_episodes", "max_episode_steps",
+                             "agent_overrides", "preset"),
+                       helps={"seed": "seed of the first recorded run; run i uses seed + i",
+                              "episodes": "episodes per run"})
 
 
 def fps_value(text: str) -> float:
@@ -35,24 +44,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("teach", help="give corrective feedback from the keyboard (human teacher)",
                        description=DESCRIPTION, epilog=help_text(),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agent", default="ppmp", help="a registered agent (default: ppmp)")
-    p.add_argument("--env", default="Pendulum-v1", help="gymnasium id (default: Pendulum-v1)")
+    add_flags(p, TEACH_FLAGS[:1])
     p.add_argument("--participant", default=None, metavar="ID",
                    help="who teaches (letters, digits, _ . -); required unless --replay")
-    p.add_argument("--episodes", type=positive_int, default=20, help="episodes per run (default: 20)")
+    add_flags(p, TEACH_FLAGS[1:])
     p.add_argument("--fps", type=fps_value, default=20.0, help="env steps per second to start at (default: 20)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the first recorded run; run i uses seed + i")
     p.add_argument("--runs", type=positive_int, default=None,
                    help="recorded runs (default: 1, or 4 with --protocol paper)")
     p.add_argument("--protocol", choices=("none", "paper"), default="none",
                    help="paper: one demo episode with the oracle's feedback, one practice run (neither "
                         "recorded), then the recorded runs")
-    p.add_argument("--eval-every", type=int, default=5, help="greedy evaluation every N episodes (0: never)")
-    p.add_argument("--eval-episodes", type=int, default=3)
-    p.add_argument("--max-episode-steps", type=positive_int, default=None)
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="agent config override (YAML value), e.g. --set lr_actor=0.001; repeatable")
-    add_preset_option(p)
     p.add_argument("--replay", default=None, metavar="SESSION",
                    help="replay a recorded session (a session.json file or the id of a human run in the store)")
     p.add_argument("--show", action="store_true", help="with --replay: show the replay in the window")
@@ -63,8 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def handle(args: argparse.Namespace) -> int:
     if args.replay is not None:
         return _replay(args)
-    from harness.cli.run import parse_overrides
-    from harness.config import ConfigError, RunConfig
+    from harness.config import ConfigError
     from harness.teach import SessionError, env_keymap, human_config, plan_session
     from harness.teachers.experts import EXPERTS
 
@@ -73,16 +73,15 @@ def handle(args: argparse.Namespace) -> int:
     if not PARTICIPANT.match(args.participant):
         raise CliError(f"--participant must be 1-64 letters, digits, _ . - (starting with a letter or digit), "
                        f"got {args.participant!r}")
-    base = RunConfig(env_id=args.env, agent=args.agent, seed=args.seed, episodes=args.episodes,
-                     agent_overrides=parse_overrides(args.set), eval_every=args.eval_every,
-                     eval_episodes=args.eval_episodes, max_episode_steps=args.max_episode_steps,
-                     preset=args.preset)
+    base = RunConfig(**values(args, TEACH_FLAGS))
     try:
         human_config(base).validate()
         keymap = env_keymap(args.env)
         runs = args.runs or (4 if args.protocol == "paper" else 1)
         phases = plan_session(args.protocol, runs, args.seed, args.episodes)
-    except (ConfigError, SessionError) as exc:
+    except ConfigError as exc:
+        raise CliError(flag_error(exc, TEACH_FLAGS)) from None
+    except SessionError as exc:
         raise CliError(str(exc)) from None
     if args.protocol == "paper" and args.env not in EXPERTS:
         raise CliError(f"--protocol paper demonstrates with the synthetic oracle, and {args.env!r} has none; "

@@ -22,15 +22,23 @@ TEACHER_KINDS = ("oracle", "partial", "none")
 HUMAN_KIND = "human"
 
 
+class TeacherConfigError(ValueError):
+    """A teacher setting that cannot teach; ``path`` is the setting (``teacher.error_rate``)."""
+
+    def __init__(self, name: str, message: str) -> None:
+        super().__init__(message if name == "kind" else f"{name}: {message}")
+        self.path = f"teacher.{name}"
+
+
 @dataclass(frozen=True)
 class TeacherConfig:
     """Which teacher gives feedback and how; None fields take the env's/agent's default."""
 
-    kind: str = "oracle"
+    kind: str = field(default="oracle", metadata={"flag": {"option": "--teacher", "metavar": "KIND"}})
     """oracle (the env's expert), partial (LunarLander: can fly, cannot land), none, or human."""
-    error_rate: float = 0.0
+    error_rate: float = field(default=0.0, metadata={"flag": {"option": "--error-rate"}})
     """Probability that a feedback signal is erroneous, in [0, 1]."""
-    error_model: str = "vector"
+    error_model: str = field(default="vector", metadata={"flag": {"option": "--error-model"}})
     """vector (negate the whole h, the reference code) or per_dim (flip each component, D-COACH)."""
     resolution: float | None = None
     """d as a fraction of the action range; None = 0.125, or 0 for agents that assume no d (D-COACH)."""
@@ -43,8 +51,11 @@ class TeacherConfig:
     zero_feedback: bool | None = field(default=None, metadata={"implicit": False})
     """Give h = 0 (a feedback event with nothing to correct) when the coin lands but every channel is
     within d, as the authors' oracle did; None = False (no feedback then). Agents see an all-zero h."""
-    model: dict[str, Any] | None = field(default=None, metadata={"implicit": None})
-    """Teacher models (harness/teachers/models.py) by name, e.g. {"delay": 8, "lapses": {"on": 0.9}}; None: none."""
+    model: dict[str, Any] | None = field(default=None, metadata={
+        "implicit": None, "flag": {"option": "--teacher-model", "kind": "pairs", "metavar": "MODEL=VALUE"}})
+    """Teacher models (harness/teachers/models.py) by name, e.g. {"delay": 8, "lapses": {"on": 0.9}}; None: none.
+    On the command line one MODEL=VALUE (YAML) per model, e.g. --teacher-model delay=8
+    --teacher-model 'lapses={on: 0.9, off: 0.8}'; they compose."""
 
     def resolved(self, env_id: str, assumes_resolution: bool = True) -> "TeacherConfig":
         """Every None filled in for ``env_id``; a valid model spec with every field (bad ones stay for validate)."""
@@ -68,18 +79,22 @@ class TeacherConfig:
         )
 
     def validate(self, env_id: str) -> None:
+        """Raise TeacherConfigError (with the field's ``teacher.`` path) for a value that cannot teach ``env_id``."""
         if self.kind not in (*TEACHER_KINDS, HUMAN_KIND):
-            raise ValueError(f"unknown teacher {self.kind!r}; expected one of: {', '.join(TEACHER_KINDS)}, "
-                             f"{HUMAN_KIND}")
-        if not 0.0 <= self.error_rate <= 1.0:
-            raise ValueError(f"error rate {self.error_rate} is outside [0, 1]")
+            raise TeacherConfigError("kind", f"unknown teacher {self.kind!r}; expected one of: "
+                                     f"{', '.join(TEACHER_KINDS)}, {HUMAN_KIND}")
+        if isinstance(self.error_rate, bool) or not isinstance(self.error_rate, (int, float)) or \
+                not 0.0 <= self.error_rate <= 1.0:
+            raise TeacherConfigError("error_rate", f"expected a number in [0, 1], got {self.error_rate!r}")
         if self.error_model not in ERROR_MODELS:
-            raise ValueError(f"unknown error model {self.error_model!r}; expected one of: {', '.join(ERROR_MODELS)}")
+            raise TeacherConfigError("error_model", f"unknown error model {self.error_model!r}; expected one of: "
+                                     f"{', '.join(ERROR_MODELS)}")
         if self.kind == "oracle" and env_id not in EXPERTS:
-            raise ValueError(f"no synthetic oracle for {env_id!r}; oracles exist for: {', '.join(EXPERTS)} "
-                             "(use --teacher none)")
+            raise TeacherConfigError("kind", f"no synthetic oracle for {env_id!r}; oracles exist for: "
+                                     f"{', '.join(EXPERTS)} (use --teacher none)")
         if self.kind == "partial" and env_id not in PARTIAL_EXPERTS:
-            raise ValueError(f"no partial oracle for {env_id!r}; it exists for: {', '.join(PARTIAL_EXPERTS)}")
+            raise TeacherConfigError("kind", f"no partial oracle for {env_id!r}; it exists for: "
+                                     f"{', '.join(PARTIAL_EXPERTS)}")
         self.validate_model(env_id)
 
     def validate_model(self, env_id: str) -> None:
