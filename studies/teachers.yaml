@@ -8,8 +8,8 @@
 # agent assumes; quit: silent once a training episode returns -400 or better.
 # Every agent at a seed meets the same lapses, delays and mistakes (each model draws its own stream).
 # Feedback ends at episode 50 (the default schedule), so the last 10 episodes show what was learnt.
-#   ppmp grid studies/teachers.yaml --experiment teachers -j 2     (about 41 min on 2 idle cores:
-#                                                                   82 CPU min, README has it)
+#   ppmp grid studies/teachers.yaml --experiment teachers -j 2     (measured: 19 min on 2 cores;
+#                                                                   record: docs/teachers/study/)
 #   python -m studies.teachers_table --experiment teachers         (the README table)
 agents: [ppmp, dcoach]
 envs: [Pendulum-v1]
