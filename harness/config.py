@@ -95,6 +95,8 @@ class RunConfig:
             overrides = dict(self.agent_overrides) if preset is None else \
                 {**preset.agent_fields(cls.config_cls), **self.agent_overrides}
             agent_config = resolve_config(self.agent, overrides)
+            if self.teacher is not None:  # as given: resolving a kind-none teacher zeroes its error rate
+                self.teacher.validate(self.env_id)
             teacher = self._teacher(cls, preset)
             teacher.validate(self.env_id)
             check(self.compute(), self.agent, cls.devices, cls.precisions)

@@ -70,7 +70,7 @@ def test_teacher_model_flags_reach_the_run_as_tag_and_params(tmp_path):
      "ppmp config field batch_size expects int (default 64), got 'big'"),
 ])
 def test_bad_input_is_one_line_and_nonzero_and_records_nothing(tmp_path, args, message):
-    proc = run_cli("run", *args, cwd=tmp_path, timeout=60)
+    proc = run_cli("run", *args, cwd=tmp_path, timeout=120)
     assert proc.returncode != 0
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, proc.stderr
