@@ -427,10 +427,14 @@ class RayExecutor(Executor):
         events = None
         try:
             from ray.util.queue import Empty, Queue
+            from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
             if not self.workers:
                 self.workers = self.cluster_cpus()
-            events = Queue(actor_options={"num_cpus": 0})
+            # The events queue lives on the driver's node: a worker node that dies must not take every
+            # cell's events with it.
+            here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
+            events = Queue(actor_options={"num_cpus": 0, "scheduling_strategy": here})
             remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
             pending = deque(tasks)
             ledger = _Ledger()

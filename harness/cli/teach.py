@@ -76,15 +76,15 @@ def handle(args: argparse.Namespace) -> int:
     base = RunConfig(**values(args, TEACH_FLAGS))
     try:
         human_config(base).validate()
-        keymap = env_keymap(args.env)
+        keymap = env_keymap(args.env_id)
         runs = args.runs or (4 if args.protocol == "paper" else 1)
         phases = plan_session(args.protocol, runs, args.seed, args.episodes)
     except ConfigError as exc:
         raise CliError(flag_error(exc, TEACH_FLAGS)) from None
     except SessionError as exc:
         raise CliError(str(exc)) from None
-    if args.protocol == "paper" and args.env not in EXPERTS:
-        raise CliError(f"--protocol paper demonstrates with the synthetic oracle, and {args.env!r} has none; "
+    if args.protocol == "paper" and args.env_id not in EXPERTS:
+        raise CliError(f"--protocol paper demonstrates with the synthetic oracle, and {args.env_id!r} has none; "
                        f"oracles exist for: {', '.join(EXPERTS)}")
     return _teach(args, base, keymap, phases)
 
@@ -100,7 +100,7 @@ def _teach(args, base, keymap, phases) -> int:
         raise CliError(str(exc)) from None
     one_torch_thread()
     try:  # the window first: without a display nothing is created in the store
-        window = open_window(f"ppmp teach: {args.env} ({args.participant})")
+        window = open_window(f"ppmp teach: {args.env_id} ({args.participant})")
     except HumanUIError as exc:
         raise CliError(str(exc)) from None
     recorded = [p for p in phases if p.tracked]
