@@ -58,20 +58,19 @@ def resolve_config(name: str, overrides: dict[str, Any] | None = None) -> Any:
     entry = get_entry(name)
     config_cls = entry.cls.config_cls  # type: ignore[attr-defined]
     values = {**entry.preset, **(overrides or {})}
-    known = {f.name: f for f in dataclasses.fields(config_cls)}
+    known = config_fields(config_cls)
     unknown = sorted(set(values) - set(known))
     if unknown:
         raise ValueError(f"unknown {name} config field(s) {', '.join(unknown)}; "
                          f"expected some of: {', '.join(known)}")
     cleaned = {}
     for key, value in values.items():
-        default = known[key].default
+        try:
+            value = coerce_field(config_cls, key, value)
+        except ValueError as exc:
+            raise ValueError(f"{name} config field {key}: {exc}") from None
         # YAML/CLI give lists where the dataclass holds tuples.
-        value = tuple(value) if isinstance(default, tuple) and isinstance(value, list) else value
-        if not _same_kind(default, value):
-            raise ValueError(f"{name} config field {key} expects {type(default).__name__} "
-                             f"(default {default!r}), got {value!r}")
-        cleaned[key] = value
+        cleaned[key] = tuple(value) if isinstance(known[key].default, tuple) else value
     config = config_cls(**cleaned)
     hidden = getattr(config, "hidden", (1,))
     if not hidden or not all(isinstance(h, int) and h > 0 for h in hidden):
@@ -79,15 +78,54 @@ def resolve_config(name: str, overrides: dict[str, Any] | None = None) -> Any:
     return config
 
 
-def _same_kind(default: Any, value: Any) -> bool:
-    """A value fits a field if it has the default's type (an int is fine where a float is)."""
-    if default is None or isinstance(default, bool):
-        return default is None or isinstance(value, bool)
-    if isinstance(default, float):
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if isinstance(default, int):
-        return isinstance(value, int) and not isinstance(value, bool)
-    return isinstance(value, type(default))
+def config_fields(agent_or_config: str | type) -> dict[str, dataclasses.Field]:
+    """The fields of a registered agent's config dataclass (by agent name), or of a config dataclass."""
+    if isinstance(agent_or_config, str):
+        agent_or_config = get_entry(agent_or_config).cls.config_cls  # type: ignore[attr-defined]
+    return {f.name: f for f in dataclasses.fields(agent_or_config)}
+
+
+def coerce_field(agent_or_config: str | type, name: str, value: Any) -> Any:
+    """``value`` checked against the default of the config field ``name``, in the form a config holds.
+
+    The one check of a config value (grid overrides, a study's search space, resolve_config):
+    an int is fine where the default is a float and becomes a float (so ``lr: 1`` and ``lr: 1.0``
+    give one cell_key), a tuple field takes a list (returned as a list; a list of integers where
+    the default holds integers). Raises ValueError "expected an integer / a number / true or false /
+    a list / a list of integers / a string, got ...", or one naming the fields for an unknown ``name``.
+    """
+    fields = config_fields(agent_or_config)
+    if name not in fields:
+        label = agent_or_config if isinstance(agent_or_config, str) else agent_or_config.__name__
+        raise ValueError(f"not a field of the {label} config; expected one of: {', '.join(fields)}")
+    default = fields[name].default
+
+    def bad(expected: str) -> ValueError:
+        return ValueError(f"expected {expected}, got {value!r}")
+
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise bad("true or false")
+    elif isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad("an integer")
+    elif isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad("a number")
+        return float(value)
+    elif isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise bad("a list")
+        if {type(x) for x in default} <= {int} and not all(isinstance(x, int) and not isinstance(x, bool)
+                                                              for x in value):
+            raise bad("a list of integers")
+        return list(value)
+    elif isinstance(default, str):
+        if not isinstance(value, str):
+            raise bad("a string")
+    elif default is not None and not isinstance(value, type(default)):
+        raise bad(f"a {type(default).__name__}")
+    return value
 
 
 def make_agent(name: str, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,

@@ -21,32 +21,17 @@ from pathlib import Path
 from collections.abc import Sequence
 from typing import Annotated, Any, Literal
 
-import yaml
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
-from harness import yaml12
 from harness.config import ConfigError, RunConfig
-from harness.setpath import SetError, apply_sets, parse_set
+from harness.schema import Probability, Strict, describe, parse_file, read_text
 
 # -- schema ----------------------------------------------------------------------------------------
 
-
-def _probability(value: float) -> float:
-    if not 0.0 <= value <= 1.0:
-        raise ValueError("a number in [0, 1]")
-    return float(value)
-
-
-Probability = Annotated[float, AfterValidator(_probability)]
 Seed = Annotated[int, Field(ge=0)]
 
 
-class _Strict(BaseModel):
-    # strict: YAML gives native types, so "3" for an integer or true for a number is a mistake.
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
-
-
-class EnvOverrides(_Strict):
+class EnvOverrides(Strict):
     """Run settings for every cell of one env (they replace the grid's top-level values)."""
 
     max_episode_steps: Annotated[int, Field(gt=0)] | None = None
@@ -59,7 +44,7 @@ class EnvOverrides(_Strict):
     """Keyword arguments of ``gymnasium.make`` for this env (e.g. Pendulum-v1: {g: 9.81})."""
 
 
-class PartialSpec(_Strict):
+class PartialSpec(Strict):
     """Extra cells taught by the partial oracle (``TeacherConfig(kind="partial")``)."""
 
     envs: list[str] = Field(min_length=1)
@@ -72,7 +57,7 @@ class PartialSpec(_Strict):
     """Seeds (default: the grid's seeds)."""
 
 
-class VariantSpec(_Strict):
+class VariantSpec(Strict):
     """One named set of settings on the variant axis (an ablation: one switch at a time)."""
 
     preset: str | None = None
@@ -92,8 +77,14 @@ VARIANT_TEACHER_FIELDS = {"resolution": "a number", "amount": "a number", "end":
                           "span": "a number", "zero_feedback": "true or false"}
 
 
-class GridSpec(_Strict):
+class GridSpec(Strict):
     """A grid file, validated for structure and types (names are checked by ``load_grid``)."""
+
+    missing_hint = {
+        "agents": "a list of agent names", "envs": "a list of gymnasium env ids",
+        "error_rates": "a list of error rates in [0, 1]", "seeds": "a list of integer seeds",
+        "episodes": "a number of episodes, or a map from env id to a number",
+    }
 
     agents: list[str] = Field(min_length=1)
     """Registered agent names."""
@@ -186,119 +177,20 @@ class Grid:
 
 def load_grid(path: str | Path, sets: Sequence[str] = ()) -> Grid:
     """Read, edit with ``--set`` items, validate and expand a grid file; any problem is a one-line GridError."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise GridError(f"{path}: no such grid file") from None
-    except OSError as exc:
-        raise GridError(f"{path}: cannot read ({exc.strerror})") from None
-    return parse_grid(text, path, sets)
+    return parse_grid(read_text(path, "grid file", GridError), Path(path), sets)
+
+
+#: ``episodes: 30`` is 30 for every env, so ``--set episodes.Pendulum-v1=50`` can go below it.
+_PER_ENV = {"episodes": lambda n, d: {e: n for e in d.get("envs") or [] if isinstance(e, str)}}
 
 
 def parse_grid(text: str, path: Path, sets: Sequence[str] = ()) -> Grid:
+    loaded = parse_file(text, path, GridSpec, sets, error=GridError, as_mapping=_PER_ENV)
     try:
-        data = yaml12.load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise GridError(f"{path}: not valid YAML{where}: {problem}") from None
-    if not isinstance(data, dict):
-        got = "an empty file" if data is None else f"a {type(data).__name__}"
-        raise GridError(f"{path}: expected a mapping with the keys {', '.join(_required(GridSpec))}, got {got}")
-    if sets:
-        try:
-            # episodes: 30 is 30 for every env, so --set episodes.Pendulum-v1=50 can go below it.
-            per_env = {"episodes": lambda n, d: {e: n for e in d.get("envs") or [] if isinstance(e, str)}}
-            data = apply_sets(data, [parse_set(item) for item in sets], per_env)
-        except SetError as exc:
-            raise GridError(f"{path}: {exc}") from None
-        # What the parent run logs as grid.yaml: the grid that ran, which reruns as it is.
-        text = f"# {path} with " + " ".join(f"--set {item}" for item in sets) + "\n" \
-            + yaml.safe_dump(data, sort_keys=False)
-    try:
-        spec = GridSpec.model_validate(data)
-    except ValidationError as exc:
-        raise GridError(f"{path}: {_describe(exc)}") from None
-    try:
-        cells = expand(spec)
+        cells = expand(loaded.spec)
     except _PathError as exc:
         raise GridError(f"{path}: {exc.path}: {exc.message}") from None
-    return Grid(path, text, spec, tuple(cells))
-
-
-def _required(model: type[BaseModel]) -> list[str]:
-    return [n for n, f in model.model_fields.items() if f.is_required()]
-
-
-_EXPECTED = {
-    "int_type": "an integer", "float_type": "a number", "bool_type": "true or false",
-    "string_type": "a string", "list_type": "a list", "dict_type": "a mapping",
-    "model_type": "a mapping", "too_short": "a non-empty list",
-}
-
-
-def _format_path(loc: tuple[Any, ...]) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        else:
-            out += f".{part}" if out else str(part)
-    return out or "(top level)"
-
-
-def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:
-    model: Any = GridSpec
-    for part in loc:
-        if isinstance(part, int) or model is None:
-            continue
-        field = model.model_fields.get(part)
-        if field is None:
-            return None
-        ann = field.annotation
-        model = next((a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type)
-                      and issubclass(a, BaseModel)), None)
-    return model
-
-
-def _describe(exc: ValidationError) -> str:
-    """The first pydantic error as ``key.path: what was wrong; what was expected``."""
-    errors = exc.errors()
-    err = errors[0]
-    loc = tuple(err["loc"])
-    path = _format_path(loc)
-    kind, value = err["type"], err.get("input")
-    more = f" (and {len(errors) - 1} more problem{'s' if len(errors) > 2 else ''})" if len(errors) > 1 else ""
-    if kind == "extra_forbidden":
-        model = _model_at(loc[:-1])
-        allowed = ", ".join(model.model_fields) if model else "see the docs"
-        return f"{path}: unknown key; expected one of: {allowed}{more}"
-    if kind == "missing":
-        model = _model_at(loc[:-1]) or GridSpec
-        doc = _field_doc(model, str(loc[-1]))
-        return f"{path}: missing; expected {doc}{more}"
-    if kind == "value_error":
-        expected = str(err["ctx"]["error"])
-    elif kind == "literal_error":
-        expected = err["msg"].removeprefix("Input should be ")
-    elif kind in ("greater_than", "greater_than_equal"):
-        bound = err["ctx"].get("gt", err["ctx"].get("ge"))
-        op = ">" if kind == "greater_than" else ">="
-        expected = "a positive integer" if (op, bound) == (">", 0) else f"an integer {op} {bound}"
-    else:
-        expected = _EXPECTED.get(kind, err["msg"])
-    return f"{path}: expected {expected}, got {value!r}{more}"
-
-
-def _field_doc(model: type[BaseModel], name: str) -> str:
-    docs = {
-        "agents": "a list of agent names", "envs": "a list of gymnasium env ids",
-        "error_rates": "a list of error rates in [0, 1]", "seeds": "a list of integer seeds",
-        "episodes": "a number of episodes, or a map from env id to a number",
-    }
-    return docs.get(name, f"the key {name!r} of {model.__name__}")
+    return Grid(path, loaded.text, loaded.spec, tuple(cells))
 
 
 class _PathError(Exception):
@@ -471,9 +363,9 @@ def _variants(spec: GridSpec) -> list[tuple[str, VariantSpec] | None]:
 
 
 def _config_fields(agent: str) -> set[str]:
-    from agents.registry import get_entry
+    from agents.registry import config_fields
 
-    return {f.name for f in dataclasses.fields(get_entry(agent).cls.config_cls)}  # type: ignore[attr-defined]
+    return set(config_fields(agent))
 
 
 def _variant_fields(variant: VariantSpec, agent: str) -> dict[str, Any]:
@@ -590,7 +482,7 @@ def _overrides(spec: GridSpec) -> tuple[dict[str, dict[str, Any]], dict[tuple[st
             if err["type"] == "extra_forbidden":
                 msg = f"unknown key; expected one of: {', '.join(EnvOverrides.model_fields)}"
             else:
-                msg = _describe(exc).split(": ", 1)[1]
+                msg = describe(exc, EnvOverrides).split(": ", 1)[1]
             raise _PathError(f"{where}.{sub}", msg) from None
         if env_over[key].env_kwargs:
             try:
@@ -601,37 +493,16 @@ def _overrides(spec: GridSpec) -> tuple[dict[str, dict[str, Any]], dict[tuple[st
 
 
 def _field_value(agent: str, name: str, value: Any, where: str) -> Any:
-    """An agent override with the type of its dataclass default (ints to floats, so cell keys are stable)."""
-    from agents.registry import get_entry
+    """An agent override in the form its config holds (registry.coerce_field: ints to floats, so cell keys
+    are stable); an unknown field is left for resolve_config to name."""
+    from agents.registry import coerce_field
 
-    fields = {f.name: f for f in dataclasses.fields(get_entry(agent).cls.config_cls)}  # type: ignore[attr-defined]
-    if name not in fields:
-        return value  # resolve_config names the unknown field
-    default = fields[name].default
-
-    def bad(expected: str):
-        return _PathError(where, f"expected {expected}, got {value!r}")
-
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise bad("true or false")
-    elif isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad("an integer")
-    elif isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad("a number")
-        return float(value)
-    elif isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise bad("a list")
-        kinds = {type(x) for x in default}
-        if kinds <= {int} and not all(isinstance(x, int) and not isinstance(x, bool) for x in value):
-            raise bad("a list of integers")
-        return list(value)
-    elif isinstance(default, str) and not isinstance(value, str):
-        raise bad("a string")
-    return value
+    if name not in _config_fields(agent):
+        return value
+    try:
+        return coerce_field(agent, name, value)
+    except ValueError as exc:
+        raise _PathError(where, str(exc)) from None
 
 
 def _step_limit(env_id: str, max_episode_steps: int | None) -> int:
