@@ -153,8 +153,7 @@ def make_sampler(config: StudyConfig, trial_number: int | None = None):
 
     seed = config.sampler_seed if trial_number is None else config.sampler_seed * 1_000_003 + trial_number
     if config.sampler == "grid":
-        return optuna.samplers.GridSampler({p.name: list(p.values or ()) for p in config.space},
-                                           seed=config.sampler_seed)
+        return optuna.samplers.GridSampler(config.grid_values, seed=config.sampler_seed)
     if config.sampler == "tpe":
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)

@@ -22,25 +22,29 @@ import logging
 import math
 import os
 import socket
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Annotated, Any, Literal, Protocol
 
 import numpy as np
-import yaml
+from optuna.distributions import BaseDistribution, CategoricalDistribution, FloatDistribution, IntDistribution
+from pydantic import AfterValidator, BeforeValidator, Field
 
-from agents.registry import get_entry
+from agents.registry import coerce_field, config_fields, get_entry
 from harness.config import ConfigError, RunConfig
 from harness.loop import EpisodeRecord, run_name, run_tags, train
+from harness.schema import Number, Strict, TeacherSpec, load_file
+from harness.setpath import Assignment
 from harness.teachers.factory import TeacherConfig
+from harness.teachers.models import ModelError
 from harness.tracking import MlflowRun, MlflowTracker
 
 log = logging.getLogger(__name__)
 
 SAMPLERS = ("grid", "tpe", "random")
 PRUNERS = ("median", "none")
-PARAM_TYPES = ("int", "float", "categorical")
 DEFAULT_CONFIG = Path(__file__).with_name("sensitivity.yaml")
 
 
@@ -48,138 +52,195 @@ class StudyConfigError(ConfigError):
     """A study configuration that cannot run; one line naming what and what was expected."""
 
 
-# -- the search space ---------------------------------------------------------------------------
+# -- the study file ------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One dimension of the search space: an agent config field and its range or grid points."""
 
-    name: str
-    """The agent config field it sets (e.g. ``n_q``)."""
-    type: str
-    """int, float or categorical."""
-    low: float | None = None
-    """Lower bound for tpe/random (defaults to the smallest grid value)."""
-    high: float | None = None
-    """Upper bound for tpe/random (defaults to the largest grid value)."""
+def _none_is_empty(value: Any) -> Any:
+    return {} if value is None else value  # "study:" with nothing under it
+
+
+def _seeds(value: Any) -> tuple[int, ...]:
+    """``3`` = seeds 0, 1, 2; a list = those seeds."""
+    if isinstance(value, int) and not isinstance(value, bool) and value > 0:
+        return tuple(range(value))
+    if isinstance(value, list) and value and len(set(value)) == len(value) \
+            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value):
+        return tuple(value)
+    raise ValueError("a positive count of seeds or a non-empty list of distinct integer seeds >= 0")
+
+
+class SearchDimension(Strict):
+    """One entry of ``search_space``: an agent config field's range, grid points or choices.
+
+    A bare list is short for ``{values: [...]}``.
+    """
+
+    type: Literal["int", "float", "categorical"] | None = None
+    """int, float or categorical (default: the field's own; bool and str fields are categorical)."""
+    low: Number | None = None
+    """Lower bound for tpe/random (default: the smallest of ``values``)."""
+    high: Number | None = None
+    """Upper bound for tpe/random (default: the largest of ``values``)."""
     log: bool = False
     """Sample on a log scale (tpe/random; needs low > 0)."""
-    step: float | None = None
-    """Quantisation step for tpe/random (int: default 1)."""
-    values: tuple[Any, ...] | None = None
+    step: Number | None = None
+    """Quantisation step for tpe/random (int: default 1; none on a float log scale)."""
+    values: list[Any] | None = Field(default=None, min_length=1)
     """The grid points (grid sampler), or the choices of a categorical."""
 
-    def suggest(self, trial) -> Any:
-        """Ask ``trial`` (an optuna.Trial) for this dimension's value."""
-        if self.type == "categorical":
-            return trial.suggest_categorical(self.name, list(self.values or ()))
-        if self.type == "int":
-            return trial.suggest_int(self.name, int(self.low), int(self.high),
-                                     step=int(self.step or 1), log=self.log)
-        return trial.suggest_float(self.name, float(self.low), float(self.high), step=self.step, log=self.log)
+
+class StudySection(Strict):
+    """How the study searches (``study:``)."""
+
+    name: Annotated[str, Field(min_length=1)] = "ppmp-sensitivity"
+    """Optuna study name (processes with the same name and storage share the study)."""
+    sampler: Literal["grid", "tpe", "random"] = "grid"
+    """grid (every combination of the values, once), tpe or random."""
+    trials: Annotated[int, Field(gt=0)] | None = None
+    """Global trial cap over all processes; default: the grid size (grid) or 20."""
+    seeds: Annotated[Any, AfterValidator(_seeds)] = Field(default=2, validate_default=True)
+    """Seeds per trial: a count S (seeds 0..S-1) or a list of seeds; the objective is their mean."""
+    pruner: Literal["median", "none"] = "median"
+    """median (Optuna's MedianPruner, compared after each seed) or none."""
+    pruner_startup_trials: Annotated[int, Field(ge=0)] = 4
+    """The median pruner prunes nothing until this many trials finished."""
+    sampler_seed: Annotated[int, Field(ge=0)] = 0
+    """Seed of the sampler (grid order, tpe/random draws; combined with the trial number)."""
 
 
-_PARAM_KEYS = {"type", "low", "high", "log", "step", "values"}
+class RunSection(Strict):
+    """What each trial trains (``run:``)."""
+
+    env: str = "Pendulum-v1"
+    """The gymnasium env id."""
+    agent: str = "ppmp"
+    """The registered agent whose config is searched (``ppmp agents``)."""
+    budget_steps: Annotated[int, Field(gt=0)] = 15_000
+    """The objective averages the training returns of the episodes within the first this many env steps."""
+    max_episode_steps: Annotated[int, Field(gt=0)] | None = None
+    """Cut episodes shorter than the env's own limit (tests)."""
+    overrides: Annotated[dict[str, Any], BeforeValidator(_none_is_empty)] = Field(default_factory=dict)
+    """Agent config fields fixed for every trial (the searched ones are set on top)."""
+    teacher: TeacherSpec | None = None
+    """The teacher; default: the env's oracle for agents that take feedback."""
 
 
-def _field_kind(default: Any) -> str:
+class StudyFile(Strict):
+    """A study file (studies/sensitivity.yaml): three sections, only ``search_space`` required."""
+
+    missing_hint = {"search_space": "a mapping from agent config field to its grid points or range "
+                                    "(e.g. n_q: [1000, 4000])"}
+
+    study: Annotated[StudySection, BeforeValidator(_none_is_empty)] = Field(default_factory=StudySection)
+    """How the study searches."""
+    run: Annotated[RunSection, BeforeValidator(_none_is_empty)] = Field(default_factory=RunSection)
+    """What each trial trains."""
+    search_space: dict[str, Annotated[SearchDimension, BeforeValidator(
+        lambda v: {"values": v} if isinstance(v, list) else v)]]
+    """Agent config field -> its dimension."""
+
+
+# -- the search space ---------------------------------------------------------------------------
+
+
+def _kind(default: Any) -> str:
     """What a config field holds, from its default: int, float, bool, str or other."""
-    if isinstance(default, bool):
-        return "bool"
-    for kind, cls in (("int", int), ("float", float), ("str", str)):
+    for kind, cls in (("bool", bool), ("int", int), ("float", float), ("str", str)):
         if isinstance(default, cls):
             return kind
     return "other"
 
 
-def parse_param(agent: str, name: str, raw: Any) -> ParamSpec:
-    """One search-space entry from the YAML, checked against the agent's config dataclass."""
+def search_dimension(agent: str, name: str, dim: SearchDimension) -> tuple[BaseDistribution, SearchDimension]:
+    """The Optuna distribution of ``search_space.NAME`` and the entry normalised (its type filled in,
+    bounds from the values, every value as the field holds it); StudyConfigError at the key path.
+
+    Optuna's distributions check their own arguments (low <= high, log needs low > 0, no step on a
+    float log scale, ...); what is checked here is what Optuna cannot know: the field, its type,
+    and grid values inside the range and distinct.
+    """
     where = f"search_space.{name}"
-    if isinstance(raw, list):  # shorthand: a bare list of grid points
-        raw = {"values": raw}
-    if not isinstance(raw, Mapping):
-        raise StudyConfigError(f"{where}: expected a mapping with type/low/high/values, got {raw!r}")
-    unknown = sorted(set(raw) - _PARAM_KEYS)
-    if unknown:
-        raise StudyConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; expected some of: "
-                               f"{', '.join(sorted(_PARAM_KEYS))}")
-    config_cls = get_entry(agent).cls.config_cls  # type: ignore[attr-defined]
-    fields = {f.name: f for f in dataclasses.fields(config_cls)}
+    fields = config_fields(agent)
     if name not in fields:
-        raise StudyConfigError(f"{where}: {name!r} is not a {agent} config field; expected one of: "
-                               f"{', '.join(fields)}")
-    kind = _field_kind(fields[name].default)
+        raise StudyConfigError(f"{where}: not a field of the {agent} config; expected one of: {', '.join(fields)}")
+    kind = _kind(fields[name].default)
     if kind == "other":
-        raise StudyConfigError(f"{where}: {name} holds {type(fields[name].default).__name__} values; only "
-                               "int, float, bool and str fields can be searched")
-    ptype = raw.get("type") or {"int": "int", "float": "float"}.get(kind, "categorical")
-    if ptype not in PARAM_TYPES:
-        raise StudyConfigError(f"{where}: unknown type {ptype!r}; expected one of: {', '.join(PARAM_TYPES)}")
+        raise StudyConfigError(f"{where}: {name} holds {type(fields[name].default).__name__} values; expected "
+                               "an int, float, bool or str field (only those can be searched)")
+    ptype = dim.type or {"int": "int", "float": "float"}.get(kind, "categorical")
     allowed = {"int": ("int", "categorical"), "float": ("float", "categorical")}.get(kind, ("categorical",))
     if ptype not in allowed:
-        raise StudyConfigError(f"{where}: {name} is {'an' if kind == 'int' else 'a'} {kind} field of the {agent} config; type {ptype} does "
-                               f"not fit (expected {' or '.join(allowed)})")
-    values = raw.get("values")
-    if values is not None:
-        if not isinstance(values, list) or not values:
-            raise StudyConfigError(f"{where}.values: expected a non-empty list, got {values!r}")
-        for v in values:
-            _check_value(where, name, kind, v)
-        if len({json.dumps(v) for v in values}) != len(values):
-            raise StudyConfigError(f"{where}.values: repeated value in {values}")
-        values = [float(v) if kind == "float" else v for v in values]
+        raise StudyConfigError(f"{where}.type: {name} is {'an' if kind == 'int' else 'a'} {kind} field of the "
+                               f"{agent} config; expected {' or '.join(allowed)}, got {ptype}")
+
+    def typed(value: Any, at: str) -> Any:
+        try:
+            return coerce_field(agent, name, value)
+        except ValueError as exc:
+            raise StudyConfigError(f"{at}: {exc}") from None
+
+    values = None if dim.values is None else [typed(v, f"{where}.values[{i}]") for i, v in enumerate(dim.values)]
+    for i, v in enumerate(values or []):
+        if v in values[:i]:  # type: ignore[index]
+            raise StudyConfigError(f"{where}.values: {v!r} is listed twice")
     if ptype == "categorical":
-        if values is None:
-            raise StudyConfigError(f"{where}: a categorical needs values: [...]")
-        extra = sorted({"low", "high", "log", "step"} & set(raw))
+        extra = [k for k in ("low", "high", "log", "step") if k in dim.model_fields_set]
         if extra:
-            raise StudyConfigError(f"{where}: a categorical takes values only, not {', '.join(extra)}")
-        return ParamSpec(name, ptype, values=tuple(values))
-    low, high = raw.get("low"), raw.get("high")
-    for key, v in (("low", low), ("high", high), ("step", raw.get("step"))):
-        if v is not None:
-            _check_value(f"{where}.{key}", name, kind, v)
-    if values is not None:
-        low = min(values) if low is None else low
-        high = max(values) if high is None else high
+            raise StudyConfigError(f"{where}: a categorical takes values only; expected no {', '.join(extra)}")
+        if values is None:
+            raise StudyConfigError(f"{where}: a categorical needs its choices; expected values: [...]")
+        dist: BaseDistribution = _optuna(where, CategoricalDistribution, choices=values)
+        return dist, dim.model_copy(update={"type": ptype, "values": values})
+    low = typed(dim.low, f"{where}.low") if dim.low is not None else (min(values) if values else None)
+    high = typed(dim.high, f"{where}.high") if dim.high is not None else (max(values) if values else None)
     if low is None or high is None:
-        raise StudyConfigError(f"{where}: needs low and high (or values)")
-    if low > high:
-        raise StudyConfigError(f"{where}: low {low} > high {high}")
-    log_scale = raw.get("log", False)
-    if not isinstance(log_scale, bool):
-        raise StudyConfigError(f"{where}.log: expected true or false, got {log_scale!r}")
-    if log_scale and low <= 0:
-        raise StudyConfigError(f"{where}: a log scale needs low > 0, got {low}")
-    step = raw.get("step")
-    if step is not None and (step <= 0 or (log_scale and ptype == "float")):
-        raise StudyConfigError(f"{where}.step: expected a positive step (and no step on a float log scale), "
-                               f"got {step}")
-    if values is not None:
-        outside = [v for v in values if not low <= v <= high]
-        if outside:
-            raise StudyConfigError(f"{where}.values: {outside} outside [low, high] = [{low}, {high}]")
-    cast = int if ptype == "int" else float
-    return ParamSpec(name, ptype, cast(low), cast(high), log_scale, None if step is None else cast(step),
-                     None if values is None else tuple(values))
+        raise StudyConfigError(f"{where}: no range; expected low and high (or values)")
+    step = None if dim.step is None else typed(dim.step, f"{where}.step")
+    if ptype == "int":
+        dist = _optuna(where, IntDistribution, low=low, high=high, log=dim.log, step=1 if step is None else step)
+    else:
+        dist = _optuna(where, FloatDistribution, low=low, high=high, log=dim.log, step=step)
+    outside = [v for v in values or [] if not low <= v <= high]
+    if outside:
+        raise StudyConfigError(f"{where}.values: {outside} outside [low, high] = [{low}, {high}]; expected values "
+                               "inside the range")
+    return dist, dim.model_copy(update={"type": ptype, "low": low, "high": high, "step": step, "values": values})
 
 
-def _check_value(where: str, name: str, kind: str, v: Any) -> None:
-    ok = {"int": isinstance(v, int) and not isinstance(v, bool),
-          "float": isinstance(v, (int, float)) and not isinstance(v, bool),
-          "bool": isinstance(v, bool), "str": isinstance(v, str)}[kind]
-    if not ok:
-        raise StudyConfigError(f"{where}: {v!r} is not a valid {kind} for {name}")
+def _optuna(where: str, cls: type[BaseDistribution], **kwargs: Any) -> BaseDistribution:
+    """``cls(**kwargs)``, its ValueError (or its warning that it moved ``high``) one line at ``where``."""
+    args = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        try:
+            return cls(**kwargs)
+        except (ValueError, UserWarning) as exc:
+            reason = str(exc).splitlines()[0].rstrip(".")
+            raise StudyConfigError(f"{where}: optuna's {cls.__name__}({args}) refuses it: {reason}") from None
+
+
+def suggest(trial, name: str, dist: BaseDistribution) -> Any:
+    """Ask ``trial`` (an optuna.Trial) for ``name`` from ``dist``, through Optuna's public suggest API."""
+    if isinstance(dist, CategoricalDistribution):
+        return trial.suggest_categorical(name, list(dist.choices))
+    if isinstance(dist, IntDistribution):
+        return trial.suggest_int(name, dist.low, dist.high, step=dist.step, log=dist.log)
+    if isinstance(dist, FloatDistribution):
+        return trial.suggest_float(name, dist.low, dist.high, step=dist.step, log=dist.log)
+    raise TypeError(f"no suggest for {type(dist).__name__}")
 
 
 # -- the study configuration ----------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class StudyConfig:
-    """What a sensitivity study searches and how each trial is measured (sensitivity.yaml)."""
+    """What a sensitivity study searches and how each trial is measured (a study file, resolved)."""
 
-    space: tuple[ParamSpec, ...]
-    """The search space: agent config fields."""
+    space: Mapping[str, BaseDistribution]
+    """The search space: agent config field -> the Optuna distribution a trial draws it from."""
+    dimensions: Mapping[str, SearchDimension] = field(default_factory=dict)
+    """The file's search space, normalised (types filled in, bounds from the values, values typed as
+    the fields): the grid points, and what ``fingerprint`` records."""
     name: str = "ppmp-sensitivity"
     """Optuna study name (processes with the same name and storage share the study)."""
     sampler: str = "grid"
@@ -209,7 +270,24 @@ class StudyConfig:
 
     @property
     def param_names(self) -> list[str]:
-        return [p.name for p in self.space]
+        return list(self.space)
+
+    @property
+    def grid_values(self) -> dict[str, list[Any]]:
+        """Each searched field's grid points (empty where the file gives none)."""
+        return {name: list(self.dimensions[name].values or ()) if name in self.dimensions else []
+                for name in self.space}
+
+    @property
+    def log_params(self) -> set[str]:
+        """The fields sampled on a log scale."""
+        return {name for name, dist in self.space.items() if getattr(dist, "log", False)}
+
+    @property
+    def discrete_params(self) -> set[str]:
+        """The fields that take a few values (grid points or choices), drawn as categories."""
+        return {name for name, dist in self.space.items()
+                if self.sampler == "grid" or isinstance(dist, CategoricalDistribution)}
 
     @property
     def episode_limit(self) -> int:
@@ -220,7 +298,7 @@ class StudyConfig:
 
         limit = env_spec(self.env_id).max_episode_steps
         if not limit:
-            raise StudyConfigError(f"{self.env_id} has no time limit; set run.max_episode_steps")
+            raise StudyConfigError(f"run.env: {self.env_id} has no time limit; set run.max_episode_steps")
         return int(limit)
 
     @property
@@ -230,9 +308,8 @@ class StudyConfig:
 
     def grid_points(self) -> list[dict[str, Any]]:
         """Every combination of the grid values, in a fixed shuffled order (a capped grid stays spread)."""
-        names = self.param_names
-        axes = [p.values or () for p in self.space]
-        points = [dict(zip(names, combo)) for combo in itertools.product(*axes)]
+        grid = self.grid_values
+        points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
         order = np.random.default_rng(self.sampler_seed).permutation(len(points))
         return [points[i] for i in order]
 
@@ -259,37 +336,25 @@ class StudyConfig:
                          eval_episodes=0, max_episode_steps=self.max_episode_steps, checkpoint=False)
 
     def validate(self) -> None:
-        """Raise StudyConfigError (one line) for anything that cannot run; touches no storage."""
-        if self.sampler not in SAMPLERS:
-            raise StudyConfigError(f"unknown sampler {self.sampler!r}; expected one of: {', '.join(SAMPLERS)}")
-        if self.pruner not in PRUNERS:
-            raise StudyConfigError(f"unknown pruner {self.pruner!r}; expected one of: {', '.join(PRUNERS)}")
-        if not self.name or not isinstance(self.name, str):
-            raise StudyConfigError(f"study name must be a non-empty string, got {self.name!r}")
+        """Raise StudyConfigError (one line, at a key path where there is one) for anything that cannot run.
+
+        The file's structure and types are the StudyFile model's; this checks what needs the
+        agent and the env. Touches no storage.
+        """
         if not self.space:
-            raise StudyConfigError("search_space is empty; name at least one agent config field")
-        if self.trials is not None and (not isinstance(self.trials, int) or self.trials <= 0):
-            raise StudyConfigError(f"trials must be a positive integer, got {self.trials!r}")
-        if not self.seeds or len(set(self.seeds)) != len(self.seeds):
-            raise StudyConfigError(f"seeds must be a non-empty list of distinct integers, got {list(self.seeds)}")
-        if not isinstance(self.budget_steps, int) or self.budget_steps <= 0:
-            raise StudyConfigError(f"budget_steps must be a positive integer, got {self.budget_steps!r}")
-        if not isinstance(self.pruner_startup_trials, int) or self.pruner_startup_trials < 0:
-            raise StudyConfigError(f"pruner_startup_trials must be >= 0, got {self.pruner_startup_trials!r}")
+            raise StudyConfigError("search_space: empty; expected at least one agent config field")
         if self.sampler == "grid":
-            missing = [p.name for p in self.space if not p.values]
+            missing = [name for name, values in self.grid_values.items() if not values]
             if missing:
-                raise StudyConfigError(f"the grid sampler needs values: [...] for {', '.join(missing)}")
-        else:
-            for p in self.space:
-                if p.type != "categorical" and (p.low is None or p.high is None):
-                    raise StudyConfigError(f"search_space.{p.name}: {self.sampler} needs low and high")
-        clash = sorted(set(self.overrides) & set(self.param_names))
-        if clash:
-            raise StudyConfigError(f"{', '.join(clash)} both fixed in run.overrides and searched; drop one")
+                raise StudyConfigError(f"search_space.{missing[0]}: the grid sampler needs grid points; expected "
+                                       "values: [...]")
+        for name in self.overrides:
+            if name in self.space:
+                raise StudyConfigError(f"run.overrides.{name}: also searched (search_space.{name}); expected "
+                                       "it in one of the two")
         # Every value of every dimension must make a valid run and an agent (whose own checks run at
         # construction), the other dimensions at their first value.
-        base = {p.name: self._values(p)[0] for p in self.space}
+        base = {name: self._values(name)[0] for name in self.space}
         try:
             self.episode_limit
             self.run_config(self.seeds[0], base).validate()
@@ -300,112 +365,99 @@ class StudyConfig:
 
         env = make_env(self.env_id)
         try:
-            for p in self.space:
-                for value in self._values(p):
-                    params = {**base, p.name: value}
+            for name in self.space:
+                for value in self._values(name):
+                    params = {**base, name: value}
                     try:
                         self.run_config(self.seeds[0], params).validate()
                         make_agent(self.agent, env.observation_space, env.action_space, seed=0,
                                    **{**self.overrides, **params})
                     except (ValueError, TypeError) as exc:
-                        raise StudyConfigError(f"search_space.{p.name}={value!r}: {exc}") from None
+                        raise StudyConfigError(f"search_space.{name}={value!r}: {exc}") from None
         finally:
             env.close()
 
-    def _values(self, p: ParamSpec) -> list[Any]:
-        """The values a trial can take on ``p``: its grid points, choices, or both bounds."""
-        if p.type == "categorical" or (self.sampler == "grid" and p.values):
-            return list(p.values or ())
-        return [p.low, p.high]
+    def _values(self, name: str) -> list[Any]:
+        """The values a trial can take on ``name``: its grid points, choices, or both bounds."""
+        dist = self.space[name]
+        if isinstance(dist, CategoricalDistribution):
+            return list(dist.choices)
+        if self.sampler == "grid" and self.grid_values[name]:
+            return self.grid_values[name]
+        return [dist.low, dist.high]  # type: ignore[attr-defined]
 
     def fingerprint(self) -> dict[str, Any]:
-        """What makes two processes' trials comparable; a study refuses a different one."""
+        """What makes two processes' trials comparable; a study refuses a different one.
+
+        Stored in the study: the same file must give the same dict, key for key and value for value,
+        as earlier versions (tests/test_study_file.py pins it), or its storage would refuse to resume.
+        """
         return json.loads(json.dumps({
             "env": self.env_id, "agent": self.agent, "budget_steps": self.budget_steps,
             "max_episode_steps": self.max_episode_steps, "seeds": list(self.seeds),
             "overrides": dict(self.overrides), "sampler": self.sampler,
             "teacher": dataclasses.asdict(self.teacher) if self.teacher else None,
-            "space": [dataclasses.asdict(p) for p in self.space],
+            "space": [{"name": name, **self.dimensions[name].model_dump()} for name in self.space],
         }, default=str))
 
 
-_SECTIONS = {
-    "study": {"name", "sampler", "trials", "seeds", "pruner", "pruner_startup_trials", "sampler_seed"},
-    "run": {"env", "agent", "budget_steps", "max_episode_steps", "overrides", "teacher"},
-    "search_space": None,
-}
+#: ``ppmp study`` options and the file keys they set.
+CLI_KEYS = {"study_name": "study.name", "sampler": "study.sampler", "trials": "study.trials",
+            "seeds": "study.seeds", "budget_steps": "run.budget_steps"}
 
 
-def load_config(path: Path | str | None = None, **cli: Any) -> StudyConfig:
-    """Read a study YAML, apply CLI overrides (None = keep) and validate; one-line errors."""
+def load_config(path: Path | str | None = None, sets: Sequence[str] = (), **cli: Any) -> StudyConfig:
+    """Read a study file, apply ``--set KEY.PATH=VALUE`` items, then the CLI options (None = keep, see
+    CLI_KEYS), and validate; any problem is one line: ``FILE: key.path: what, expected``."""
     path = Path(path or DEFAULT_CONFIG)
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except FileNotFoundError:
-        raise StudyConfigError(f"study config {path} does not exist") from None
-    except yaml.YAMLError as exc:
-        raise StudyConfigError(f"study config {path} is not valid YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(raw, dict):
-        raise StudyConfigError(f"study config {path}: expected sections study/run/search_space")
-    unknown = sorted(set(raw) - set(_SECTIONS))
+    unknown = sorted(set(cli) - set(CLI_KEYS))
     if unknown:
-        raise StudyConfigError(f"study config {path}: unknown section(s) {', '.join(unknown)}; expected: "
-                               f"{', '.join(_SECTIONS)}")
-    study, run = raw.get("study") or {}, raw.get("run") or {}
-    for section, body in (("study", study), ("run", run)):
-        if not isinstance(body, dict):
-            raise StudyConfigError(f"{section}: expected a mapping, got {body!r}")
-        bad = sorted(set(body) - _SECTIONS[section])  # type: ignore[operator]
-        if bad:
-            raise StudyConfigError(f"{section}: unknown key(s) {', '.join(bad)}; expected some of: "
-                                   f"{', '.join(sorted(_SECTIONS[section]))}")  # type: ignore[arg-type]
-    agent = run.get("agent", "ppmp")
+        raise TypeError(f"load_config() got unknown option(s) {', '.join(unknown)}")
+    options = [Assignment(f"{CLI_KEYS[k]}={v}", CLI_KEYS[k], v) for k, v in cli.items() if v]
+    spec = load_file(path, StudyFile, [*sets, *options], what="study file", error=StudyConfigError).spec
     try:
-        get_entry(agent)
-    except ValueError as exc:
-        raise StudyConfigError(f"run.agent: {exc}") from None
-    space_raw = raw.get("search_space") or {}
-    if not isinstance(space_raw, dict):
-        raise StudyConfigError("search_space: expected a mapping of agent config field -> range")
-    space = tuple(parse_param(agent, str(name), entry) for name, entry in space_raw.items())
-    teacher = run.get("teacher")
-    if teacher is not None:
-        if not isinstance(teacher, dict):
-            raise StudyConfigError(f"run.teacher: expected a mapping, got {teacher!r}")
-        try:
-            teacher = TeacherConfig(**teacher)
-        except TypeError as exc:
-            raise StudyConfigError(f"run.teacher: {exc}") from None
-    overrides = run.get("overrides") or {}
-    if not isinstance(overrides, dict):
-        raise StudyConfigError(f"run.overrides: expected a mapping, got {overrides!r}")
-    seeds = cli.get("seeds") if cli.get("seeds") is not None else study.get("seeds", 2)
-    config = StudyConfig(
-        space=space,
-        name=cli.get("study_name") or study.get("name", "ppmp-sensitivity"),
-        sampler=cli.get("sampler") or study.get("sampler", "grid"),
-        trials=cli.get("trials") or study.get("trials"),
-        seeds=_seeds(seeds),
-        pruner=study.get("pruner", "median"),
-        pruner_startup_trials=study.get("pruner_startup_trials", 4),
-        sampler_seed=study.get("sampler_seed", 0),
-        env_id=run.get("env", "Pendulum-v1"), agent=agent,
-        budget_steps=cli.get("budget_steps") or run.get("budget_steps", 15_000),
-        max_episode_steps=run.get("max_episode_steps"), overrides=overrides, teacher=teacher,
-    )
-    config.validate()
+        config = _resolve(spec)
+        config.validate()
+    except StudyConfigError as exc:
+        raise StudyConfigError(f"{path}: {exc}") from None
     return config
 
 
-def _seeds(value: Any) -> tuple[int, ...]:
-    """``3`` = seeds 0, 1, 2; a list = those seeds."""
-    if isinstance(value, int) and not isinstance(value, bool):
-        if value <= 0:
-            raise StudyConfigError(f"seeds must be a positive count or a list of seeds, got {value}")
-        return tuple(range(value))
-    if isinstance(value, list) and all(isinstance(s, int) and not isinstance(s, bool) for s in value):
-        return tuple(value)
-    raise StudyConfigError(f"seeds must be a positive count or a list of integers, got {value!r}")
+def _resolve(spec: StudyFile) -> StudyConfig:
+    """The StudyConfig of a validated file: names, fields and the search space checked against the agent."""
+    from harness.envs import check_env_id
+
+    run, study = spec.run, spec.study
+    try:
+        get_entry(run.agent)
+    except ValueError as exc:
+        raise StudyConfigError(f"run.agent: {exc}") from None
+    try:
+        check_env_id(run.env)
+    except ValueError as exc:
+        raise StudyConfigError(f"run.env: {exc}") from None
+    for name, value in run.overrides.items():
+        try:
+            coerce_field(run.agent, name, value)  # checked; kept as written (the fingerprint records it)
+        except ValueError as exc:
+            raise StudyConfigError(f"run.overrides.{name}: {exc}") from None
+    teacher = None if run.teacher is None else run.teacher.to_config()
+    if teacher is not None:
+        try:
+            teacher.validate(run.env)
+        except ModelError as exc:
+            raise StudyConfigError(f"run.{exc.path}: {exc.message}") from None
+        except ValueError as exc:
+            raise StudyConfigError(f"run.teacher: {exc}") from None
+    built = {name: search_dimension(run.agent, name, dim) for name, dim in spec.search_space.items()}
+    return StudyConfig(
+        space={name: dist for name, (dist, _) in built.items()},
+        dimensions={name: dim for name, (_, dim) in built.items()},
+        name=study.name, sampler=study.sampler, trials=study.trials, seeds=study.seeds,
+        pruner=study.pruner, pruner_startup_trials=study.pruner_startup_trials, sampler_seed=study.sampler_seed,
+        env_id=run.env, agent=run.agent, budget_steps=run.budget_steps, max_episode_steps=run.max_episode_steps,
+        overrides=dict(run.overrides), teacher=teacher,
+    )
 
 
 # -- the objective ------------------------------------------------------------------------------
@@ -442,7 +494,7 @@ def run_trial(trial, config: StudyConfig, tracker: MlflowTracker, study_run_id: 
     """
     import optuna
 
-    params = {p.name: p.suggest(trial) for p in config.space}
+    params = {name: suggest(trial, name, dist) for name, dist in config.space.items()}
     progress.trial_started(trial.number, params)
     study_tags = {"optuna.study": trial.study.study_name, "optuna.trial": str(trial.number)}
     label = " ".join(f"{k}={_short(v)}" for k, v in params.items())

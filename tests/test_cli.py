@@ -67,7 +67,7 @@ def test_teacher_model_flags_reach_the_run_as_tag_and_params(tmp_path):
      "cannot reach tracking server"),
     (["--agent", "ddpg", "--env", "Pendulum-v1", "--set", "nonsense=1"], "unknown ddpg config field"),
     (["--agent", "ppmp", "--env", "Pendulum-v1", "--set", "batch_size=big"],
-     "ppmp config field batch_size expects int (default 64), got 'big'"),
+     "ppmp config field batch_size: expected an integer, got 'big'"),
 ])
 def test_bad_input_is_one_line_and_nonzero_and_records_nothing(tmp_path, args, message):
     proc = run_cli("run", *args, cwd=tmp_path, timeout=60)

@@ -211,16 +211,22 @@ def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_p
 
 
 @pytest.mark.parametrize("space, study, message", [
-    ({"n_z": [1, 2]}, {}, "'n_z' is not a ppmp config field"),
-    ({"n_q": {"low": 4000, "high": 1000}}, {"sampler": "tpe"}, "low 4000 > high 1000"),
-    (None, {"sampler": "annealing"}, "unknown sampler 'annealing'"),
-    ({"n_q": {"type": "float", "values": [1000, 4000]}}, {}, "n_q is an int field of the ppmp config"),
-    ({"n_p": {"values": [500, "many"]}}, {}, "'many' is not a valid int for n_p"),
-    ({"c_s": {"low": 0.25, "high": 1.0}}, {}, "the grid sampler needs values"),
-    ({"n_q": {"values": [1000], "stride": 2}}, {}, "unknown key(s) stride"),
-    ({"predictor_sigma": {"low": 0.0, "high": 0.1, "log": True}}, {"sampler": "tpe"}, "a log scale needs low > 0"),
-    ({"hidden": [[8], [16]]}, {}, "only int, float, bool and str fields can be searched"),
-    ({"heads": [1, 10]}, {}, "PPMP needs at least 2 heads"),
+    ({"n_z": [1, 2]}, {}, "s.yaml: search_space.n_z: not a field of the ppmp config; expected one of: hidden,"),
+    ({"n_q": {"low": 4000, "high": 1000}}, {"sampler": "tpe"},
+     "s.yaml: search_space.n_q: optuna's IntDistribution(low=4000, high=1000, log=False, step=1) refuses it: "
+     "`low <= high` must hold"),
+    (None, {"sampler": "annealing"}, "s.yaml: study.sampler: expected 'grid', 'tpe' or 'random', got 'annealing'"),
+    ({"n_q": {"type": "float", "values": [1000, 4000]}}, {},
+     "s.yaml: search_space.n_q.type: n_q is an int field of the ppmp config; expected int or categorical"),
+    ({"n_p": {"values": [500, "many"]}}, {}, "s.yaml: search_space.n_p.values[1]: expected an integer, got 'many'"),
+    ({"c_s": {"low": 0.25, "high": 1.0}}, {}, "s.yaml: search_space.c_s: the grid sampler needs grid points"),
+    ({"n_q": {"values": [1000], "stride": 2}}, {},
+     "s.yaml: search_space.n_q.stride: unknown key; expected one of: type, low, high, log, step, values"),
+    ({"predictor_sigma": {"low": 0.0, "high": 0.1, "log": True}}, {"sampler": "tpe"},
+     "s.yaml: search_space.predictor_sigma: optuna's FloatDistribution(low=0.0, high=0.1, log=True, step=None) "
+     "refuses it: `low > 0` must hold for `log=True`"),
+    ({"hidden": [[8], [16]]}, {}, "s.yaml: search_space.hidden: hidden holds tuple values; expected an int, float,"),
+    ({"heads": [1, 10]}, {}, "s.yaml: search_space.heads=1: PPMP needs at least 2 heads"),
 ])
 def test_a_bad_search_space_is_one_line_before_any_trial(tmp_path, monkeypatch, capsys, space, study, message):
     monkeypatch.chdir(tmp_path)  # the default stores (./optuna.db, ./mlflow.db) must not appear

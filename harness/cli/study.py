@@ -21,6 +21,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", nargs="?", type=Path, default=None,
                    help="study YAML: search space, budget, seeds (default: studies/sensitivity.yaml)")
     p.add_argument("--config", type=Path, default=None, help=argparse.SUPPRESS)  # the old spelling of FILE
+    p.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="edit the study file before it is validated, with the file's key paths and a YAML value, "
+                        "e.g. --set search_space.n_q=[1000,4000] --set run.teacher.error_rate=0.1 "
+                        "--set study.pruner=none; repeatable (the options below apply after it)")
     p.add_argument("--trials", type=positive_int, default=None,
                    help="global trial cap over all processes (default: the config's; grid: at most its size)")
     p.add_argument("--storage", default=None,
@@ -69,7 +73,7 @@ def handle(args: argparse.Namespace) -> int:
     from studies import sensitivity as S
 
     args.file, args.config = config_file(args), None  # the note once, and _finish names the file again
-    config = S.load_config(args.file, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
+    config = S.load_config(args.file, args.set, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
                            seeds=args.seeds, budget_steps=args.budget_steps)
     storage_url = args.storage or D.default_storage_url()
     D.check_storage_url(storage_url)
@@ -223,8 +227,7 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
     seeds = S.seed_frame(trials, config)
     outputs = write_outputs(study, trials, seeds, config.param_names, args.out, agent=config.agent,
                             env=config.env_id, budget_steps=config.budget_steps,
-                            log_params={p.name for p in config.space if p.log},
-                            discrete={p.name for p in config.space if config.sampler == "grid" or p.type == "categorical"})
+                            log_params=config.log_params, discrete=config.discrete_params)
     run_id = study.user_attrs.get(f"mlflow_run_id:{tracker.uri}#{tracker.experiment}")
     if run_id:
         from harness.tracking import with_retry
