@@ -10,6 +10,11 @@ Several processes share one study through one Optuna storage URL (see
 studies/distributed.py). Every trial is an MLflow run (params = the trial's params, metrics = per-seed
 returns and ``objective``); each seed's training run is nested under it, and
 the trials under one run for the study.
+
+A study file (``StudyFile``: sections study, run, search_space) is read through
+harness/schema.py, as grid files are; each ``search_space`` entry becomes an
+Optuna distribution (``search_dimension``), whose own checks give the file's
+one-line errors at ``search_space.FIELD``.
 """
 
 from __future__ import annotations
