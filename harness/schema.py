@@ -23,6 +23,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
 from harness import yaml12
 from harness.config import ConfigError
 from harness.setpath import Assignment, SetError, apply_sets, parse_set
+from harness.teachers.factory import TeacherConfig
 
 
 class Strict(BaseModel):
@@ -92,10 +93,8 @@ class TeacherSpec(Strict):
     model: dict[str, Any] | None = None
     """Teacher models by name (harness/teachers/models.py), e.g. {delay: 8}; checked with the env."""
 
-    def to_config(self):
+    def to_config(self) -> TeacherConfig:
         """The TeacherConfig: the fields the file set, the dataclass defaults for the rest."""
-        from harness.teachers.factory import TeacherConfig
-
         return TeacherConfig(**self.model_dump(exclude_unset=True))
 
 

@@ -185,9 +185,11 @@ def search_dimension(agent: str, name: str, dim: SearchDimension) -> tuple[BaseD
             raise StudyConfigError(f"{at}: {exc}") from None
 
     values = None if dim.values is None else [typed(v, f"{where}.values[{i}]") for i, v in enumerate(dim.values)]
-    for i, v in enumerate(values or []):
-        if v in values[:i]:  # type: ignore[index]
+    seen: list[Any] = []
+    for v in values or []:
+        if v in seen:
             raise StudyConfigError(f"{where}.values: {v!r} is listed twice")
+        seen.append(v)
     if ptype == "categorical":
         extra = [k for k in ("low", "high", "log", "step") if k in dim.model_fields_set]
         if extra:

@@ -104,6 +104,16 @@ def test_a_study_file_that_is_not_a_study_is_one_line(tmp_path, text, message):
         S.load_config(tmp_path / "none.yaml")
 
 
+def test_a_study_teacher_has_every_teacher_config_field_and_keeps_its_defaults():
+    import dataclasses
+
+    from harness.schema import TeacherSpec
+
+    assert list(TeacherSpec.model_fields) == [f.name for f in dataclasses.fields(TeacherConfig)]
+    assert TeacherSpec().to_config() == TeacherConfig()
+    assert TeacherSpec(error_rate=0, amount=1).to_config() == TeacherConfig(error_rate=0.0, amount=1.0)
+
+
 # -- the search space as Optuna distributions ------------------------------------------------------
 
 
