@@ -6,7 +6,7 @@ PPMP := $(VENV)/bin/ppmp
 STAMP := $(VENV)/.installed
 EXTRAS ?= dev,ray,bench,video,dashboard
 
-.PHONY: venv test test-slow run play grid teach bench bench-learning study dashboard results results-report clean
+.PHONY: venv lint test test-slow run play grid teach bench bench-learning study dashboard results results-report clean
 
 venv: $(STAMP)
 
@@ -16,6 +16,12 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -c constraints.txt -e '.[$(EXTRAS)]'
 	touch $(STAMP)
+
+# ruff (pyflakes, pycodestyle, import order, bugbear, complexity) over everything, then mypy over the package
+# (tests excluded); both configured in pyproject.toml. CI runs it before the tests.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 
 # Two pytest workers, one test file each at a time (module fixtures stay in one process): 4 min instead of 7 here.
 TEST_WORKERS ?= 2

@@ -101,7 +101,7 @@ class Agent(abc.ABC):
     def update(self) -> dict[str, float]:
         """One learning step; returns the losses and diagnostics it computed."""
 
-    def reset_episode(self) -> None:
+    def reset_episode(self) -> None:  # noqa: B027 - a hook: agents without episode state keep this no-op
         """Start of an episode: reset exploration noise, draw a head, ..."""
 
     @abc.abstractmethod

@@ -74,7 +74,7 @@ class FlatParams:
     def span(self, module: nn.Module) -> tuple[int, int]:
         return self.spans[next(i for i, m in enumerate(self.modules) if m is module)]
 
-    def linears(self, module: nn.Module) -> list["Layer"]:
+    def linears(self, module: nn.Module) -> list[Layer]:
         """The module's Linear layers in order, as (W, b, dW, db) views."""
         i = next(k for k, m in enumerate(self.modules) if m is module)
         entries = {name: (o, shape) for k, name, o, shape in self.layout if k == i}

@@ -24,7 +24,6 @@ import torch.nn.functional as F
 from torch import nn
 from torch.nn.utils import skip_init
 
-
 #: Network initialisation schemes (see the module docstring).
 INIT_SCHEMES = ("lillicrap", "authors")
 #: tflearn's default ``truncated_normal`` initialiser: sigma 0.02, redrawn beyond 2 sigma.

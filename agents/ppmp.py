@@ -24,7 +24,7 @@ from agents.compute import Compute
 from agents.fused import Precision, RegressionLearner
 from agents.networks import Predictor, make_generator
 from agents.replay import ReplayBuffer
-from agents.selector import correction_matrix, corrected, policy_covariance, selector_gain
+from agents.selector import OffsetMode, corrected, correction_matrix, policy_covariance, selector_gain
 
 STANDBY, PREDICTOR, Q_FILTER = "standby", "predictor", "q_filter"
 PREDICTOR_NOISE = ("gaussian", "uniform")
@@ -54,7 +54,7 @@ class PPMPConfig(ActorCriticConfig):
     """The d the agent assumes, as a fraction of the action range; the offset is c_o = 2 d."""
     sigma_hh: float = 1e-8
     """Feedback covariance Sigma_hh = sigma_hh * I."""
-    offset_mode: str = "paper"
+    offset_mode: OffsetMode = "paper"
     """paper: G diag(c_s) + 1 c_o^T (offset in every entry); diagonal: G diag(c_s) + diag(c_o)."""
     use_predictor: bool = True
     """False gives PMP: no predictor, no Q-filter."""
@@ -166,7 +166,7 @@ class PPMP(ActorCriticAgent):
         self._note("selector/authors_gain", float(np.mean(np.diag(gain) * self.c_s + self.c_o)))
         if h is None:
             return proposal.action
-        e_hat = correction_matrix(gain, self.c_s, self.c_o, self.config.offset_mode)  # type: ignore[arg-type]
+        e_hat = correction_matrix(gain, self.c_s, self.c_o, self.config.offset_mode)
         raw = corrected(proposal.action, h, e_hat)
         action = np.clip(raw, self.low, self.high).astype(np.float32)  # = merge(...)
         stored = raw.astype(np.float32) if self.config.store_unclipped else action

@@ -15,6 +15,7 @@ import torch
 
 from agents import losses
 from agents.actor_critic import ActorCriticAgent
+from agents.ppmp import PPMP
 
 
 class ReferenceUpdate:
@@ -29,9 +30,10 @@ class ReferenceUpdate:
                        (list(agent.actor_target.parameters()), list(agent.actor.parameters()))]
         self.actor_opt = torch.optim.Adam(agent.actor.parameters(), lr=c.lr_actor, fused=True)
         self.critic_opt = torch.optim.Adam(agent.critic.parameters(), lr=c.lr_critic, fused=True)
-        predictor = getattr(agent, "predictor", None)
-        self.predictor_opt = None if predictor is None else \
-            torch.optim.Adam(predictor.parameters(), lr=c.lr_predictor, fused=True)  # type: ignore[attr-defined]
+        #: The agent again when it has a predictor (PPMP, PMP), which gets its own optimiser.
+        self.ppmp = agent if isinstance(agent, PPMP) else None
+        self.predictor_opt = None if self.ppmp is None else \
+            torch.optim.Adam(self.ppmp.predictor.parameters(), lr=self.ppmp.config.lr_predictor, fused=True)
 
     def _cast(self):
         return torch.autocast("cpu", dtype=torch.bfloat16) if self.autocast else contextlib.nullcontext()
@@ -48,8 +50,8 @@ class ReferenceUpdate:
                 torch._foreach_lerp_(target, source, c.tau)
         a.updates += 1
         out = {"loss/critic": critic_loss, "loss/actor": actor_loss}
-        if self.predictor_opt is not None and a.predictor_ready():  # type: ignore[attr-defined]
-            out["loss/predictor"] = self._predictor_step()
+        if self.ppmp is not None and self.predictor_opt is not None and self.ppmp.predictor_ready():
+            out["loss/predictor"] = self._predictor_step(self.ppmp, self.predictor_opt)
         return out
 
     def _critic_step(self, batch: dict[str, torch.Tensor]) -> float:
@@ -77,12 +79,11 @@ class ReferenceUpdate:
                 p.requires_grad_(True)
         return float(loss.detach()) / a.config.heads
 
-    def _predictor_step(self) -> float:
-        a = self.agent
-        batch = a.corrections.sample(a.config.batch_size, a.rng)  # type: ignore[attr-defined]
+    def _predictor_step(self, a: PPMP, opt: torch.optim.Optimizer) -> float:
+        batch = a.corrections.sample(a.config.batch_size, a.rng)
         with self._cast():
-            loss = losses.predictor_loss(a.predictor, batch)  # type: ignore[attr-defined]
-        self.predictor_opt.zero_grad(set_to_none=True)  # type: ignore[union-attr]
+            loss = losses.predictor_loss(a.predictor, batch)
+        opt.zero_grad(set_to_none=True)
         loss.backward()
-        self.predictor_opt.step()  # type: ignore[union-attr]
+        opt.step()
         return float(loss.detach())

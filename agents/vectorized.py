@@ -15,14 +15,16 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 from torch import nn
-from torch.optim.adam import adam as functional_adam
 from torch.func import functional_call, vmap
+from torch.optim.adam import adam as functional_adam
 
 from agents import losses
 from agents.actor_critic import ActorCriticAgent
+from agents.ppmp import PPMP
 
 
 class _Method(nn.Module):
@@ -94,7 +96,9 @@ class StackedAdam:
     @torch.no_grad()
     def step(self, seeds: Sequence[int]) -> None:
         """One Adam step for the listed seeds; then the gradients are cleared."""
-        sl = lambda ts: [t.detach()[s] for s in seeds for t in ts]  # noqa: E731 (views, no copies)
+        def sl(ts: Sequence[Any]) -> list[torch.Tensor]:  # the seeds' slices: views, no copies
+            return [t.detach()[s] for s in seeds for t in ts]
+
         grads = [p.grad for p in self.params]
         functional_adam(
             sl(self.params), sl(grads), sl(self.m), sl(self.v), [], [self.steps[s][i] for s in seeds
@@ -136,10 +140,13 @@ class BatchedActorCritic:
         self.critic_target = StackedNet([a.critic_target for a in agents], False)
         self.actor_opt = StackedAdam(list(self.actor.params.values()), c.lr_actor, s)
         self.critic_opt = StackedAdam(list(self.critic.params.values()), c.lr_critic, s)
-        self.predictor = None
-        if getattr(c, "use_predictor", False):
-            self.predictor = StackedNet([a.predictor for a in agents], True)  # type: ignore[attr-defined]
-            self.predictor_opt = StackedAdam(list(self.predictor.params.values()), c.lr_predictor, s)
+        # One kind, one config: every agent has a predictor to learn (PPMP) or none does (PMP, DDPG).
+        self._ppmps = [a for a in self.agents if isinstance(a, PPMP) and a.config.use_predictor]
+        self.predictor: StackedNet | None = None
+        if self._ppmps:
+            self.predictor = StackedNet([a.predictor for a in self._ppmps], True)
+            lr = self._ppmps[0].config.lr_predictor
+            self.predictor_opt = StackedAdam(list(self.predictor.params.values()), lr, s)
 
         gamma = c.gamma
         actor_f, critic_f = self.actor.fn(), self.critic.fn()
@@ -187,11 +194,11 @@ class BatchedActorCritic:
                 out[s]["loss/critic"] = cl
                 out[s]["loss/actor"] = al / c.heads
         if self.predictor is not None:
-            pready = [bool(on) and a.predictor_ready() for on, a in zip(active, self.agents)]  # type: ignore[attr-defined]
+            pready = [bool(on) and a.predictor_ready() for on, a in zip(active, self._ppmps)]
             if any(pready):
                 idx, sel = self._subset(pready)
-                batches = [self.agents[s].corrections.sample(c.batch_size, self.agents[s].rng,  # type: ignore[attr-defined]
-                                                             self.device) for s in sel]
+                batches = [self._ppmps[s].corrections.sample(c.batch_size, self._ppmps[s].rng, self.device)
+                           for s in sel]
                 batch = {k: torch.stack([b[k] for b in batches]) for k in batches[0]}
                 with self._cast():
                     ploss = self._predictor_obj(self.predictor.select(idx), batch)

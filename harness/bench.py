@@ -24,6 +24,7 @@ import torch
 from agents.actor_critic import ActorCriticAgent
 from agents.compute import cpu_has_bf16
 from agents.fused import Precision
+from agents.ppmp import PPMP
 from harness.config import RunConfig
 from harness.loop import EpisodeRecord, train
 
@@ -88,8 +89,8 @@ def with_precision(agent: ActorCriticAgent, precision: str) -> ActorCriticAgent:
     """A copy of ``agent`` (weights, buffers, rng) whose learning step runs in ``precision``."""
     twin = copy.deepcopy(agent)
     twin.learner.p = Precision(precision)
-    if hasattr(twin, "predictor_learner"):
-        twin.predictor_learner.p = Precision(precision)  # type: ignore[attr-defined]
+    if isinstance(twin, PPMP):
+        twin.predictor_learner.p = Precision(precision)
     return twin
 
 

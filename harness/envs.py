@@ -51,7 +51,7 @@ def env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
     return gym.spec(_import_env_module(env_id))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _action_space_problem(env_id: str, kwargs_json: str = "{}") -> str | None:
     """None if ``env_id`` makes an env with a continuous Box action space, else why not."""
     try:

@@ -219,7 +219,7 @@ class UiServer:
     def pgid(self) -> int | None:
         return self.proc.pid if self.proc is not None else None  # a session leader's pid is its pgid
 
-    def start(self) -> "UiServer":
+    def start(self) -> UiServer:
         check_store(self.config.tracking_uri)
         check_port(self.config.host, self.config.port)
         cmd = server_command(self.config)
@@ -306,7 +306,7 @@ class UiServer:
                 return ln[:300]
         return lines[-1][:300] if lines else "no output"
 
-    def __enter__(self) -> "UiServer":
+    def __enter__(self) -> UiServer:
         return self.start()
 
     def __exit__(self, *exc) -> None:

@@ -43,7 +43,7 @@ class VideoWriter:
         self._gif: list = []
         self._mp4 = None
 
-    def __enter__(self) -> "VideoWriter":
+    def __enter__(self) -> VideoWriter:
         if self.path.suffix.lower() == ".mp4":
             import imageio.v2 as imageio
 

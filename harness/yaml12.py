@@ -36,4 +36,4 @@ Loader.add_implicit_resolver(
 
 def load(text: str) -> Any:
     """Parse ``text`` (raises yaml.YAMLError on bad YAML)."""
-    return yaml.load(text, Loader=Loader)  # noqa: S506 - a SafeLoader subclass
+    return yaml.load(text, Loader=Loader)

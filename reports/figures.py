@@ -317,7 +317,7 @@ def robustness_final(data: FigureData) -> Figure:
         in_env = agg[agg["env"] == env]
         agents = sort_agents(in_env["agent"].unique())
         taught = [a for a in agents if (in_env[in_env["agent"] == a]["teacher"] != "none").any()]
-        for k, agent in enumerate(agents):
+        for agent in agents:
             rows = in_env[in_env["agent"] == agent].sort_values("error_rate")
             color = agent_color(agent)
             if agent not in taught:

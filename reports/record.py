@@ -20,6 +20,7 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -67,7 +68,7 @@ def grids_of(client, experiment_id: str, parent_ids: set[str]) -> list[Grid]:
 
     out = []
     for run_id in sorted(p for p in parent_ids if p):
-        run = with_retry(lambda: client.get_run(run_id), "get run")
+        run = with_retry(partial(client.get_run, run_id), "get run")
         tags, metrics = run.data.tags, run.data.metrics
         if "grid_file" not in tags:
             continue
@@ -159,6 +160,14 @@ def read_record(path: Path) -> Record:
         what = f"{path} has no {TABLE}" if path.is_dir() else f"{path} does not exist"
         raise ReportDataError(f"--from {path}: {what}; expected a results record folder "
                               f"(docs/results/<profile>/) or its {TABLE}")
+    frame = _read_episodes(table, _record_header(table))
+    if frame.empty:
+        raise ReportDataError(f"--from {table}: the record has no episodes")
+    return Record(table.parent, frame.reset_index(drop=True), _read_provenance(table.parent / PROVENANCE))
+
+
+def _record_header(table: Path) -> pd.Index:
+    """The columns of a record's episodes table, checked to be a record's."""
     try:
         head = pd.read_csv(table, nrows=0)
     except (OSError, ValueError, UnicodeDecodeError, EOFError) as exc:
@@ -169,10 +178,15 @@ def read_record(path: Path) -> Record:
     if missing:
         raise ReportDataError(f"--from {table}: not a results record: missing columns {', '.join(missing)}; "
                               f"expected the {TABLE} that `ppmp report --record` writes")
+    return head.columns
+
+
+def _read_episodes(table: Path, columns: pd.Index) -> pd.DataFrame:
+    """A record's episodes with RECORD_COLUMNS' types (columns added later filled in for older records)."""
     numeric = [c for c in RECORD_COLUMNS if c not in STRING_COLUMNS]
     try:
-        frame = pd.read_csv(table, dtype={c: str for c in STRING_COLUMNS if c in head.columns},
-                            keep_default_na=False, na_values={c: [""] for c in numeric if c in head.columns},
+        frame = pd.read_csv(table, dtype={c: str for c in STRING_COLUMNS if c in columns},
+                            keep_default_na=False, na_values={c: [""] for c in numeric if c in columns},
                             float_precision="round_trip")
         for col, value in LATER_COLUMNS.items():
             if col not in frame:
@@ -188,14 +202,15 @@ def read_record(path: Path) -> Record:
     for col in COUNT_COLUMNS:
         if frame[col].notna().all():
             frame[col] = frame[col].astype(np.int64)
-    if frame.empty:
-        raise ReportDataError(f"--from {table}: the record has no episodes")
-    prov_file = table.parent / PROVENANCE
+    return frame
+
+
+def _read_provenance(prov_file: Path) -> dict[str, Any]:
+    """A record's provenance.json ({} for a record without one)."""
     try:
-        prov = json.loads(prov_file.read_text()) if prov_file.is_file() else {}
+        return json.loads(prov_file.read_text()) if prov_file.is_file() else {}
     except json.JSONDecodeError as exc:
         raise ReportDataError(f"--from {prov_file}: not JSON ({exc.msg} at line {exc.lineno})") from None
-    return Record(table.parent, frame.reset_index(drop=True), prov)
 
 
 #: A run's cell as far as overlaying is concerned: two sources with the same one are told apart.

@@ -181,7 +181,8 @@ def aggregate_section(agg) -> list[str]:
     if not agg.poi.empty:
         ref = agent_label(agg.reference)
         poi = pd.DataFrame({"baseline": agg.poi["baseline"].map(agent_label),
-                            f"P({ref} > baseline)": [_interval(r.poi, r.ci_low, r.ci_high) for r in agg.poi.itertuples()],
+                            f"P({ref} > baseline)": [_interval(r.poi, r.ci_low, r.ci_high)
+                                                      for r in agg.poi.itertuples()],
                             "runs": [f"{r.n_reference} vs {r.n_baseline}" for r in agg.poi.itertuples()]})
         parts += [f"P({ref} > baseline) over the {len(agg.envs)} envs at {describe_condition(agg.base)}: per env the "
                   "share of run pairs where it scores higher (ties half), averaged over envs.", "", _markdown(poi), ""]

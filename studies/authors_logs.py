@@ -166,8 +166,8 @@ def provenance(raw: pd.DataFrame, source: Path, reps: int, seed: int) -> dict[st
             "Reward and Feedback in the file are already the trailing 5-episode mean, padded at the start with "
             "the run's first episode (checked against the raw human logs in human_analysis/csv/ and their "
             "averaged copy analysis_batch/csv/humandata.csv; 5 x Reward is an integer in every row, the "
-            "returns being logged as integers). From our episode 5 on that is our training curve's smoothing; at our episodes 2-4 ours "
-            "averages the episodes there are. They are not smoothed again.",
+            "returns being logged as integers). From our episode 5 on that is our training curve's smoothing; "
+            "at our episodes 2-4 ours averages the episodes there are. They are not smoothed again.",
             f"Per (env, agent, error rate, episode): IQM over the seeds of Reward with a 95% percentile bootstrap "
             f"band (reports.metrics.curve, {reps} replicates, seed {seed}, one resample of seeds shared by all "
             f"episodes of a curve), the mean, the seed count, and the seed means of Feedback and Gain.",

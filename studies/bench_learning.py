@@ -37,6 +37,11 @@ def _one(args: tuple[str, str, int, int, int]) -> dict:
             "feedback_share": fed / steps, "wall": result.wall_seconds, "steps": steps}
 
 
+def _iqm(xs: list[float]) -> float:
+    """The interquartile mean from 4 seeds on; the plain mean below that."""
+    return float(trim_mean(xs, 0.25)) if len(xs) >= 4 else float(np.mean(xs))
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--agents", nargs="+", default=["ddpg"])
@@ -65,12 +70,14 @@ def main(argv: list[str] | None = None) -> int:
         firsts = [next((e for e, v in r["eval"] if v > a.threshold), None) for r in mine]
         first = "never" if all(f is None for f in firsts) else \
             "/".join("-" if f is None else str(f) for f in firsts)
-        iqm = lambda xs: float(trim_mean(xs, 0.25)) if len(xs) >= 4 else float(np.mean(xs))
-        rows.append([agent] + [f"{iqm(evals[e]):.0f}" for e in at] + [
+        rows.append([agent] + [f"{_iqm(evals[e]):.0f}" for e in at] + [
             first, f"{np.mean([np.mean(r['train']) for r in mine]):.0f}",
             f"{np.mean([r['feedback_share'] for r in mine]):.1%}", f"{np.mean([r['wall'] for r in mine]):.0f}"])
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
-    fmt = lambda cells: "  ".join(c.rjust(w) for c, w in zip(cells, widths))
+
+    def fmt(cells: list[str]) -> str:
+        return "  ".join(c.rjust(w) for c, w in zip(cells, widths))
+
     out = sys.stdout
     out.write(f"{a.env}, seeds {a.seeds}, {a.episodes} episodes, greedy eval every {a.eval_every} "
               f"(mean of seeds; IQM from 4 seeds)\n")

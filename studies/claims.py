@@ -292,7 +292,10 @@ def _sensitivity_claim(trials: pd.DataFrame | None) -> Claim:
     ok = spread <= SENSITIVITY_SPREAD * pooled
     best, worst = done.iloc[int(np.argmax(means))], done.iloc[int(np.argmin(means))]
     params = [c for c in ("n_q", "n_p") if c in done]
-    label = lambda r: ", ".join(f"{p}={int(r[p])}" for p in params)  # noqa: E731
+
+    def label(r: pd.Series) -> str:
+        return ", ".join(f"{p}={int(r[p])}" for p in params)
+
     evidence = (f"{len(done)} trials x {len(seed_cols)} seeds: trial means from {worst['value']:.0f} "
                 f"({label(worst)}) to {best['value']:.0f} ({label(best)}), a spread of {spread:.0f} against "
                 f"a per-seed s.d. of {pooled:.0f} within trials (rule: spread <= {SENSITIVITY_SPREAD:g} s.d.)")

@@ -32,10 +32,8 @@ def per_run(tracking_uri: str, experiment: str) -> pd.DataFrame:
         if "variant" not in tags or "cell_key" not in tags:
             continue
 
-        def history(key: str) -> dict[int, float]:
-            return {m.step: m.value for m in client.get_metric_history(run.info.run_id, key)}
-
-        ret, length, gain = history("train/return"), history("episode/length"), history("selector/authors_gain")
+        ret, length, gain = (_history(client, run.info.run_id, key)
+                             for key in ("train/return", "episode/length", "selector/authors_gain"))
         cap = run.data.params.get("max_episode_steps", "None")
         limit = int(cap) if cap not in ("None", "") else (gym.spec(tags["env"]).max_episode_steps or 0)
         late = [k for k in ret if k > max(ret) // 2]
@@ -46,12 +44,18 @@ def per_run(tracking_uri: str, experiment: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _history(client, run_id: str, key: str) -> dict[int, float]:
+    """One metric of one run, by step."""
+    return {m.step: m.value for m in client.get_metric_history(run_id, key)}
+
+
 def table(runs: pd.DataFrame) -> pd.DataFrame:
     """Per (agent, variant): runs, and the mean over seeds of each diagnostic (seeds' values listed)."""
     out = []
     for (agent, variant), g in runs.sort_values("seed").groupby(["agent", "variant"], sort=True):
         out.append({"agent": agent, "variant": variant, "runs": len(g),
-                    "train return, 2nd half": f"{g.train_return.mean():.0f} ({', '.join(f'{v:.0f}' for v in g.train_return)})",
+                    "train return, 2nd half":
+                        f"{g.train_return.mean():.0f} ({', '.join(f'{v:.0f}' for v in g.train_return)})",
                     "episodes at the time limit": f"{g.timed_out.mean():.0%}",
                     "G c_s + c_o": f"{g.authors_gain.mean():.2f}" if g.authors_gain.notna().any() else "-"})
     order = {"default": 0, "authors": 2}

@@ -43,7 +43,7 @@ class Chromium:
         self._id = 0
         self._buf = b""
 
-    def __enter__(self) -> "Chromium":
+    def __enter__(self) -> Chromium:
         exe = chromium_path()
         if exe is None:
             raise BrowserError("chromium is not installed (apt-get install chromium)")

@@ -30,7 +30,8 @@ def tiny_overrides(name: str) -> dict:
 
 def test_paper_defaults():
     c = resolve_config("ppmp")
-    assert (c.heads, c.n_p, c.n_q, c.buffer_corrections, c.batch_size, c.buffer_size) == (10, 1500, 4000, 1600, 64, 10**6)
+    assert (c.heads, c.n_p, c.n_q, c.buffer_corrections, c.batch_size, c.buffer_size) == \
+        (10, 1500, 4000, 1600, 64, 10**6)
     assert (c.lr_actor, c.lr_critic, c.lr_predictor, c.tau, c.gamma) == (1e-4, 2e-3, 2e-4, 0.003, 0.99)
     assert (c.ou_sigma, c.ou_theta, c.ou_dt, c.c_s, c.resolution, c.predictor_sigma, c.sigma_hh) == \
         (0.3, 0.15, 0.01, 0.5, 0.125, 0.025, 1e-8)
@@ -58,7 +59,7 @@ def test_head_stored_with_each_transition_is_the_one_used_in_the_critic_target()
     agent = make_agent("ppmp", OBS, ACT, rng=np.random.default_rng(1), init="lillicrap", **TINY)
     obs = np.zeros(3, np.float32)
     used = []
-    for episode in range(6):
+    for _ in range(6):
         agent.reset_episode()
         used.append(agent.head)
         for _ in range(3):

@@ -130,7 +130,7 @@ def test_overlay_on_sample_efficiency_and_robustness_for_pendulum_and_mountainca
         fig = draw(data)
         lines = _authors_lines(fig)
         assert {t.split(" · ")[0] for t in lines} == {"Pendulum-v1", "MountainCarContinuous-v0"}, draw.__name__
-        for title, found in lines.items():
+        for found in lines.values():
             for ln in found:
                 assert ln.get_linestyle() == ":" and ln.get_linewidth() < 1.6  # thinner than our curves
                 assert ln.get_xdata().max() <= 3  # only within our runs' episodes (theirs start at 2)

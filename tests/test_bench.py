@@ -24,7 +24,8 @@ def test_bench_json_shape(tmp_path):
     ddpg, dcoach = rows
     assert ddpg["update_limit_per_s"] > 0
     assert abs(ddpg["ratio"] - ddpg["loop_steps_per_s"] / ddpg["update_limit_per_s"]) < 1e-9
-    assert ddpg["floor_per_s"] > 0 and abs(ddpg["share_of_floor"] - ddpg["update_limit_per_s"] / ddpg["floor_per_s"]) < 1e-9
+    assert ddpg["floor_per_s"] > 0
+    assert abs(ddpg["share_of_floor"] - ddpg["update_limit_per_s"] / ddpg["floor_per_s"]) < 1e-9
     if cpu_has_bf16():
         assert abs(ddpg["bf16_speedup"] - ddpg["bf16_update_per_s"] / ddpg["update_limit_per_s"]) < 1e-9
     else:
@@ -43,6 +44,7 @@ def test_bench_rejects_unknown_agent_in_one_line():
 
 def test_floor_counts_the_big_products_of_each_update():
     import gymnasium as gym
+
     from agents import make_agent
 
     env = gym.make("Pendulum-v1")

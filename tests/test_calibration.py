@@ -13,10 +13,25 @@ from harness.teach import human_config
 from harness.teachers.base import FeedbackContext
 from harness.teachers.calibration import fatigue_curve, fit_fatigue, fit_quit, fit_steps, given_before, quit_bounds
 from harness.teachers.experts import EXPERTS
-from harness.teachers.feedback_stats import (EpisodeLog, StepTrace, TracingTeacher, quit_episode, run_lengths,
-                                             trace_session, window_means)
-from harness.teachers.models import (DelayConfig, FatigueConfig, FatigueTeacher, LapsesConfig, LapsesTeacher,
-                                     QuitConfig, QuitTeacher, DelayTeacher)
+from harness.teachers.feedback_stats import (
+    EpisodeLog,
+    StepTrace,
+    TracingTeacher,
+    quit_episode,
+    run_lengths,
+    trace_session,
+    window_means,
+)
+from harness.teachers.models import (
+    DelayConfig,
+    DelayTeacher,
+    FatigueConfig,
+    FatigueTeacher,
+    LapsesConfig,
+    LapsesTeacher,
+    QuitConfig,
+    QuitTeacher,
+)
 from harness.teachers.oracle import OracleTeacher
 from harness.teachers.schedule import RateSchedule
 from harness.teachers.session import FeedbackEvent, Session, config_to_dict

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import pandas as pd
+import pytest
 
-from studies.claims import (BETTER, HOLDS, NOT_HOLD, NOT_MEASURED, PART, TIE, WORSE, check_claims, compare,
-                            verdict)
+from studies.claims import BETTER, HOLDS, NOT_HOLD, NOT_MEASURED, PART, TIE, WORSE, check_claims, compare, verdict
 
 PEND, CAR = "Pendulum-v1", "MountainCarContinuous-v0"
 

@@ -115,7 +115,8 @@ def test_predictor_noise_distribution(kind):
     make_agent("ppmp", OBS, ACT, rng=twin, predictor_noise=kind, **TINY)  # same construction draws
     width = 0.025 * 4.0  # predictor_sigma x range
     draws = np.array([agent.predictor_noise() for _ in range(20000)])[:, 0]
-    expected = width * (twin.random((20000, 1)) - 0.5) if kind == "uniform" else width * twin.standard_normal((20000, 1))
+    unit = twin.random((20000, 1)) - 0.5 if kind == "uniform" else twin.standard_normal((20000, 1))
+    expected = width * unit
     np.testing.assert_allclose(draws, expected[:, 0])
     if kind == "uniform":
         assert draws.min() >= -width / 2 and draws.max() <= width / 2
@@ -268,7 +269,8 @@ def test_grid_variants_expand_with_their_own_agents_seeds_and_tags(tmp_path):
     assert {k: len(v) for k, v in by_variant.items()} == \
         {"default": 6, "init=lillicrap": 9, "noise=uniform": 2, "bc=authors": 4, "authors": 6}
     noise = by_variant["noise=uniform"][0]
-    assert noise.tags()["variant"] == "noise=uniform" and noise.config.resolved()["agent"]["predictor_noise"] == "uniform"
+    assert noise.tags()["variant"] == "noise=uniform"
+    assert noise.config.resolved()["agent"]["predictor_noise"] == "uniform"
     bc = by_variant["bc=authors"][0].config.resolved()
     assert bc["teacher"]["zero_feedback"] is True and bc["agent"]["store_unclipped"] is True
     authors = [c for c in by_variant["authors"] if c.config.agent == "ppmp"][0]

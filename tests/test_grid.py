@@ -422,8 +422,10 @@ def test_the_shipped_studies_expand_to_their_documented_cell_counts():
         "{Pendulum-v1: 3,", "{Pendulum-v1: 3, FailingPendulum-v0: 3,") + "imports: [tests.failing_env]\n",
      "g.yaml: cell pmp x FailingPendulum-v0 x seed 0: no synthetic oracle for 'FailingPendulum-v0'"),
     (lambda t: "[1, 2]\n", "g.yaml: expected a mapping with the keys agents, envs, error_rates, seeds, episodes"),
-    (lambda t: "", "g.yaml: expected a mapping with the keys agents, envs, error_rates, seeds, episodes, got an empty"),
-    (lambda t: t.replace("[pmp, ddpg]", "[pmp, ddpg"), "g.yaml: not valid YAML (line 2, column 5): expected ',' or ']'"),
+    (lambda t: "",
+     "g.yaml: expected a mapping with the keys agents, envs, error_rates, seeds, episodes, got an empty"),
+    (lambda t: t.replace("[pmp, ddpg]", "[pmp, ddpg"),
+     "g.yaml: not valid YAML (line 2, column 5): expected ',' or ']'"),
 ])
 def test_every_malformed_grid_has_its_own_one_line_error(edit, message):
     with pytest.raises(GridError) as info:

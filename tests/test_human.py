@@ -10,32 +10,31 @@ os.environ["SDL_VIDEODRIVER"] = "dummy"
 os.environ["SDL_AUDIODRIVER"] = "dummy"
 os.environ["PYGAME_HIDE_SUPPORT_PROMPT"] = "1"
 
-import json  # noqa: E402
-import shutil  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import threading  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import json
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pygame  # noqa: E402
-import pytest  # noqa: E402
-from mlflow.tracking import MlflowClient  # noqa: E402
+import gymnasium as gym
+import numpy as np
+import pygame
+import pytest
+from mlflow.tracking import MlflowClient
 
-from harness.config import RunConfig  # noqa: E402
-from harness.loop import train  # noqa: E402
-from harness.teach import human_config, plan_session, replay_session, replay_teacher, run_session  # noqa: E402
-from harness.teachers import FeedbackContext, make_teacher  # noqa: E402
-from harness.teachers.human import HumanTeacher  # noqa: E402
-from harness.teachers.keymap import feedback_from_keys, keymap_for  # noqa: E402
-from harness.teachers.session import Session, config_to_dict  # noqa: E402
-from harness.teachers.window import (MINUS_COLOUR, PLUS_COLOUR, WINDOW_SIZE, Controls, Fonts, View,  # noqa: E402
-                                     compose, open_window)
-from harness.tracking import MlflowTracker  # noqa: E402
-from tests.conftest import ROOT, TINY  # noqa: E402
-from tests.conftest import run_cli as _run_cli  # noqa: E402
+from harness.config import RunConfig
+from harness.loop import train
+from harness.teach import human_config, plan_session, replay_session, replay_teacher, run_session
+from harness.teachers import FeedbackContext, make_teacher
+from harness.teachers.human import HumanTeacher
+from harness.teachers.keymap import feedback_from_keys, keymap_for
+from harness.teachers.session import Session, config_to_dict
+from harness.teachers.window import MINUS_COLOUR, PLUS_COLOUR, WINDOW_SIZE, Controls, Fonts, View, compose, open_window
+from harness.tracking import MlflowTracker
+from tests.conftest import ROOT, TINY
+from tests.conftest import run_cli as _run_cli
 
 PENDULUM, LANDER = "Pendulum-v1", "LunarLanderContinuous-v3"
 #: Where a copy of the screenshots goes for a person to look at (set by whoever wants to look).

@@ -64,8 +64,11 @@ def test_set_on_the_command_line_plans_the_edited_files_cells(tmp_path):
     write(tmp_path / "g2" / "g.yaml", edited())
     by_edit = run_cli("grid", str(tmp_path / "g2" / "g.yaml"), "--dry-run", *store)
     assert by_set.returncode == by_edit.returncode == 0, by_set.stderr + by_edit.stderr
-    keys = lambda out: [ln.split()[-1] for ln in out.splitlines()[1:] if ln.split()[1:2] == ["new"]]  # noqa: E731
-    assert keys(by_set.stdout) == keys(by_edit.stdout) and len(keys(by_set.stdout)) == 6
+
+    def new_keys(out: str) -> list[str]:
+        return [ln.split()[-1] for ln in out.splitlines()[1:] if ln.split()[1:2] == ["new"]]
+
+    assert new_keys(by_set.stdout) == new_keys(by_edit.stdout) and len(new_keys(by_set.stdout)) == 6
 
 
 @pytest.mark.parametrize("item, message", [

@@ -88,7 +88,8 @@ def test_a_checkpoint_that_would_run_code_is_refused_and_runs_nothing(tmp_path):
 
     path = tmp_path / "checkpoint.pt"
     torch.save({"agent": "ddpg", "config": {"env": PENDULUM, "agent": {}}, "state": {"x": Payload()}}, path)
-    with pytest.raises(PlayError, match=r"holds a reference to os\.makedirs; refused \(checkpoints load with weights_only=True"):
+    with pytest.raises(PlayError,
+                       match=r"holds a reference to os\.makedirs; refused \(checkpoints load with weights_only=True"):
         read_checkpoint(path)
     assert not marker.exists()
 
@@ -253,7 +254,8 @@ def test_what_cannot_be_played_is_one_line(store, capsys, case, message):
 
 @pytest.mark.parametrize("args, message", [
     (["--video", "clip.avi"], "--video expects a file ending in .mp4 or .gif, got 'clip.avi'"),
-    (["--video", "/no/such/folder/clip.gif"], "--video /no/such/folder/clip.gif: folder /no/such/folder does not exist"),
+    (["--video", "/no/such/folder/clip.gif"],
+     "--video /no/such/folder/clip.gif: folder /no/such/folder does not exist"),
     (["--episodes", "0"], "argument --episodes: expected a positive integer, got 0"),
 ])
 def test_bad_arguments_are_one_line(store, capsys, args, message):

@@ -61,8 +61,8 @@ def test_provenance_names_the_code_libraries_machine_and_grid(recorded):
     assert prov["cpu"] == {current_tags()[CPU]: runs}
     assert set(prov["versions"]) >= {"torch", "gymnasium", "mlflow", "numpy", "ppmp-harness"}
     assert all(isinstance(v, str) and v != "not recorded" for v in prov["versions"].values())
-    assert prov["grids"] and all(g["grid_file"].endswith(".yaml") and g["command"].startswith("ppmp grid") and "reconstructed" not in g["command"]
-                                 for g in prov["grids"])
+    assert prov["grids"] and all(g["grid_file"].endswith(".yaml") and g["command"].startswith("ppmp grid")
+                                 and "reconstructed" not in g["command"] for g in prov["grids"])
     assert prov["wall_seconds"] > 0 and prov["run_seconds"] > 0
     assert prov["env_steps"] == sum(read_record(recorded["out"]).frame.groupby("run_id")["env_steps"].max())
     assert len(prov["run_tags"]) == runs

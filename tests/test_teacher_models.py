@@ -13,8 +13,7 @@ from harness.config import ConfigError, RunConfig
 from harness.loop import Run, run_tags, train
 from harness.teachers import FeedbackContext, TeacherConfig, make_teacher
 from harness.teachers.experts import EXPERTS
-from harness.teachers.models import (MODEL_ORDER, DelayTeacher, LapsesTeacher, fatigue_factor, model_rng,
-                                     resolve_models)
+from harness.teachers.models import MODEL_ORDER, DelayTeacher, LapsesTeacher, fatigue_factor, model_rng, resolve_models
 from harness.teachers.oracle import oracle_feedback
 from harness.teachers.replay import ReplayTeacher
 from harness.teachers.session import FeedbackEvent

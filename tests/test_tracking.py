@@ -51,7 +51,7 @@ def test_a_run_that_raises_is_failed_with_its_traceback(store):
     with pytest.raises(ZeroDivisionError):
         with tracker.run("boom") as run:
             run.log_metrics({"x": 1.0}, step=1)
-            1 / 0
+            raise ZeroDivisionError("boom")
     mlflow.set_tracking_uri(store)
     r = mlflow.search_runs(experiment_names=["unit"], output_format="list")[0]
     assert r.info.status == "FAILED"

@@ -192,7 +192,7 @@ def test_rest_api_finds_the_grid_runs_with_names_tags_and_nesting(ui: RunningUi,
     assert note == grid.description
     assert note.startswith(f"Grid `{grid.path.parent / 'tiny.yaml'}`: {len(CELLS)} cells "
                            f"({AGENT} x Pendulum-v1 x error rates 0, 0.2 x seeds 0, 1).")
-    assert f"\n\nEnded: finished after " in note and f": {len(CELLS)} finished, 0 failed here; " in note
+    assert "\n\nEnded: finished after " in note and f": {len(CELLS)} finished, 0 failed here; " in note
     assert parent_tags["grid_file"] == str(grid.path.parent / "tiny.yaml")
     assert (parent_tags["cells_total"], parent_tags["cells_done"], parent_tags["cells_failed"]) == (
         str(len(CELLS)), str(len(CELLS)), "0")

@@ -10,6 +10,9 @@ import pytest
 import torch
 
 from agents.vectorized import BatchedActorCritic
+from harness.config import RunConfig
+from harness.loop import train, train_seeds
+from harness.tracking import MemoryTracker
 from tests.conftest import TINY
 from tests.test_fused import filled as filled_agent
 
@@ -75,10 +78,6 @@ def test_seed_batch_refuses_mixed_configs():
 # agree to float rounding only: compared with a small tolerance, not bit for bit.
 CLOSE = {"rtol": 1e-3, "atol": 1e-2}
 
-from harness.config import RunConfig  # noqa: E402
-from harness.loop import train, train_seeds  # noqa: E402
-from harness.tracking import MemoryTracker  # noqa: E402
-
 
 def cells(agent: str, env_id: str = "Pendulum-v1", seeds=(0, 1, 2), episodes: int = 3, steps: int = 50):
     over = {"hidden": [16, 16], "batch_size": 8} if agent == "dcoach" else dict(TINY)
@@ -133,10 +132,15 @@ def test_vectorised_learning_curves_are_statistically_those_of_single_runs():
 
     configs = [RunConfig("Pendulum-v1", "ddpg", seed=s, episodes=25, eval_every=0, checkpoint=False)
                for s in range(4)]
-    final = lambda res: float(np.mean(res.train_returns[-5:]))  # noqa: E731
+
+    def final(res) -> float:
+        return float(np.mean(res.train_returns[-5:]))
+
+    def iqm(x, axis=-1):
+        return trim_mean(x, 0.25, axis=axis)
+
     vec = np.array([final(r) for r in train_seeds(configs)])
     one = np.array([final(train(c)) for c in configs])
-    iqm = lambda x, axis=-1: trim_mean(x, 0.25, axis=axis)  # noqa: E731
     for sample, other in ((one, vec), (vec, one)):
         ci = bootstrap((sample,), iqm, n_resamples=2000, random_state=0).confidence_interval
         assert ci.low - 1e-6 <= iqm(other) <= ci.high + 1e-6

@@ -62,8 +62,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as exc:  # a bug, not bad input: still one line, details with -v
         if args.verbose:
             raise
-        print(f"ppmp {args.command}: internal error: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
-              " (rerun with -v for the traceback)", file=sys.stderr)
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"ppmp {args.command}: internal error: {type(exc).__name__}: {first} (rerun with -v for the traceback)",
+              file=sys.stderr)
         return 1
 
 

@@ -110,7 +110,7 @@ class _StopFlag:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._handle)
 
-    def _handle(self, signum, frame) -> None:  # noqa: ARG002
+    def _handle(self, signum, frame) -> None:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
@@ -214,7 +214,7 @@ class GridProgress:
         self.steps_done = 0
         self.failed = 0
 
-    def __enter__(self) -> "GridProgress":
+    def __enter__(self) -> GridProgress:
         if self.live is not None:
             self.live.start()
         return self

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from functools import partial
 from pathlib import Path
 
 from harness.cli.common import CliError, add_store_options, existing_store, positive_int, progress_bar
@@ -58,9 +59,9 @@ def default_experiment(uri: str) -> str:
     for exp in experiments:
         if exp.name in SIDE_EXPERIMENTS:
             continue
-        found = with_retry(lambda: client.search_runs(
-            [exp.experiment_id], "attributes.status = 'FINISHED' and tags.cell_key LIKE '%'", max_results=1),
-            "search runs")
+        found = with_retry(partial(client.search_runs, [exp.experiment_id],
+                                   "attributes.status = 'FINISHED' and tags.cell_key LIKE '%'", max_results=1),
+                           "search runs")
         if found:
             candidates[exp.experiment_id] = exp.name
     if len(candidates) == 1:

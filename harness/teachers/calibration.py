@@ -24,8 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.teachers.feedback_stats import EpisodeLog, StepTrace, lag_agreement, quit_episode, transitions, \
-    window_means
+from harness.teachers.feedback_stats import (
+    EpisodeLog,
+    StepTrace,
+    lag_agreement,
+    quit_episode,
+    transitions,
+    window_means,
+)
 
 #: The half-lives (in feedback events, or episodes of full feedback without lengths) the fatigue fit tries.
 HALF_LIFE_GRID = np.logspace(0, 6, 601)

@@ -45,7 +45,7 @@ class _ContinuousFlag:
     continuous = True
 
     @property
-    def unwrapped(self) -> "_ContinuousFlag":
+    def unwrapped(self) -> _ContinuousFlag:
         return self
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import gymnasium as gym
@@ -46,7 +46,7 @@ class TeacherConfig:
     model: dict[str, Any] | None = field(default=None, metadata={"implicit": None})
     """Teacher models (harness/teachers/models.py) by name, e.g. {"delay": 8, "lapses": {"on": 0.9}}; None: none."""
 
-    def resolved(self, env_id: str, assumes_resolution: bool = True) -> "TeacherConfig":
+    def resolved(self, env_id: str, assumes_resolution: bool = True) -> TeacherConfig:
         """Every None filled in for ``env_id``; a valid model spec with every field (bad ones stay for validate)."""
         try:
             model = resolve_models(self.model)
@@ -99,7 +99,7 @@ class TeacherConfig:
                              f"(0..{_act_dim(env_id) - 1}), got {models['bias']['dim']}")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _act_dim(env_id: str) -> int:
     env = gym.make(env_id)
     try:

@@ -46,7 +46,7 @@ class HumanTeacher:
                          source=source_label, skippable=controls.allow_skip)
         self.env: gym.Env | None = None
         self.events: list[FeedbackEvent] = []
-        self.started_at = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+        self.started_at = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
         self.start_fps = controls.fps
         self._clock = clock
         self._t0 = clock()

@@ -19,8 +19,8 @@ from __future__ import annotations
 import copy
 import math
 from collections import deque
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Callable, Mapping
+from dataclasses import Field, asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -126,34 +126,82 @@ def _integer(value: Any, path: str, expected: str) -> int:
     return value
 
 
-def _check(name: str, cfg: Any) -> None:
-    """Range checks; ``cfg`` has the right types already."""
+def _probability(value: float, path: str) -> None:
+    if not 0.0 <= value <= 1.0:
+        raise ModelError(path, f"expected a probability in [0, 1], got {value!r}")
+
+
+def _check_delay(cfg: DelayConfig) -> None:
+    if cfg.k_min < 0 or cfg.k_max < cfg.k_min:
+        raise ModelError("delay", f"expected 0 <= k_min <= k_max, got k_min={cfg.k_min}, k_max={cfg.k_max}")
+
+
+def _check_lapses(cfg: LapsesConfig) -> None:
+    _probability(cfg.on, "lapses.on")
+    _probability(cfg.off, "lapses.off")
+
+
+def _check_fatigue(cfg: FatigueConfig) -> None:
+    if cfg.half_life <= 0:
+        raise ModelError("fatigue.half_life", f"expected a positive number, got {cfg.half_life!r}")
+
+
+def _check_bias(cfg: BiasConfig) -> None:
+    if cfg.dim < 0:
+        raise ModelError("bias.dim", f"expected an action dimension >= 0, got {cfg.dim}")
+    if cfg.kind not in ("flip", "prefer"):
+        raise ModelError("bias.kind", f"expected flip or prefer, got {cfg.kind!r}")
+    if cfg.direction not in (-1, 1):
+        raise ModelError("bias.direction", f"expected 1 or -1, got {cfg.direction!r}")
+    _probability(cfg.rate, "bias.rate")
+
+
+def _check_coarse(cfg: CoarseConfig) -> None:
+    if not 0.0 < cfg.resolution <= 1.0:
+        raise ModelError("coarse.resolution", f"expected a fraction of the action range in (0, 1], "
+                         f"got {cfg.resolution!r}")
+
+
+def _check_quit(cfg: QuitConfig) -> None:
+    if cfg.window < 1:
+        raise ModelError("quit.window", f"expected a positive integer, got {cfg.window}")
+
+
+#: Each model's range checks; its config has the right types already.
+_CHECKS: dict[str, Callable[[Any], None]] = {
+    "delay": _check_delay, "lapses": _check_lapses, "fatigue": _check_fatigue, "bias": _check_bias,
+    "coarse": _check_coarse, "quit": _check_quit}
+
+
+def _as_mapping(name: str, cls: type, value: Any) -> Mapping[str, Any]:
+    """A model's spec with its shorthand (``{delay: 8}``, ``{delay: [2, 6]}``, ``{coarse: 0.25}``) spelt out."""
+    if isinstance(value, Mapping):
+        return value
     if name == "delay":
-        if cfg.k_min < 0 or cfg.k_max < cfg.k_min:
-            raise ModelError("delay", f"expected 0 <= k_min <= k_max, got k_min={cfg.k_min}, k_max={cfg.k_max}")
-    elif name == "lapses":
-        for f in ("on", "off"):
-            if not 0.0 <= getattr(cfg, f) <= 1.0:
-                raise ModelError(f"lapses.{f}", f"expected a probability in [0, 1], got {getattr(cfg, f)!r}")
-    elif name == "fatigue":
-        if cfg.half_life <= 0:
-            raise ModelError("fatigue.half_life", f"expected a positive number, got {cfg.half_life!r}")
-    elif name == "bias":
-        if cfg.dim < 0:
-            raise ModelError("bias.dim", f"expected an action dimension >= 0, got {cfg.dim}")
-        if cfg.kind not in ("flip", "prefer"):
-            raise ModelError("bias.kind", f"expected flip or prefer, got {cfg.kind!r}")
-        if cfg.direction not in (-1, 1):
-            raise ModelError("bias.direction", f"expected 1 or -1, got {cfg.direction!r}")
-        if not 0.0 <= cfg.rate <= 1.0:
-            raise ModelError("bias.rate", f"expected a probability in [0, 1], got {cfg.rate!r}")
-    elif name == "coarse":
-        if not 0.0 < cfg.resolution <= 1.0:
-            raise ModelError("coarse.resolution", f"expected a fraction of the action range in (0, 1], "
-                             f"got {cfg.resolution!r}")
-    elif name == "quit":
-        if cfg.window < 1:
-            raise ModelError("quit.window", f"expected a positive integer, got {cfg.window}")
+        if isinstance(value, list) and len(value) == 2:
+            return {"k_min": value[0], "k_max": value[1]}
+        if isinstance(value, int) and not isinstance(value, bool):
+            return {"k_min": value, "k_max": value}
+        raise ModelError("delay", f"expected a number of steps, [k_min, k_max] or a mapping, got {value!r}")
+    field = _SHORTHAND.get(name)
+    if field is None:
+        keys = ", ".join(f.name for f in fields(cls))
+        raise ModelError(name, f"expected a mapping with the keys {keys}, got {value!r}")
+    return {field: value}
+
+
+def _field_value(name: str, f: Field, v: Any) -> Any:
+    """One field's value, type-checked against its default's type."""
+    path = f"{name}.{f.name}"
+    if isinstance(f.default, bool):
+        raise AssertionError("no boolean model fields")
+    if isinstance(f.default, int):
+        return _integer(v, path, "an integer")
+    if isinstance(f.default, float):
+        return _number(v, path, "a number")  # ints become floats: {on: 1} and {on: 1.0} hash alike
+    if not isinstance(v, str):
+        raise ModelError(path, f"expected a string, got {v!r}")
+    return v
 
 
 def parse_model(name: str, value: Any) -> Any:
@@ -161,39 +209,14 @@ def parse_model(name: str, value: Any) -> Any:
     if name not in CONFIGS:
         raise ModelError(name, f"unknown teacher model; expected one of: {', '.join(MODEL_ORDER)}")
     cls = CONFIGS[name]
-    if name == "delay" and not isinstance(value, Mapping):
-        if isinstance(value, list) and len(value) == 2:
-            value = {"k_min": value[0], "k_max": value[1]}
-        elif isinstance(value, int) and not isinstance(value, bool):
-            value = {"k_min": value, "k_max": value}
-        else:
-            raise ModelError("delay", f"expected a number of steps, [k_min, k_max] or a mapping, got {value!r}")
-    elif not isinstance(value, Mapping):
-        field = _SHORTHAND.get(name)
-        if field is None:
-            keys = ", ".join(f.name for f in fields(cls))
-            raise ModelError(name, f"expected a mapping with the keys {keys}, got {value!r}")
-        value = {field: value}
+    known = {f.name: f for f in fields(cls)}
     values: dict[str, Any] = {}
-    for key, v in value.items():
-        f = next((f for f in fields(cls) if f.name == key), None)
-        if f is None:
-            raise ModelError(f"{name}.{key}", f"unknown key; expected one of: "
-                             f"{', '.join(f.name for f in fields(cls))}")
-        default = f.default
-        path = f"{name}.{key}"
-        if isinstance(default, bool):
-            raise AssertionError("no boolean model fields")
-        if isinstance(default, int):
-            values[key] = _integer(v, path, "an integer")
-        elif isinstance(default, float):
-            values[key] = _number(v, path, "a number")  # ints become floats: {on: 1} and {on: 1.0} hash alike
-        elif not isinstance(v, str):
-            raise ModelError(path, f"expected a string, got {v!r}")
-        else:
-            values[key] = v
+    for key, v in _as_mapping(name, cls, value).items():
+        if key not in known:
+            raise ModelError(f"{name}.{key}", f"unknown key; expected one of: {', '.join(known)}")
+        values[key] = _field_value(name, known[key], v)
     cfg = cls(**values)
-    _check(name, cfg)
+    _CHECKS[name](cfg)
     return cfg
 
 

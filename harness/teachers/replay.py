@@ -31,7 +31,7 @@ class ReplayTeacher:
 
     @classmethod
     def from_session(cls, session: Session, name: str = "replay",
-                     stop_after: int | None = None) -> "ReplayTeacher":
+                     stop_after: int | None = None) -> ReplayTeacher:
         return cls(session.events, name, stop_after)
 
     def __len__(self) -> int:

@@ -74,7 +74,7 @@ class Session:
         return json.dumps({"format": FORMAT, "episodes_finished": self.episodes_finished, **data}, indent=1)
 
     @classmethod
-    def from_json(cls, text: str) -> "Session":
+    def from_json(cls, text: str) -> Session:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -99,7 +99,7 @@ class Session:
         Path(path).write_text(self.to_json())
 
     @classmethod
-    def load(cls, path: Path) -> "Session":
+    def load(cls, path: Path) -> Session:
         return cls.from_json(Path(path).read_text())
 
 

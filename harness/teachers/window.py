@@ -90,22 +90,7 @@ class Controls:
     def handle(self, event: Any) -> None:
         pg = self._pg
         if event.type == pg.KEYDOWN:
-            name = self._names.get(event.key)
-            if name is not None:
-                self.held.add(name)
-                self.tapped.add(name)
-            elif event.key == pg.K_SPACE:
-                self.paused = not self.paused
-                if not self.paused:
-                    self.tapped.clear()
-            elif event.key == pg.K_ESCAPE:
-                self.stop = "esc"
-            elif event.key in (pg.K_RETURN, pg.K_KP_ENTER) and self.allow_skip:
-                self.stop = self.stop or "skip"
-            elif event.key in self._faster:
-                self.fps = faster(self.fps)
-            elif event.key in self._slower:
-                self.fps = slower(self.fps)
+            self._key_down(event.key)
         elif event.type == pg.KEYUP:
             name = self._names.get(event.key)
             if name is not None:
@@ -114,6 +99,25 @@ class Controls:
             self.stop = "closed"
         elif event.type == getattr(pg, "WINDOWFOCUSLOST", None):
             self.held.clear()  # key releases while unfocused never arrive
+
+    def _key_down(self, key: int) -> None:
+        pg = self._pg
+        name = self._names.get(key)
+        if name is not None:
+            self.held.add(name)
+            self.tapped.add(name)
+        elif key == pg.K_SPACE:
+            self.paused = not self.paused
+            if not self.paused:
+                self.tapped.clear()
+        elif key == pg.K_ESCAPE:
+            self.stop = "esc"
+        elif key in (pg.K_RETURN, pg.K_KP_ENTER) and self.allow_skip:
+            self.stop = self.stop or "skip"
+        elif key in self._faster:
+            self.fps = faster(self.fps)
+        elif key in self._slower:
+            self.fps = slower(self.fps)
 
     def feedback(self) -> np.ndarray:
         """h from the keys held now or tapped since the last step."""
