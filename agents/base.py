@@ -56,6 +56,8 @@ class Agent(abc.ABC):
     """
 
     name: ClassVar[str] = "agent"
+    config_cls: ClassVar[type[Any]]
+    """The agent's config dataclass (every concrete agent sets it; agents/registry.py builds it)."""
     takes_feedback: ClassVar[bool] = False
     """Whether the agent learns from a teacher (if not, runs default to no teacher)."""
     assumes_resolution: ClassVar[bool] = True

@@ -221,9 +221,10 @@ class DCOACH(Agent):
     def observe(self, transition: Transition) -> None:
         self.steps += 1
         self.episode_steps += 1
-        if is_correction(transition.feedback):
+        h = transition.feedback
+        if h is not None and is_correction(h):
             self.episode_corrections += 1
-            self._pending = (transition.obs, self.target(transition.proposal.action, transition.feedback))
+            self._pending = (transition.obs, self.target(transition.proposal.action, h))
 
     def replay_due(self) -> bool:
         """Whether this step's periodic replay is on (the clock of ``replay_episode_clock``)."""

@@ -140,7 +140,7 @@ class PPMP(ActorCriticAgent):
                 else:
                     q = self.q_filter(obs_t, np.stack([a_p, a_c]))
                     source = "predictor" if q[1] > q[0] else "policy"
-        a_q = a_c if source == "predictor" else a_p
+        a_q = a_c if source == "predictor" and a_c is not None else a_p
         self._note("q_filter/predictor_share", float(source == "predictor"))
         return Proposal(action=a_q, obs=obs, info={"policy_action": a_p, "predicted_action": a_c,
                                                    "source": source, "stage": stage})

@@ -16,6 +16,13 @@ class ReplayBuffer:
     of its columns), so a minibatch is one gather and one tensor whose columns the update reads.
     """
 
+    # Views of ``rows``' columns, bound by ``_bind`` (one per name in FIELDS).
+    obs: np.ndarray
+    action: np.ndarray
+    reward: np.ndarray
+    next_obs: np.ndarray
+    done: np.ndarray
+
     def __init__(self, capacity: int, obs_dim: int, act_dim: int) -> None:
         self.capacity = int(capacity)
         self.widths = {"obs": obs_dim, "action": act_dim, "reward": 1, "next_obs": obs_dim, "done": 1}

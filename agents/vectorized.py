@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 from torch import nn
@@ -122,6 +122,9 @@ def _soft_update(target: StackedNet, source: StackedNet, tau: float, seeds: Sequ
 class BatchedActorCritic:
     """One batched ``update`` for S agents of the same actor-critic kind (DDPG, PMP, PPMP)."""
 
+    compile_objectives: ClassVar[bool] = False
+    """torch.compile the vmapped objectives of every batch built while set (studies/bench_gpu.py --compile)."""
+
     def __init__(self, agents: Sequence[ActorCriticAgent]) -> None:
         if len({type(a) for a in agents}) != 1 or len({(a.config, a.compute) for a in agents}) != 1:
             raise ValueError("a seed batch needs agents of one kind with one config")
@@ -166,6 +169,11 @@ class BatchedActorCritic:
         if self.predictor is not None:
             pred_f = self.predictor.fn()
             self._predictor_obj = vmap(lambda pp, batch: losses.predictor_loss(lambda o: pred_f(pp, o), batch))
+        if self.compile_objectives:
+            self._critic_obj = torch.compile(self._critic_obj, dynamic=False)
+            self._actor_obj = torch.compile(self._actor_obj, dynamic=False)
+            if self.predictor is not None:
+                self._predictor_obj = torch.compile(self._predictor_obj, dynamic=False)
 
     def update(self, active: Sequence[bool]) -> list[dict[str, float]]:
         """One learning step for every active agent that is ready, as each would do alone."""

@@ -103,7 +103,7 @@ def agent_fields(ckpt: Checkpoint) -> dict[str, Any]:
     if name != ckpt.agent:
         raise PlayError(f"{ckpt.source} is for agent {ckpt.agent!r} but its config says {name!r}")
     try:
-        config_cls = get_entry(ckpt.agent).cls.config_cls  # type: ignore[attr-defined]
+        config_cls = get_entry(ckpt.agent).cls.config_cls
     except ValueError as exc:
         raise PlayError(f"{ckpt.source}: {exc}") from None
     known = {f.name for f in dataclasses.fields(config_cls)}

@@ -72,6 +72,7 @@ def apply_sets(data: Mapping[str, Any], sets: Sequence[Assignment],
     stands for, so a path can go below it (a grid's ``episodes: 30`` is 30 for every env).
     """
     out = copy.deepcopy(dict(data))
+    expand = as_mapping or {}
     for a in sets:
         node: dict[str, Any] = out
         rest, done = a.key, []
@@ -86,8 +87,8 @@ def apply_sets(data: Mapping[str, Any], sets: Sequence[Assignment],
             child = node.get(segment)
             if child is None:
                 child = node[segment] = {}
-            elif not isinstance(child, dict) and len(done) == 1 and segment in (as_mapping or {}):
-                child = node[segment] = as_mapping[segment](child, out)  # type: ignore[index]
+            elif not isinstance(child, dict) and len(done) == 1 and segment in expand:
+                child = node[segment] = expand[segment](child, out)
             if not isinstance(child, dict):
                 where = ".".join(done)
                 raise SetError(f"--set {a.item}: {where} is {child!r}, not a mapping; expected a path into "

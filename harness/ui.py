@@ -286,10 +286,12 @@ class UiServer:
 
     def _wait_group(self, done, seconds: float) -> bool:
         """Poll the group's live members until ``done(members)`` or ``seconds`` pass."""
-        pgid = self.pgid
+        proc, pgid = self.proc, self.pgid
+        if proc is None or pgid is None:
+            raise RuntimeError("no server process group to wait for")
         until = time.monotonic() + seconds
         while True:
-            self.proc.poll()  # reap the leader: a zombie is not a server process
+            proc.poll()  # reap the leader: a zombie is not a server process
             if done(group_members(pgid)):
                 return True
             if time.monotonic() >= until:

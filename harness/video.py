@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +42,7 @@ class VideoWriter:
         self.fps = float(fps)
         self.frames = 0
         self._gif: list = []
-        self._mp4 = None
+        self._mp4: Any = None  # imageio's writer, for an MP4
 
     def __enter__(self) -> VideoWriter:
         if self.path.suffix.lower() == ".mp4":
@@ -49,7 +50,8 @@ class VideoWriter:
 
             # macro_block_size=2: keep the env's own size (yuv420p only needs even sides) instead of
             # scaling every frame up to a multiple of 16.
-            self._mp4 = imageio.get_writer(self.path, format="FFMPEG", mode="I", fps=self.fps,
+            # The ignore: imageio's v2.pyi types `format` as a Format object, though its code takes the name.
+            self._mp4 = imageio.get_writer(self.path, format="FFMPEG", mode="I", fps=self.fps,  # type: ignore[arg-type]
                                            codec="libx264", pixelformat="yuv420p", macro_block_size=2,
                                            ffmpeg_log_level="error")
         return self

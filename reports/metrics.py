@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -420,7 +421,8 @@ def improvement_table(summaries: pd.DataFrame, reference: str, metric: str = "fi
     rng = np.random.default_rng(seed)
     data = summaries[np.isfinite(summaries[metric].to_numpy(np.float64))]
     ref = data[data["agent"] == reference]
-    rows, pooled = [], {}
+    rows: list[dict[str, Any]] = []
+    pooled: dict[Any, list[tuple[np.ndarray, np.ndarray]]] = {}  # baseline agent -> its (x, y) per task
     for (env, teacher, err), ref_task in ref.groupby(["env", "teacher", "error_rate"], sort=True):
         in_env = data[(data["env"] == env) & (data["agent"] != reference)]
         for base, runs in in_env.groupby("agent", sort=True):

@@ -227,7 +227,10 @@ def combine(sources: Sequence[tuple[str, RunFrame]]) -> RunFrame:
     """
     if len(sources) == 1:
         return sources[0][1]
-    frames, runs, skipped, dropped = [], [], Counter(), {}
+    frames: list[pd.DataFrame] = []
+    runs: list[RunRecord] = []
+    skipped: Counter[str] = Counter()
+    dropped: dict[str, Any] = {}
     seen_cells: set[tuple] = set()
     seen_runs: set[str] = set()
     for name, loaded in sources:

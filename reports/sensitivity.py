@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import warnings
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -69,7 +70,7 @@ def _atomic_csv(frame: pd.DataFrame, path: Path) -> None:
 
 
 def sensitivity_figure(seeds: pd.DataFrame, params: list[str], *, agent: str, env: str, budget_steps: int,
-                       n_trials: int, log_params: set[str] = frozenset(),
+                       n_trials: int, log_params: AbstractSet[str] = frozenset(),
                        discrete: set[str] | None = None) -> plt.Figure:
     """Distribution of the per-seed objective for each value of each parameter (paper Fig. 5, top right).
 
@@ -123,7 +124,7 @@ def sensitivity_figure(seeds: pd.DataFrame, params: list[str], *, agent: str, en
 
 
 def write_outputs(study, trials: pd.DataFrame, seeds: pd.DataFrame, params: list[str], out: Path, *,
-                  agent: str, env: str, budget_steps: int, log_params: set[str] = frozenset(),
+                  agent: str, env: str, budget_steps: int, log_params: AbstractSet[str] = frozenset(),
                   discrete: set[str] | None = None) -> list[Output]:
     """trials.csv, sensitivity.png/.pdf, importances.png, slice.png in ``out``; skipped ones say why."""
     import optuna

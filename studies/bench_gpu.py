@@ -59,21 +59,9 @@ def measure(agent: str, env_id: str, seeds: int, steps: int, warmup: int, device
 
 def _compile_batched() -> None:
     """torch.compile the vmapped objectives of every BatchedActorCritic built from now on."""
-    from agents import vectorized
+    from agents.vectorized import BatchedActorCritic
 
-    if getattr(vectorized.BatchedActorCritic, "_compiled", False):
-        return
-    init = vectorized.BatchedActorCritic.__init__
-
-    def compiled_init(self, agents):
-        init(self, agents)
-        self._critic_obj = torch.compile(self._critic_obj, dynamic=False)
-        self._actor_obj = torch.compile(self._actor_obj, dynamic=False)
-        if self.predictor is not None:
-            self._predictor_obj = torch.compile(self._predictor_obj, dynamic=False)
-
-    vectorized.BatchedActorCritic.__init__ = compiled_init
-    vectorized.BatchedActorCritic._compiled = True
+    BatchedActorCritic.compile_objectives = True
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -199,7 +199,7 @@ def derive(folder: Path, commit: str) -> dict:
         "per_step_note": ("The authors' logs hold no per-step events, so delay and lapses are not fitted to them; "
                           "no recorded ppmp teach session of a person exists in this project yet, so those fits "
                           "rest on 0 sessions and the human-like preset has neither model."),
-        "preset_rules": " ".join(preset_models.__doc__.split("\n\n", 1)[1].split()),
+        "preset_rules": " ".join((preset_models.__doc__ or "").split("\n\n", 1)[1].split()),
         "fits": fits,
         "preset": preset_models(fits),
     }

@@ -48,7 +48,7 @@ def test_diagonal_offset_stays_in_its_channel():
     # feedback on channel 0 only moves channel 1 through G's off-diagonal, not the offset
     np.testing.assert_allclose(m @ np.array([1.0, 0.0]), [1.3, 0.4])
     with pytest.raises(ValueError, match="offset mode"):
-        correction_matrix(g, 1.0, 1.0, offset_mode="sideways")  # type: ignore[arg-type]
+        correction_matrix(g, 1.0, 1.0, offset_mode="sideways")  # type: ignore[arg-type]  # invalid on purpose
 
 
 def test_merge_applies_and_clips_at_the_bounds():

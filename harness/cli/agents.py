@@ -94,9 +94,12 @@ def _field_docs(cls: type) -> dict[str, str]:
             tree = ast.parse(inspect.getsource(klass))
         except (OSError, TypeError):
             continue
-        body = tree.body[0].body  # type: ignore[attr-defined]
+        top = tree.body[0]
+        if not isinstance(top, ast.ClassDef):
+            continue
+        body = top.body
         for node, nxt in zip(body, body[1:]):
             if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and \
-                    isinstance(nxt, ast.Expr) and isinstance(getattr(nxt, "value", None), ast.Constant):
+                    isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
                 docs[node.target.id] = " ".join(str(nxt.value.value).split())
     return docs

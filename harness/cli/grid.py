@@ -9,8 +9,12 @@ import sys
 import time
 from collections import deque
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from harness.cli.common import CliError, add_compute_options, add_store_options, check_compute, positive_int
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID  # rich itself is imported when a grid starts
 
 
 def escape(text: str) -> str:
@@ -207,8 +211,8 @@ class GridProgress:
                          transient=False) if self.console.is_terminal else None
         self.last_line = time.monotonic()
         self.throughput = Throughput()
-        self.task = None
-        self.running: dict[str, tuple[int, object]] = {}  # cell key -> (steps, rich task id)
+        self.task: TaskID | None = None
+        self.running: dict[str, tuple[int, TaskID | None]] = {}  # cell key -> (steps, rich task id)
         self.budget: dict[str, int] = {}
         self.queued_budget = 0
         self.steps_done = 0
@@ -255,7 +259,8 @@ class GridProgress:
             self.failed += 1
             last = next((ln for ln in reversed(error.strip().splitlines()) if ln.strip()), "")
             self.console.print(f"[red]FAILED[/] {escape(cell.name)}  ({seconds:.0f}s): {escape(last)}")
-        self.overall.advance(self.task, 1)
+        if self.task is not None:
+            self.overall.advance(self.task, 1)
         self.tick()
 
     def tick(self) -> None:

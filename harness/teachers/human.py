@@ -90,7 +90,7 @@ class HumanTeacher:
         controls.step_done()
         given = h is not None and bool(np.any(h))
         view.h, view.fps = (h if given else None), controls.fps
-        if given:
+        if h is not None and given:
             view.given += 1
             self.events.append(FeedbackEvent(ctx.episode, ctx.step, tuple(float(x) for x in h),
                                              self._clock() - self._t0))
