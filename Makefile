@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install -q -c constraints.txt -e '.[$(EXTRAS)]'
 	touch $(STAMP)
 
-# ruff (pyflakes, pycodestyle, import order, bugbear, complexity) over everything, then mypy over the package
+# ruff (pyflakes, pycodestyle, import order, bugbear, pyupgrade, complexity) over everything, then mypy over the package
 # (tests excluded); both configured in pyproject.toml. CI runs it before the tests.
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
