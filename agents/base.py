@@ -56,6 +56,8 @@ class Agent(abc.ABC):
     """
 
     name: ClassVar[str] = "agent"
+    config_cls: ClassVar[type[Any]]
+    """The agent's config dataclass (every concrete agent sets it; agents/registry.py builds it)."""
     takes_feedback: ClassVar[bool] = False
     """Whether the agent learns from a teacher (if not, runs default to no teacher)."""
     assumes_resolution: ClassVar[bool] = True
@@ -101,7 +103,7 @@ class Agent(abc.ABC):
     def update(self) -> dict[str, float]:
         """One learning step; returns the losses and diagnostics it computed."""
 
-    def reset_episode(self) -> None:
+    def reset_episode(self) -> None:  # noqa: B027 - a hook: agents without episode state keep this no-op
         """Start of an episode: reset exploration noise, draw a head, ..."""
 
     @abc.abstractmethod

@@ -219,7 +219,7 @@ class UiServer:
     def pgid(self) -> int | None:
         return self.proc.pid if self.proc is not None else None  # a session leader's pid is its pgid
 
-    def start(self) -> "UiServer":
+    def start(self) -> UiServer:
         check_store(self.config.tracking_uri)
         check_port(self.config.host, self.config.port)
         cmd = server_command(self.config)
@@ -286,10 +286,12 @@ class UiServer:
 
     def _wait_group(self, done, seconds: float) -> bool:
         """Poll the group's live members until ``done(members)`` or ``seconds`` pass."""
-        pgid = self.pgid
+        proc, pgid = self.proc, self.pgid
+        if proc is None or pgid is None:
+            raise RuntimeError("no server process group to wait for")
         until = time.monotonic() + seconds
         while True:
-            self.proc.poll()  # reap the leader: a zombie is not a server process
+            proc.poll()  # reap the leader: a zombie is not a server process
             if done(group_members(pgid)):
                 return True
             if time.monotonic() >= until:
@@ -306,7 +308,7 @@ class UiServer:
                 return ln[:300]
         return lines[-1][:300] if lines else "no output"
 
-    def __enter__(self) -> "UiServer":
+    def __enter__(self) -> UiServer:
         return self.start()
 
     def __exit__(self, *exc) -> None:

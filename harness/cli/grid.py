@@ -9,8 +9,12 @@ import sys
 import time
 from collections import deque
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from harness.cli.common import CliError, add_compute_options, add_store_options, check_compute, positive_int
+
+if TYPE_CHECKING:
+    from rich.progress import TaskID  # rich itself is imported when a grid starts
 
 
 def escape(text: str) -> str:
@@ -110,7 +114,7 @@ class _StopFlag:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._handle)
 
-    def _handle(self, signum, frame) -> None:  # noqa: ARG002
+    def _handle(self, signum, frame) -> None:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
@@ -207,14 +211,14 @@ class GridProgress:
                          transient=False) if self.console.is_terminal else None
         self.last_line = time.monotonic()
         self.throughput = Throughput()
-        self.task = None
-        self.running: dict[str, tuple[int, object]] = {}  # cell key -> (steps, rich task id)
+        self.task: TaskID | None = None
+        self.running: dict[str, tuple[int, TaskID | None]] = {}  # cell key -> (steps, rich task id)
         self.budget: dict[str, int] = {}
         self.queued_budget = 0
         self.steps_done = 0
         self.failed = 0
 
-    def __enter__(self) -> "GridProgress":
+    def __enter__(self) -> GridProgress:
         if self.live is not None:
             self.live.start()
         return self
@@ -255,7 +259,8 @@ class GridProgress:
             self.failed += 1
             last = next((ln for ln in reversed(error.strip().splitlines()) if ln.strip()), "")
             self.console.print(f"[red]FAILED[/] {escape(cell.name)}  ({seconds:.0f}s): {escape(last)}")
-        self.overall.advance(self.task, 1)
+        if self.task is not None:
+            self.overall.advance(self.task, 1)
         self.tick()
 
     def tick(self) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import gymnasium as gym
@@ -57,7 +57,7 @@ class TeacherConfig:
     On the command line one MODEL=VALUE (YAML) per model, e.g. --teacher-model delay=8
     --teacher-model 'lapses={on: 0.9, off: 0.8}'; they compose."""
 
-    def resolved(self, env_id: str, assumes_resolution: bool = True) -> "TeacherConfig":
+    def resolved(self, env_id: str, assumes_resolution: bool = True) -> TeacherConfig:
         """Every None filled in for ``env_id``; a valid model spec with every field (bad ones stay for validate)."""
         try:
             model = resolve_models(self.model)
@@ -114,7 +114,7 @@ class TeacherConfig:
                              f"(0..{_act_dim(env_id) - 1}), got {models['bias']['dim']}")
 
 
-@lru_cache(maxsize=None)
+@cache
 def _act_dim(env_id: str) -> int:
     env = gym.make(env_id)
     try:

@@ -46,7 +46,7 @@ class HumanTeacher:
                          source=source_label, skippable=controls.allow_skip)
         self.env: gym.Env | None = None
         self.events: list[FeedbackEvent] = []
-        self.started_at = dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")
+        self.started_at = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
         self.start_fps = controls.fps
         self._clock = clock
         self._t0 = clock()
@@ -90,7 +90,7 @@ class HumanTeacher:
         controls.step_done()
         given = h is not None and bool(np.any(h))
         view.h, view.fps = (h if given else None), controls.fps
-        if given:
+        if h is not None and given:
             view.given += 1
             self.events.append(FeedbackEvent(ctx.episode, ctx.step, tuple(float(x) for x in h),
                                              self._clock() - self._t0))
