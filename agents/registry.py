@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,7 +57,7 @@ def get_entry(name: str) -> AgentEntry:
 def resolve_config(name: str, overrides: dict[str, Any] | None = None) -> Any:
     """The agent's config dataclass with the variant's preset, then ``overrides``, applied."""
     entry = get_entry(name)
-    config_cls = entry.cls.config_cls  # type: ignore[attr-defined]
+    config_cls = entry.cls.config_cls
     values = {**entry.preset, **(overrides or {})}
     known = config_fields(config_cls)
     unknown = sorted(set(values) - set(known))
@@ -81,7 +82,7 @@ def resolve_config(name: str, overrides: dict[str, Any] | None = None) -> Any:
 def config_fields(agent_or_config: str | type) -> dict[str, dataclasses.Field]:
     """The fields of a registered agent's config dataclass (by agent name), or of a config dataclass."""
     if isinstance(agent_or_config, str):
-        agent_or_config = get_entry(agent_or_config).cls.config_cls  # type: ignore[attr-defined]
+        agent_or_config = get_entry(agent_or_config).cls.config_cls
     return {f.name: f for f in dataclasses.fields(agent_or_config)}
 
 
@@ -99,33 +100,40 @@ def coerce_field(agent_or_config: str | type, name: str, value: Any) -> Any:
         label = agent_or_config if isinstance(agent_or_config, str) else agent_or_config.__name__
         raise ValueError(f"not a field of the {label} config; expected one of: {', '.join(fields)}")
     default = fields[name].default
+    if isinstance(default, tuple):
+        return _as_list(default, value)
+    expected = _expectation(default)
+    if expected is not None and not expected[1](value):
+        raise ValueError(f"expected {expected[0]}, got {value!r}")
+    return float(value) if isinstance(default, float) else value
 
-    def bad(expected: str) -> ValueError:
-        return ValueError(f"expected {expected}, got {value!r}")
 
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _expectation(default: Any) -> tuple[str, Callable[[Any], bool]] | None:
+    """What a scalar field with this default takes: its description and its check (None: anything)."""
     if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise bad("true or false")
-    elif isinstance(default, int):
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad("an integer")
-    elif isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad("a number")
-        return float(value)
-    elif isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)):
-            raise bad("a list")
-        if {type(x) for x in default} <= {int} and not all(isinstance(x, int) and not isinstance(x, bool)
-                                                              for x in value):
-            raise bad("a list of integers")
-        return list(value)
-    elif isinstance(default, str):
-        if not isinstance(value, str):
-            raise bad("a string")
-    elif default is not None and not isinstance(value, type(default)):
-        raise bad(f"a {type(default).__name__}")
-    return value
+        return "true or false", lambda v: isinstance(v, bool)
+    if isinstance(default, int):
+        return "an integer", _is_int
+    if isinstance(default, float):
+        return "a number", lambda v: _is_int(v) or isinstance(v, float)
+    if isinstance(default, str):
+        return "a string", lambda v: isinstance(v, str)
+    if default is None:
+        return None
+    return f"a {type(default).__name__}", lambda v: isinstance(v, type(default))
+
+
+def _as_list(default: tuple, value: Any) -> list:
+    """A tuple field's value as a list; integers where the default holds integers."""
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"expected a list, got {value!r}")
+    if {type(x) for x in default} <= {int} and not all(_is_int(x) for x in value):
+        raise ValueError(f"expected a list of integers, got {value!r}")
+    return list(value)
 
 
 def make_agent(name: str, observation_space: gym.spaces.Box, action_space: gym.spaces.Box,

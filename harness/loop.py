@@ -120,11 +120,9 @@ def run_tags(config: RunConfig | ResolvedRun, teacher_name: str | None = None) -
 
 def run_name(config: RunConfig | ResolvedRun) -> str:
     """Readable in the MLflow UI: ``ppmp Pendulum-v1 err=0.1 seed=3`` (then the teacher model, if any)."""
-    if isinstance(config, ResolvedRun):
-        config, teacher = config.config, config.teacher
-    else:
-        teacher = config.resolved_teacher()
-    name = f"{config.agent} {config.env_id} err={teacher.error_rate:g} seed={config.seed}"
+    settings = config.config if isinstance(config, ResolvedRun) else config
+    teacher = config.teacher if isinstance(config, ResolvedRun) else config.resolved_teacher()
+    name = f"{settings.agent} {settings.env_id} err={teacher.error_rate:g} seed={settings.seed}"
     return name if teacher.model is None else f"{name} {model_label(teacher.model)}"
 
 

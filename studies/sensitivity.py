@@ -165,18 +165,7 @@ def search_dimension(agent: str, name: str, dim: SearchDimension) -> tuple[BaseD
     and grid values inside the range and distinct.
     """
     where = f"search_space.{name}"
-    fields = config_fields(agent)
-    if name not in fields:
-        raise StudyConfigError(f"{where}: not a field of the {agent} config; expected one of: {', '.join(fields)}")
-    kind = _kind(fields[name].default)
-    if kind == "other":
-        raise StudyConfigError(f"{where}: {name} holds {type(fields[name].default).__name__} values; expected "
-                               "an int, float, bool or str field (only those can be searched)")
-    ptype = dim.type or {"int": "int", "float": "float"}.get(kind, "categorical")
-    allowed = {"int": ("int", "categorical"), "float": ("float", "categorical")}.get(kind, ("categorical",))
-    if ptype not in allowed:
-        raise StudyConfigError(f"{where}.type: {name} is {'an' if kind == 'int' else 'a'} {kind} field of the "
-                               f"{agent} config; expected {' or '.join(allowed)}, got {ptype}")
+    ptype = _search_type(agent, name, dim, where)
 
     def typed(value: Any, at: str) -> Any:
         try:
@@ -191,18 +180,13 @@ def search_dimension(agent: str, name: str, dim: SearchDimension) -> tuple[BaseD
             raise StudyConfigError(f"{where}.values: {v!r} is listed twice")
         seen.append(v)
     if ptype == "categorical":
-        extra = [k for k in ("low", "high", "log", "step") if k in dim.model_fields_set]
-        if extra:
-            raise StudyConfigError(f"{where}: a categorical takes values only; expected no {', '.join(extra)}")
-        if values is None:
-            raise StudyConfigError(f"{where}: a categorical needs its choices; expected values: [...]")
-        dist: BaseDistribution = _optuna(where, CategoricalDistribution, choices=values)
-        return dist, dim.model_copy(update={"type": ptype, "values": values})
+        return _categorical(dim, values, where), dim.model_copy(update={"type": ptype, "values": values})
     low = typed(dim.low, f"{where}.low") if dim.low is not None else (min(values) if values else None)
     high = typed(dim.high, f"{where}.high") if dim.high is not None else (max(values) if values else None)
     if low is None or high is None:
         raise StudyConfigError(f"{where}: no range; expected low and high (or values)")
     step = None if dim.step is None else typed(dim.step, f"{where}.step")
+    dist: BaseDistribution
     if ptype == "int":
         dist = _optuna(where, IntDistribution, low=low, high=high, log=dim.log, step=1 if step is None else step)
     else:
@@ -212,6 +196,32 @@ def search_dimension(agent: str, name: str, dim: SearchDimension) -> tuple[BaseD
         raise StudyConfigError(f"{where}.values: {outside} outside [low, high] = [{low}, {high}]; expected values "
                                "inside the range")
     return dist, dim.model_copy(update={"type": ptype, "low": low, "high": high, "step": step, "values": values})
+
+
+def _search_type(agent: str, name: str, dim: SearchDimension, where: str) -> str:
+    """int, float or categorical: the entry's type, or the one its field's default implies; checked against it."""
+    fields = config_fields(agent)
+    if name not in fields:
+        raise StudyConfigError(f"{where}: not a field of the {agent} config; expected one of: {', '.join(fields)}")
+    kind = _kind(fields[name].default)
+    if kind == "other":
+        raise StudyConfigError(f"{where}: {name} holds {type(fields[name].default).__name__} values; expected "
+                               "an int, float, bool or str field (only those can be searched)")
+    ptype = dim.type or {"int": "int", "float": "float"}.get(kind, "categorical")
+    allowed = {"int": ("int", "categorical"), "float": ("float", "categorical")}.get(kind, ("categorical",))
+    if ptype not in allowed:
+        raise StudyConfigError(f"{where}.type: {name} is {'an' if kind == 'int' else 'a'} {kind} field of the "
+                               f"{agent} config; expected {' or '.join(allowed)}, got {ptype}")
+    return ptype
+
+
+def _categorical(dim: SearchDimension, values: list[Any] | None, where: str) -> BaseDistribution:
+    extra = [k for k in ("low", "high", "log", "step") if k in dim.model_fields_set]
+    if extra:
+        raise StudyConfigError(f"{where}: a categorical takes values only; expected no {', '.join(extra)}")
+    if values is None:
+        raise StudyConfigError(f"{where}: a categorical needs its choices; expected values: [...]")
+    return _optuna(where, CategoricalDistribution, choices=values)
 
 
 def _optuna(where: str, cls: type[BaseDistribution], **kwargs: Any) -> BaseDistribution:
@@ -363,7 +373,7 @@ class StudyConfig:
         # construction), the other dimensions at their first value.
         base = {name: self._values(name)[0] for name in self.space}
         try:
-            self.episode_limit
+            _ = self.episode_limit  # raises for an env without a time limit
             self.run_config(self.seeds[0], base).validate()
         except ConfigError as exc:
             raise StudyConfigError(str(exc)) from None
@@ -391,7 +401,9 @@ class StudyConfig:
             return list(dist.choices)
         if self.sampler == "grid" and self.grid_values[name]:
             return self.grid_values[name]
-        return [dist.low, dist.high]  # type: ignore[attr-defined]
+        if not isinstance(dist, (IntDistribution, FloatDistribution)):
+            raise TypeError(f"search_space.{name}: unexpected distribution {dist!r}")
+        return [dist.low, dist.high]
 
     def fingerprint(self) -> dict[str, Any]:
         """What makes two processes' trials comparable; a study refuses a different one.

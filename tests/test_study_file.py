@@ -225,7 +225,8 @@ def test_a_storage_made_before_the_schema_resumes(tmp_path):
     old = optuna.create_study(storage=url, study_name="rich", direction="maximize")
     old.set_user_attr(D.CONFIG_ATTR, json.loads(RICH_FINGERPRINT))  # as the code before stored it
     lock = D.StudyLock(url, "rich")
-    assert D.open_study(config, D.open_storage(url), url, lock).user_attrs[D.CONFIG_ATTR] == json.loads(RICH_FINGERPRINT)
+    stored = D.open_study(config, D.open_storage(url), url, lock).user_attrs[D.CONFIG_ATTR]
+    assert stored == json.loads(RICH_FINGERPRINT)
     changed = S.load_config(path, ["search_space.n_q.step=45"])
     with pytest.raises(S.StudyConfigError, match="was created with a different space"):
         D.open_study(changed, D.open_storage(url), url, lock)

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import NoReturn
 
-from harness.threads import one_torch_thread  # noqa: F401 (re-exported for the subcommands)
+from harness.threads import one_torch_thread as one_torch_thread  # re-exported for the subcommands
 
 
 class CliError(Exception):
@@ -34,7 +34,7 @@ def add_store_options(p: argparse.ArgumentParser, experiment: str | None) -> Non
 
 
 def add_compute_options(p: argparse.ArgumentParser) -> None:
-    """``--device`` and ``--precision``: RunConfig's fields, as ``ppmp run`` has them (agents/compute.py checks them)."""
+    """``--device`` and ``--precision``: RunConfig's fields, as ``ppmp run`` has them (agents/compute.py checks)."""
     from harness.cli.flags import add_flags, flags_of
     from harness.config import RunConfig
 
@@ -90,8 +90,14 @@ port_number = bounded(int, 1, 65535, "a port number in 1-65535")
 
 
 def progress_bar(transient: bool = False):
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(),

@@ -20,7 +20,7 @@ import textwrap
 import types
 import typing
 from collections.abc import Callable, Iterable, Mapping
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import yaml
@@ -56,7 +56,7 @@ def field_docs(cls: type) -> dict[str, str]:
     return dict(_field_docs(cls))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _field_docs(cls: type) -> tuple[tuple[str, str], ...]:
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = next(node for node in tree.body if isinstance(node, ast.ClassDef)).body
@@ -89,9 +89,9 @@ def flags_of(cls: type, defaults: Mapping[str, Any] | None = None,
 
     ``defaults`` replaces dataclass defaults (a command's own, e.g. ``ppmp teach``'s 20 episodes);
     ``only`` keeps those fields; ``section`` is where ``cls`` sits in a run's settings (``teacher``): it
-    starts their paths and the option names that ``metadata["flag"]`` does not give (``--teacher-span``). A field with ``metadata["flag"] = {"skip": True}``
-    has no flag; one whose type has no reading here must say so, or this raises TypeError (a test
-    runs over every field).
+    starts their paths and the option names that ``metadata["flag"]`` does not give (``--teacher-span``).
+    A field with ``metadata["flag"] = {"skip": True}`` has no flag; one whose type has no reading here
+    must say so, or this raises TypeError (a test runs over every field).
     """
     defaults = dict(defaults or {})
     keep = None if only is None else set(only)

@@ -12,7 +12,6 @@ from harness.cli.flags import add_flags, flag_error, flags_of, values
 from harness.config import ConfigError, RunConfig
 from harness.teachers.factory import TEACHER_KINDS, TeacherConfig
 
-
 #: RunConfig fields that are flags of ``ppmp run`` (all but the teacher, whose own fields follow).
 RUN_FLAGS = flags_of(RunConfig)
 #: TeacherConfig's fields: --teacher, --error-rate, --error-model, --teacher-model, --teacher-resolution, ...

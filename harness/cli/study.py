@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -232,9 +233,8 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
     if run_id:
         from harness.tracking import with_retry
 
-        for out in outputs:
-            if out.path is not None:
-                with_retry(lambda: tracker.client.log_artifact(run_id, str(out.path), "study"), "log output")
+        for path in [out.path for out in outputs if out.path is not None]:
+            with_retry(functools.partial(tracker.client.log_artifact, run_id, str(path), "study"), "log output")
     err = sys.stderr
     counts = trials["state"].value_counts().to_dict() if len(trials) else {}
     summary = ", ".join(f"{counts[s]} {s.lower()}" for s in ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")

@@ -134,10 +134,10 @@ def _teach(args, base, keymap, phases) -> int:
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from harness.teach import SessionError, load_session, replay_session, replay_teacher
     from harness.tracking import MlflowTracker
-
-    from pathlib import Path
 
     try:
         local = Path(args.replay).is_file()
