@@ -24,6 +24,7 @@ import torch
 import yaml
 
 from agents import Agent, Transition, make_agent
+from harness import names as N
 from harness.config import RunConfig, flatten
 from harness.envs import make_env
 from harness.teachers import FeedbackContext, Teacher, make_teacher
@@ -68,18 +69,18 @@ class EpisodeRecord:
 
     def metrics(self) -> dict[str, float]:
         m = {
-            "train/return": self.train_return,
-            "feedback/rate": self.feedback_count / max(self.steps, 1),
-            "feedback/events": self.feedback_events / max(self.steps, 1),
-            "feedback/count": self.feedback_count,
-            "feedback/cumulative": self.feedback_cumulative,
-            "feedback/errors": self.feedback_errors,
-            "env/steps": self.env_steps,
-            "episode/length": self.steps,
+            N.TRAIN_RETURN: self.train_return,
+            N.FEEDBACK_RATE: self.feedback_count / max(self.steps, 1),
+            N.FEEDBACK_EVENTS: self.feedback_events / max(self.steps, 1),
+            N.FEEDBACK_COUNT: self.feedback_count,
+            N.FEEDBACK_CUMULATIVE: self.feedback_cumulative,
+            N.FEEDBACK_ERRORS: self.feedback_errors,
+            N.ENV_STEPS: self.env_steps,
+            N.EPISODE_LENGTH: self.steps,
             **self.extra,
         }
         if self.eval_return is not None:
-            m["eval/return"] = self.eval_return
+            m[N.EVAL_RETURN] = self.eval_return
         return m
 
 
@@ -104,16 +105,16 @@ def run_tags(config: RunConfig, teacher_name: str | None = None) -> dict[str, st
     """The tags every run carries (the schema of harness/tracking.py, README "What a run records")."""
     teacher = config.resolved_teacher()
     tags = {
-        "agent": config.agent,
-        "env": config.env_id,
-        "error_rate": str(teacher.error_rate),
-        "seed": str(config.seed),
-        "teacher": teacher_name or teacher.kind,
-        "teacher.model": model_label(teacher.model),
-        "cell_key": config.cell_key(),
+        N.AGENT: config.agent,
+        N.ENV: config.env_id,
+        N.ERROR_RATE: str(teacher.error_rate),
+        N.SEED: str(config.seed),
+        N.TEACHER: teacher_name or teacher.kind,
+        N.TEACHER_MODEL: model_label(teacher.model),
+        N.CELL_KEY: config.cell_key(),
     }
     if config.preset is not None:
-        tags["preset"] = config.preset
+        tags[N.PRESET] = config.preset
     return tags
 
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from harness import names as N
 from harness.executors import Done, Event, Executor, Log, Progress, Started, Task
 from harness.grid import Cell, Grid
 from harness.provenance import GIT_COMMIT, current_commit
@@ -75,7 +76,7 @@ class StoreState:
     def status(self, key: str) -> str:
         if key in self.finished:
             return "done"
-        if key in self.unfinished or any(r.data.tags.get("cell_key") == key for r in self.stale_children):
+        if key in self.unfinished or any(r.data.tags.get(N.CELL_KEY) == key for r in self.stale_children):
             return "failed"
         return "new"
 
@@ -94,12 +95,12 @@ def _all_runs(client, experiment_id: str) -> list[Any]:
 def scan(client, experiment_id: str) -> StoreState:
     state = StoreState()
     runs = _all_runs(client, experiment_id)
-    grids = {r.info.run_id: r for r in runs if "grid_file" in r.data.tags}
+    grids = {r.info.run_id: r for r in runs if N.GRID_FILE in r.data.tags}
     live = {rid for rid, r in grids.items() if r.info.status == "RUNNING" and _grid_alive(r.data.tags)}
     state.live_grids = [grids[rid] for rid in live]
     state.stale_parents = [r for rid, r in grids.items() if r.info.status == "RUNNING" and rid not in live]
     for r in runs:
-        key = r.data.tags.get("cell_key")
+        key = r.data.tags.get(N.CELL_KEY)
         if not key:
             continue
         status = r.info.status
@@ -107,7 +108,7 @@ def scan(client, experiment_id: str) -> StoreState:
             state.finished.setdefault(key, r.info.run_id)
             state.finished_commits.setdefault(key, set()).add(r.data.tags.get(GIT_COMMIT, ""))
         elif status == "RUNNING":
-            parent = r.data.tags.get("mlflow.parentRunId")
+            parent = r.data.tags.get(N.PARENT_RUN_ID)
             if parent and parent not in live:
                 state.stale_children.append(r)
         elif status in ("FAILED", "KILLED"):
@@ -143,9 +144,9 @@ def _process_token(pid: int) -> str:
 
 
 def _grid_alive(tags: dict[str, str]) -> bool:
-    host, token = tags.get("grid_host"), tags.get("grid_pid", "")
+    host, token = tags.get(N.GRID_HOST), tags.get(N.GRID_PID, "")
     if host != socket.gethostname():
-        beat = float(tags.get("grid_heartbeat", "0") or 0)
+        beat = float(tags.get(N.GRID_HEARTBEAT, "0") or 0)
         return time.time() - beat < 3 * HEARTBEAT_SECONDS
     pid = int(token.split(":")[0] or 0)
     if pid <= 0 or pid == os.getpid():
@@ -195,7 +196,7 @@ class CellWriter:
         self.failed: list[Cell] = []
 
     def _open(self, cell: Cell, worker: str) -> MlflowRun:
-        run = self.tracker.start_run(cell.name, {**cell.tags(), "grid_worker": worker}, self.parent_run_id)
+        run = self.tracker.start_run(cell.name, {**cell.tags(), N.GRID_WORKER: worker}, self.parent_run_id)
         self.runs[cell.key] = run
         return run
 
@@ -304,8 +305,8 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
     if state.live_grids:
         other = state.live_grids[0].data.tags
         raise GridBusyError(
-            f"experiment {experiment!r} has a grid running ({other.get('grid_file')}, pid "
-            f"{other.get('grid_pid', '?').split(':')[0]} on {other.get('grid_host')}); wait for it, stop it, "
+            f"experiment {experiment!r} has a grid running ({other.get(N.GRID_FILE)}, pid "
+            f"{other.get(N.GRID_PID, '?').split(':')[0]} on {other.get(N.GRID_HOST)}); wait for it, stop it, "
             "or use another --experiment")
     _bury(client, state)
 
@@ -315,12 +316,12 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
     skipped = len(grid.cells) - len(todo)
     command = command or " ".join(["ppmp", *sys.argv[1:]])
     tags = {
-        "grid_file": str(grid.path), "cells_total": str(len(grid.cells)), "cells_done": str(skipped),
-        "cells_failed": "0", "cells_skipped": str(skipped), "cells_other_code": str(len(other)),
-        "rerun_other_code": str(rerun_other_code).lower(), "grid_host": socket.gethostname(),
-        "grid_pid": _process_token(os.getpid()), "grid_heartbeat": f"{time.time():.0f}",
-        "executor": executor.kind, "workers": str(executor.workers or "cluster CPUs"),
-        "grid_command": command[:5000],
+        N.GRID_FILE: str(grid.path), N.CELLS_TOTAL: str(len(grid.cells)), N.CELLS_DONE: str(skipped),
+        N.CELLS_FAILED: "0", N.CELLS_SKIPPED: str(skipped), N.CELLS_OTHER_CODE: str(len(other)),
+        N.RERUN_OTHER_CODE: str(rerun_other_code).lower(), N.GRID_HOST: socket.gethostname(),
+        N.GRID_PID: _process_token(os.getpid()), N.GRID_HEARTBEAT: f"{time.time():.0f}",
+        N.EXECUTOR: executor.kind, N.WORKERS: str(executor.workers or "cluster CPUs"),
+        N.GRID_COMMAND: command[:5000],
     }
     head = _describe_start(grid, command, executor, skipped, len(todo), started, len(other), rerun_other_code)
     parent = tracker.start_run(f"grid {grid.path.name}", tags, description=head + "\n\nEnded: still running.")
@@ -339,8 +340,8 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
         if isinstance(event, Started):
             observer.cell_started(by_key[event.key], event.worker)
         elif isinstance(event, Done):
-            parent.set_tags({"cells_done": str(skipped + len(writer.finished)),
-                             "cells_failed": str(len(writer.failed))})
+            parent.set_tags({N.CELLS_DONE: str(skipped + len(writer.finished)),
+                             N.CELLS_FAILED: str(len(writer.failed))})
             observer.cell_done(by_key[event.key], event.error, event.seconds)
 
     def on_tick() -> None:
@@ -348,7 +349,7 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
         if stop_requested():
             raise KeyboardInterrupt
         if time.monotonic() - last_beat >= HEARTBEAT_SECONDS:
-            parent.set_tags({"grid_heartbeat": f"{time.time():.0f}"})
+            parent.set_tags({N.GRID_HEARTBEAT: f"{time.time():.0f}"})
             last_beat = time.monotonic()
         observer.tick()
 
@@ -377,10 +378,10 @@ def _bury(client, state: StoreState) -> None:
     for run in state.stale_children:
         with_retry(lambda: client.set_terminated(run.info.run_id, status="KILLED"), "mark killed")
     for run in state.stale_parents:
-        note = run.data.tags.get("mlflow.note.content", "")
+        note = run.data.tags.get(N.NOTE, "")
         note = note.replace("Ended: still running.", "") + \
             f"\n\nEnded: killed (its process was gone when a later grid started, {now})."
-        with_retry(lambda: client.set_tag(run.info.run_id, "mlflow.note.content", note.strip()), "note")
+        with_retry(lambda: client.set_tag(run.info.run_id, N.NOTE, note.strip()), "note")
         with_retry(lambda: client.set_terminated(run.info.run_id, status="KILLED"), "mark killed")
 
 
@@ -411,10 +412,10 @@ def _end_parent(parent: MlflowRun, head: str, ending: str, started: float, skipp
     if writer.failed:
         tail += "\n\nFailed: " + "; ".join(c.name for c in writer.failed) + " (see each run's traceback.txt)."
     try:
-        parent.set_tags({"mlflow.note.content": f"{head}\n\n{tail}",
-                         "cells_done": str(skipped + len(writer.finished)), "cells_failed": str(len(writer.failed))})
+        parent.set_tags({N.NOTE: f"{head}\n\n{tail}",
+                         N.CELLS_DONE: str(skipped + len(writer.finished)), N.CELLS_FAILED: str(len(writer.failed))})
         if ran and wall > 0:
-            parent.log_metrics({"grid/cells_per_hour": ran / wall * 3600, "grid/wall_seconds": wall}, step=0)
+            parent.log_metrics({N.GRID_CELLS_PER_HOUR: ran / wall * 3600, N.GRID_WALL_SECONDS: wall}, step=0)
         parent.end(status)
     except Exception as exc:
         log.warning("could not close the grid's parent run: %s", exc)

@@ -25,6 +25,7 @@ import torch
 
 from agents import Agent, make_agent
 from agents.registry import get_entry
+from harness import names as N
 
 CHECKPOINT = "checkpoint.pt"
 #: Where ``--log`` puts videos among a run's artifacts.
@@ -199,7 +200,7 @@ def run_checkpoint(client, run_id: str, uri: str) -> Checkpoint:
         path = client.download_artifacts(run_id, CHECKPOINT, tmp)
         ckpt = read_checkpoint(Path(path), source=f"run {run_id}'s {CHECKPOINT}")
     tags = run.data.tags
-    for what, want, have in (("agent", tags.get("agent"), ckpt.agent), ("env", tags.get("env"), ckpt.env_id)):
+    for what, want, have in (("agent", tags.get(N.AGENT), ckpt.agent), ("env", tags.get(N.ENV), ckpt.env_id)):
         if want is not None and want != have:
             raise PlayError(f"run {run_id} is {what} {want} but its {CHECKPOINT} is for {what} {have}")
     return ckpt

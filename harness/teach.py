@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness import names as N
 from harness.config import RunConfig
 from harness.envs import make_env
 from harness.loop import EpisodeRecord, RunResult, train
@@ -181,8 +182,8 @@ def _run_phase(config: RunConfig, participant: str, phase: Phase, teacher, track
     if tracker is None:
         result = train(config, None, on_episode=each, teacher=teacher, render_mode="rgb_array")
         return PhaseOutcome(phase, result, session(result, None))
-    tags = {"participant": participant, "phase": phase.kind, "protocol": protocol,
-            "run_index": str(phase.index)}
+    tags = {N.PARTICIPANT: participant, N.PHASE: phase.kind, N.PROTOCOL: protocol,
+            N.RUN_INDEX: str(phase.index)}
     mrun = tracker.start_run(f"human {participant} {config.agent} {config.env_id} seed={config.seed}", tags)
     try:
         result = train(config, mrun, on_episode=each, teacher=teacher, render_mode="rgb_array")
@@ -198,7 +199,7 @@ def _run_phase(config: RunConfig, participant: str, phase: Phase, teacher, track
         raise
     record = session(result, mrun.run_id)
     mrun.log_text(record.to_json(), SESSION_ARTIFACT)
-    mrun.set_tags({"ended_by": result.ended_by or "done", "episodes_finished": str(len(result.records))})
+    mrun.set_tags({N.ENDED_BY: result.ended_by or "done", N.EPISODES_FINISHED: str(len(result.records))})
     status = "FINISHED" if result.records else "KILLED"
     mrun.end(status)
     return PhaseOutcome(phase, result, record, mrun.run_id, status)
@@ -241,7 +242,7 @@ def replay_session(session: Session, tracker: MlflowTracker | None,
     teacher = teacher or replay_teacher(session)
     if tracker is None:
         return train(config, None, on_episode=on_episode, teacher=teacher, render_mode=render_mode), None
-    tags = {"participant": session.participant, "phase": session.phase, "replay_of": session.run_id or ""}
+    tags = {N.PARTICIPANT: session.participant, N.PHASE: session.phase, N.REPLAY_OF: session.run_id or ""}
     with tracker.run(f"replay {session.participant} {config.agent} {config.env_id} seed={config.seed}",
                      tags) as mrun:
         result = train(config, mrun, on_episode=on_episode, teacher=teacher, render_mode=render_mode)

@@ -23,6 +23,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
+from harness.names import NOTE, PARENT_RUN_ID
+
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
@@ -289,9 +291,9 @@ class MlflowTracker:
 
         all_tags = {**current_tags(), **(tags or {})}
         if parent_run_id:
-            all_tags["mlflow.parentRunId"] = parent_run_id
+            all_tags[PARENT_RUN_ID] = parent_run_id
         if description:
-            all_tags["mlflow.note.content"] = description
+            all_tags[NOTE] = description
         run = with_retry(lambda: self.client.create_run(self.experiment_id, run_name=run_name,
                                                         tags=all_tags), "create run")
         return MlflowRun(self.client, run.info.run_id)

@@ -29,21 +29,23 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from harness import names as N
+
 log = logging.getLogger(__name__)
 
 #: Per-episode metric (the loop's name) -> DataFrame column.
 METRICS: dict[str, str] = {
-    "train/return": "train_return",
-    "eval/return": "eval_return",
-    "feedback/rate": "feedback_rate",
-    "feedback/count": "feedback_count",
-    "feedback/cumulative": "feedback_cumulative",
-    "feedback/errors": "feedback_errors",
-    "env/steps": "env_steps",
-    "episode/length": "episode_length",
+    N.TRAIN_RETURN: "train_return",
+    N.EVAL_RETURN: "eval_return",
+    N.FEEDBACK_RATE: "feedback_rate",
+    N.FEEDBACK_COUNT: "feedback_count",
+    N.FEEDBACK_CUMULATIVE: "feedback_cumulative",
+    N.FEEDBACK_ERRORS: "feedback_errors",
+    N.ENV_STEPS: "env_steps",
+    N.EPISODE_LENGTH: "episode_length",
 }
 #: The metric logged at every episode (it defines which episodes a run has).
-EPISODE_METRIC = "train/return"
+EPISODE_METRIC = N.TRAIN_RETURN
 #: Run-level columns, repeated on each of the run's rows.
 RUN_COLUMNS = ["run_id", "parent_run_id", "agent", "env", "error_rate", "seed", "teacher", "cell_key",
                "participant", "variant", "teacher_model", "teacher_model_params", "episodes_planned",
@@ -54,11 +56,11 @@ COUNT_COLUMNS = ("feedback_count", "feedback_cumulative", "feedback_errors", "en
 SCHEMA_VERSION = 3
 #: The ``teacher_model`` of runs without the tag (every run before teacher models existed).
 NO_MODEL = "none"
-_MODEL_PARAM = "teacher.model."
+_MODEL_PARAM = N.PARAM_TEACHER_MODEL
 #: The ``variant`` of runs without the tag (the ablation's baseline; every run before the ablation).
 DEFAULT_VARIANT = "default"
 #: The tags that make a run a training run.
-REQUIRED_TAGS = ("agent", "env", "seed")
+REQUIRED_TAGS = (N.AGENT, N.ENV, N.SEED)
 
 
 class ReportDataError(ValueError):
@@ -80,19 +82,20 @@ class RunRecord:
         t, p = self.tags, self.params
         return {
             "run_id": self.run_id,
-            "parent_run_id": t.get("mlflow.parentRunId", ""),
-            "agent": t["agent"],
-            "env": t["env"],
-            "error_rate": float(t.get("error_rate", "0") or 0.0),
-            "seed": int(t["seed"]),
-            "teacher": t.get("teacher", ""),
-            "cell_key": t.get("cell_key", ""),
-            "participant": t.get("participant", ""),
-            "variant": t.get("variant", "") or DEFAULT_VARIANT,
-            "teacher_model": t.get("teacher.model", "") or NO_MODEL,
+            "parent_run_id": t.get(N.PARENT_RUN_ID, ""),
+            "agent": t[N.AGENT],
+            "env": t[N.ENV],
+            "error_rate": float(t.get(N.ERROR_RATE, "0") or 0.0),
+            "seed": int(t[N.SEED]),
+            "teacher": t.get(N.TEACHER, ""),
+            "cell_key": t.get(N.CELL_KEY, ""),
+            "participant": t.get(N.PARTICIPANT, ""),
+            "variant": t.get(N.VARIANT, "") or DEFAULT_VARIANT,
+            "teacher_model": t.get(N.TEACHER_MODEL, "") or NO_MODEL,
             "teacher_model_params": model_params(p),
             "episodes_planned": _planned_episodes(t, p),
-            "max_episode_steps": int(p["max_episode_steps"]) if p.get("max_episode_steps", "").isdigit() else -1,
+            "max_episode_steps": int(p[N.PARAM_MAX_EPISODE_STEPS]) if p.get(N.PARAM_MAX_EPISODE_STEPS, "").isdigit()
+            else -1,
         }
 
 
@@ -104,7 +107,7 @@ def model_params(params: dict[str, str]) -> str:
 
 def _planned_episodes(tags: dict[str, str], params: dict[str, str]) -> int:
     """The episodes a finished run must have: a session ended early on purpose says how many it did."""
-    for value in (tags.get("episodes_finished", ""), params.get("episodes", "")):
+    for value in (tags.get(N.EPISODES_FINISHED, ""), params.get(N.PARAM_EPISODES, "")):
         if value.isdigit():
             return int(value)
     return -1
@@ -170,8 +173,10 @@ def search_all_runs(client, experiment_id: str, filter_string: str = "") -> list
 
 
 def is_training_run(run) -> bool:
+    """Carries the run tags and is no report, study or trial run (``run_kind`` also reads the old
+    ``kind`` tag, so studies stored before ``ppmp.kind`` read the same)."""
     tags = run.data.tags
-    return all(t in tags for t in REQUIRED_TAGS) and tags.get("ppmp.kind", "") != "report"
+    return all(t in tags for t in REQUIRED_TAGS) and N.run_kind(tags) not in N.NOT_TRAINING_KINDS
 
 
 def select_runs(client, experiment: str, uri: str,
@@ -203,7 +208,7 @@ def select_runs(client, experiment: str, uri: str,
         except ValueError:  # e.g. a hand-made run tagged seed=abc
             skip("tags seed or error_rate that are not numbers")
             continue
-        key = rec.tags.get("cell_key") if dedupe else None
+        key = rec.tags.get(N.CELL_KEY) if dedupe else None
         # A variant changes the config (so the cell_key) anyway; keying on it too keeps hand-tagged runs apart.
         key = f"{key}|{rec.row()['variant']}" if key else rec.run_id
         old = by_cell.get(key)
@@ -212,8 +217,8 @@ def select_runs(client, experiment: str, uri: str,
             if (old.end_time or 0) >= (rec.end_time or 0):
                 continue
         by_cell[key] = rec
-    runs = sorted(by_cell.values(), key=lambda r: (r.tags["env"], r.tags["agent"], r.tags.get("error_rate", ""),
-                                                   int(r.tags["seed"]), r.run_id))
+    runs = sorted(by_cell.values(), key=lambda r: (r.tags[N.ENV], r.tags[N.AGENT], r.tags.get(N.ERROR_RATE, ""),
+                                                   int(r.tags[N.SEED]), r.run_id))
     return Selection(experiment, exp.experiment_id, runs, skipped)
 
 
@@ -368,8 +373,8 @@ def load_human(uri: str, experiment: str = "human", cache_dir: Path | None = Non
     if exp is None or exp.lifecycle_stage == "deleted":
         return None
     def is_session(tags: dict[str, str]) -> bool:
-        return (tags.get("teacher") == "human" and not tags.get("replay_of")
-                and tags.get("phase", "recorded") == "recorded")
+        return (tags.get(N.TEACHER) == "human" and not tags.get(N.REPLAY_OF)
+                and tags.get(N.PHASE, "recorded") == "recorded")
 
     loaded = load_frame(uri, experiment, cache_dir, workers, where=is_session, dedupe=False)
     return loaded.frame if len(loaded.frame) else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from harness import names as N
 from harness.provenance import GIT_COMMIT, GIT_DIRTY
 from reports.data import RunRecord
 
@@ -12,8 +13,8 @@ UNRECORDED = "not recorded"
 
 
 def cell_label(tags: dict[str, str]) -> str:
-    return f"{tags.get('agent', '?')} {tags.get('env', '?')} err={tags.get('error_rate', '?')} " \
-           f"seed={tags.get('seed', '?')}"
+    return f"{tags.get(N.AGENT, '?')} {tags.get(N.ENV, '?')} err={tags.get(N.ERROR_RATE, '?')} " \
+           f"seed={tags.get(N.SEED, '?')}"
 
 
 def cells_by_commit(runs: Sequence[RunRecord]) -> dict[str, list[RunRecord]]:

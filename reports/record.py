@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from harness import names as N
 from harness import provenance as P
 from reports.data import COUNT_COLUMNS, METRICS, NO_MODEL, RUN_COLUMNS, ReportDataError, RunFrame, RunRecord, Selection
 
@@ -69,12 +70,12 @@ def grids_of(client, experiment_id: str, parent_ids: set[str]) -> list[Grid]:
     for run_id in sorted(p for p in parent_ids if p):
         run = with_retry(lambda: client.get_run(run_id), "get run")
         tags, metrics = run.data.tags, run.data.metrics
-        if "grid_file" not in tags:
+        if N.GRID_FILE not in tags:
             continue
-        command = tags.get("grid_command") or (f"ppmp grid {tags['grid_file']} -j {tags.get('workers', '?')} "
-                                               "(reconstructed: the grid predates the grid_command tag)")
-        out.append(Grid(tags["grid_file"], command, tags.get("executor", ""), tags.get("workers", ""),
-                        metrics.get("grid/wall_seconds"), _iso(run.info.start_time), _iso(run.info.end_time)))
+        command = tags.get(N.GRID_COMMAND) or (f"ppmp grid {tags[N.GRID_FILE]} -j {tags.get(N.WORKERS, '?')} "
+                                               f"(reconstructed: the grid predates the {N.GRID_COMMAND} tag)")
+        out.append(Grid(tags[N.GRID_FILE], command, tags.get(N.EXECUTOR, ""), tags.get(N.WORKERS, ""),
+                        metrics.get(N.GRID_WALL_SECONDS), _iso(run.info.start_time), _iso(run.info.end_time)))
     return out
 
 
@@ -144,8 +145,8 @@ class Record:
         runs = []
         for run_id, first in self.frame.groupby("run_id", sort=True).first().iterrows():
             known = by_run.get(run_id, {})
-            tags = {**{t: str(known[t]) for t in PER_RUN_TAGS if t in known}, "agent": first["agent"],
-                    "env": first["env"], "seed": str(first["seed"]), "error_rate": str(first["error_rate"])}
+            tags = {**{t: str(known[t]) for t in PER_RUN_TAGS if t in known}, N.AGENT: first["agent"],
+                    N.ENV: first["env"], N.SEED: str(first["seed"]), N.ERROR_RATE: str(first["error_rate"])}
             # The run's times keep the run set key (summary.md's notes) the one the store gave.
             runs.append(RunRecord(str(run_id), tags, {}, "FINISHED", known.get("end_time"), known.get("start_time")))
         selection = Selection(f"record {self.path}", "", runs)

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from harness import names as N
 from harness.provenance import NOT_A_CHECKOUT
 from reports import aggregate as AG
 from reports import authors as A
@@ -231,7 +232,7 @@ def _write_record(cfg: ReportConfig, loaded: RunFrame) -> list[Path]:
                               "and no --from")
     client = get_client(cfg.tracking_uri)
     exp = client.get_experiment_by_name(cfg.experiments[0])
-    parents = {r.tags.get("mlflow.parentRunId", "") for r in loaded.selection.runs}
+    parents = {r.tags.get(N.PARENT_RUN_ID, "") for r in loaded.selection.runs}
     return R.write_record(cfg.out, loaded, R.grids_of(client, exp.experiment_id, parents), cfg.tracking_uri)
 
 
@@ -270,8 +271,8 @@ def _log_report_run(cfg: ReportConfig, loaded: RunFrame, files: list[Path]) -> s
     from harness.tracking import MlflowTracker
 
     tracker = MlflowTracker(cfg.tracking_uri, cfg.experiments[0])
-    tags = {"ppmp.kind": "report", "ppmp.report.runs": str(len(loaded.selection.runs)),
-            "ppmp.report.runs_key": loaded.selection.key()}
+    tags = {N.KIND: N.KIND_REPORT, N.REPORT_RUNS: str(len(loaded.selection.runs)),
+            N.REPORT_RUNS_KEY: loaded.selection.key()}
     with tracker.run(f"report {cfg.label}", tags=tags) as run:
         for path in files:
             run.log_file(path, "figures" if path.suffix in (".png", ".pdf") else None)

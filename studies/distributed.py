@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from harness import names as N
 from harness.tracking import MlflowRun, MlflowTracker, with_retry
 from studies.sensitivity import NoProgress, StudyConfig, StudyConfigError, StudyProgress, run_trial
 
@@ -267,7 +268,7 @@ def study_run_id(study, tracker: MlflowTracker, storage_url: str, lock: StudyLoc
             except Exception:  # deleted from the tracking store: make a new one
                 pass
         mrun = tracker.start_run(f"study {study.study_name}", {
-            "optuna.study": study.study_name, "kind": "study", "optuna.storage": redact(storage_url)},
+            N.OPTUNA_STUDY: study.study_name, N.KIND: N.KIND_STUDY, N.OPTUNA_STORAGE: redact(storage_url)},
             description=f"Optuna study {study.study_name}; open it with: {dashboard_command(storage_url)}")
         study.set_user_attr(key, mrun.run_id)
         return mrun.run_id
@@ -328,11 +329,11 @@ def close_abandoned_runs(tracker: MlflowTracker, trial_run_id: str | None) -> No
         return
     try:
         children = with_retry(lambda: tracker.client.search_runs(
-            [tracker.experiment_id], f"tags.mlflow.parentRunId = '{trial_run_id}'"), "find seed runs")
+            [tracker.experiment_id], f"tags.{N.PARENT_RUN_ID} = '{trial_run_id}'"), "find seed runs")
         for run_id in [r.info.run_id for r in children if r.info.status == "RUNNING"] + [trial_run_id]:
             run = with_retry(lambda: tracker.client.get_run(run_id), "get run")
             if run.info.status == "RUNNING":
-                with_retry(lambda: tracker.client.set_tag(run_id, "optuna.state", "FAIL"), "tag run")
+                with_retry(lambda: tracker.client.set_tag(run_id, N.OPTUNA_STATE, "FAIL"), "tag run")
                 with_retry(lambda: tracker.client.set_terminated(run_id, "FAILED"), "end run")
     except Exception as exc:  # the study must go on even if the tracking store disagrees
         log.warning("could not close the MLflow runs of an abandoned trial: %s", exc)
@@ -345,10 +346,10 @@ def finish_study_run(study, tracker: MlflowTracker, run_id: str) -> None:
     trials = study.get_trials(deepcopy=False)
     counts = {s.name.lower(): sum(t.state == s for t in trials) for s in TrialState}
     run = MlflowRun(tracker.client, run_id)
-    metrics = {f"trials/{k}": float(v) for k, v in counts.items() if k != "waiting"}
+    metrics = {f"{N.STUDY_TRIALS}{k}": float(v) for k, v in counts.items() if k != "waiting"}
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
     if complete:
-        metrics["best/objective"] = max(t.value for t in complete)
+        metrics[N.BEST_OBJECTIVE] = max(t.value for t in complete)
     run.log_metrics(metrics, step=len(trials))
     run.flush()
     if not counts["running"] and not counts["waiting"]:

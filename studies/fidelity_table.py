@@ -17,6 +17,8 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 
+from harness import names as N
+
 
 def per_run(tracking_uri: str, experiment: str) -> pd.DataFrame:
     """One row per finished run with a ``variant`` tag: its second-half diagnostics."""
@@ -29,17 +31,17 @@ def per_run(tracking_uri: str, experiment: str) -> pd.DataFrame:
     rows = []
     for run in client.search_runs([exp.experiment_id], "attributes.status = 'FINISHED'", max_results=10000):
         tags = run.data.tags
-        if "variant" not in tags or "cell_key" not in tags:
+        if N.VARIANT not in tags or N.CELL_KEY not in tags:
             continue
 
         def history(key: str) -> dict[int, float]:
             return {m.step: m.value for m in client.get_metric_history(run.info.run_id, key)}
 
-        ret, length, gain = history("train/return"), history("episode/length"), history("selector/authors_gain")
-        cap = run.data.params.get("max_episode_steps", "None")
-        limit = int(cap) if cap not in ("None", "") else (gym.spec(tags["env"]).max_episode_steps or 0)
+        ret, length, gain = history(N.TRAIN_RETURN), history(N.EPISODE_LENGTH), history("selector/authors_gain")
+        cap = run.data.params.get(N.PARAM_MAX_EPISODE_STEPS, "None")
+        limit = int(cap) if cap not in ("None", "") else (gym.spec(tags[N.ENV]).max_episode_steps or 0)
         late = [k for k in ret if k > max(ret) // 2]
-        rows.append({"agent": tags["agent"], "variant": tags["variant"], "seed": int(tags["seed"]),
+        rows.append({"agent": tags[N.AGENT], "variant": tags[N.VARIANT], "seed": int(tags[N.SEED]),
                      "train_return": float(np.mean([ret[k] for k in late])),
                      "timed_out": float(np.mean([length[k] >= limit for k in late])),
                      "authors_gain": float(np.mean([gain[k] for k in late if k in gain])) if gain else np.nan})

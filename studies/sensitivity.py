@@ -31,6 +31,7 @@ import numpy as np
 import yaml
 
 from agents.registry import get_entry
+from harness import names as N
 from harness.config import ConfigError, RunConfig
 from harness.loop import EpisodeRecord, run_name, run_tags, train
 from harness.teachers.factory import TeacherConfig
@@ -444,10 +445,10 @@ def run_trial(trial, config: StudyConfig, tracker: MlflowTracker, study_run_id: 
 
     params = {p.name: p.suggest(trial) for p in config.space}
     progress.trial_started(trial.number, params)
-    study_tags = {"optuna.study": trial.study.study_name, "optuna.trial": str(trial.number)}
+    study_tags = {N.OPTUNA_STUDY: trial.study.study_name, N.OPTUNA_TRIAL: str(trial.number)}
     label = " ".join(f"{k}={_short(v)}" for k, v in params.items())
-    trun = tracker.start_run(f"trial {trial.number} {label}", {**study_tags, "kind": "trial",
-                             "agent": config.agent, "env": config.env_id, "sampler": config.sampler},
+    trun = tracker.start_run(f"trial {trial.number} {label}", {**study_tags, N.KIND: N.KIND_TRIAL,
+                             N.AGENT: config.agent, N.ENV: config.env_id, N.SAMPLER: config.sampler},
                              parent_run_id=study_run_id)
     trial.set_user_attr("mlflow_run_id", trun.run_id)
     trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
@@ -457,25 +458,25 @@ def run_trial(trial, config: StudyConfig, tracker: MlflowTracker, study_run_id: 
     try:
         for i, seed in enumerate(config.seeds):
             run_cfg = config.run_config(seed, params)
-            with tracker.run(run_name(run_cfg), {**run_tags(run_cfg), **study_tags, "kind": "seed"},
+            with tracker.run(run_name(run_cfg), {**run_tags(run_cfg), **study_tags, N.KIND: N.KIND_SEED},
                              parent_run_id=trun.run_id) as mrun:
                 result = train(run_cfg, mrun, on_episode=progress.episode)
                 value = budget_return(result.records, config.budget_steps)
-                mrun.log_metrics({"budget/return": value}, step=0)
+                mrun.log_metrics({N.BUDGET_RETURN: value}, step=0)
             returns.append(value)
             running = float(np.mean(returns))
             trial.set_user_attr("seed_returns", returns)
             trial.report(running, i)
-            trun.log_metrics({f"return/seed_{seed}": value}, step=0)
-            trun.log_metrics({"objective/running": running}, step=i)
+            trun.log_metrics({f"{N.SEED_RETURN}{seed}": value}, step=0)
+            trun.log_metrics({N.OBJECTIVE_RUNNING: running}, step=i)
             progress.seed_finished(trial.number, i, value)
             if i + 1 < len(config.seeds) and trial.should_prune():
-                trun.set_tags({"optuna.state": "PRUNED"})
+                trun.set_tags({N.OPTUNA_STATE: "PRUNED"})
                 trun.end("FINISHED")
                 raise optuna.TrialPruned(f"running mean {running:.1f} after {i + 1} seed(s)")
         objective = float(np.mean(returns))
-        trun.log_metrics({"objective": objective}, step=len(returns))
-        trun.set_tags({"optuna.state": "COMPLETE"})
+        trun.log_metrics({N.OBJECTIVE: objective}, step=len(returns))
+        trun.set_tags({N.OPTUNA_STATE: "COMPLETE"})
         trun.end("FINISHED")
         return objective
     except optuna.TrialPruned:
@@ -494,7 +495,7 @@ def run_trial(trial, config: StudyConfig, tracker: MlflowTracker, study_run_id: 
 
 def _end_quietly(run: MlflowRun, status: str) -> None:
     with contextlib.suppress(Exception):
-        run.set_tags({"optuna.state": "FAIL"})
+        run.set_tags({N.OPTUNA_STATE: "FAIL"})
         run.end(status)
 
 

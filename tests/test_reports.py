@@ -124,6 +124,32 @@ def test_a_run_with_a_missing_episode_is_dropped_and_said_why(tmp_path):
     assert list(loaded.dropped.values()) == ["1 of 4 episodes have no train/return (first missing: 3)"]
 
 
+def test_study_and_trial_runs_are_not_training_runs_whether_tagged_ppmp_kind_or_the_old_kind(tmp_path):
+    """Studies tagged their runs ``kind`` before ``ppmp.kind``: a store made then must read the same."""
+    from harness import names as N
+    from harness.tracking import MlflowTracker
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    tracker = MlflowTracker(uri, "study")
+    run_tags = {"agent": "ppmp", "env": "Pendulum-v1", "seed": "0"}
+    ids = {}
+    # A trial run with the run tags (as a hand-made or older store might have), tagged the old and the new way,
+    # and seed runs (training runs) tagged either way.
+    for name, kind_tags in (("old trial", {"kind": "trial"}), ("new trial", {N.KIND: N.KIND_TRIAL}),
+                            ("old study", {"kind": "study"}), ("old seed", {"kind": "seed"}),
+                            ("new seed", {N.KIND: N.KIND_SEED})):
+        seed = str(len(ids))
+        with tracker.run(name, tags={**run_tags, "seed": seed, **kind_tags}) as run:
+            run.log_params({"episodes": 1})
+            run.log_metrics({"train/return": -1.0, "env/steps": 10.0}, step=1)
+        ids[name] = run.run_id
+    loaded = load_frame(uri, "study", cache_dir=tmp_path)
+    assert set(loaded.frame["run_id"]) == {ids["old seed"], ids["new seed"]}
+    assert N.run_kind({"kind": "trial"}) == N.run_kind({N.KIND: "trial"}) == "trial"
+    assert N.run_kind({N.KIND: "report", "kind": "trial"}) == "report"  # the new tag wins
+    assert N.run_kind(run_tags) == ""
+
+
 def test_unknown_experiment_is_a_one_line_error(grid):
     with pytest.raises(ReportDataError, match=r"experiment 'nope' does not exist .*experiments there: .*grid"):
         load_frame(grid["uri"], "nope")

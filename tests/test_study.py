@@ -55,7 +55,7 @@ def mlflow_runs(tmp_path: Path) -> dict[str, list]:
     runs = client.search_runs([exp.experiment_id], max_results=1000)
     out: dict[str, list] = {"study": [], "trial": [], "seed": []}
     for r in runs:
-        out[r.data.tags["kind"]].append(r)
+        out[r.data.tags["ppmp.kind"]].append(r)  # the tag the report reads too (harness/names.py KIND)
     return out
 
 
@@ -207,7 +207,7 @@ def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_p
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
     assert sorted(t.params["n_q"] for t in complete) == [30, 60]
     runs = mlflow_runs(tmp_path)
-    assert all(r.info.status != "RUNNING" for rs in runs.values() for r in rs if r.data.tags["kind"] != "study")
+    assert all(r.info.status != "RUNNING" for rs in runs.values() for r in rs if r.data.tags["ppmp.kind"] != "study")
 
 
 @pytest.mark.parametrize("space, study, message", [

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from harness import names as N
 from harness.cli.common import CliError, add_store_options, existing_store, positive_int, progress_bar
 
 
@@ -59,7 +60,7 @@ def default_experiment(uri: str) -> str:
         if exp.name in SIDE_EXPERIMENTS:
             continue
         found = with_retry(lambda: client.search_runs(
-            [exp.experiment_id], "attributes.status = 'FINISHED' and tags.cell_key LIKE '%'", max_results=1),
+            [exp.experiment_id], f"attributes.status = 'FINISHED' and tags.{N.CELL_KEY} LIKE '%'", max_results=1),
             "search runs")
         if found:
             candidates[exp.experiment_id] = exp.name
@@ -67,7 +68,7 @@ def default_experiment(uri: str) -> str:
         return next(iter(candidates.values()))
     if candidates:
         last = with_retry(lambda: client.search_runs(
-            list(candidates), "tags.grid_file LIKE '%'", order_by=["attributes.start_time DESC"], max_results=1),
+            list(candidates), f"tags.{N.GRID_FILE} LIKE '%'", order_by=["attributes.start_time DESC"], max_results=1),
             "search runs")
         if last:
             name = candidates[last[0].info.experiment_id]
