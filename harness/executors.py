@@ -252,6 +252,102 @@ class _Slot:
     task: Task | None = None
 
 
+class _Pool:
+    """The live worker processes of one ``LocalExecutor.run``, the tasks still to hand out, and the ledger.
+
+    One worker per slot; a slot leaves the pool when its worker is told to stop
+    (nothing left to run) or dies. A dead worker's unstarted cells go back to the
+    front of the queue and a fresh worker takes its place.
+    """
+
+    def __init__(self, ctx, tasks: Sequence[Task], on_event: EventSink) -> None:
+        self.ctx, self.on_event = ctx, on_event
+        self.pending = deque(tasks)
+        self.slots: list[_Slot] = []
+        self.ledger = _Ledger()
+
+    def start_worker(self) -> None:
+        """Spawn a worker and give it the next task."""
+        mine, theirs = self.ctx.Pipe(duplex=True)
+        proc = self.ctx.Process(target=_worker_main, args=(theirs, os.getpid()),
+                                name=f"ppmp-grid-worker-{len(self.slots)}", daemon=True)
+        proc.start()
+        theirs.close()
+        slot = _Slot(proc, mine)
+        self.slots.append(slot)
+        self.assign(slot)
+
+    def assign(self, slot: _Slot) -> None:
+        """Send the slot's worker the next task, or None (stop) when there is none."""
+        slot.task = self.pending.popleft() if self.pending else None
+        slot.conn.send(slot.task)  # None: stop
+        if slot.task is None:
+            self.retire(slot)
+
+    def retire(self, slot: _Slot) -> None:
+        self.slots.remove(slot)
+        slot.conn.close()
+
+    def died(self, slot: _Slot) -> None:
+        """The slot's worker is gone: fail its running cell, requeue the rest, replace the worker."""
+        slot.process.join(timeout=5)
+        self.retire(slot)
+        if slot.task is None:
+            return
+        code = slot.process.exitcode
+        signame = f", killed by {signal.Signals(-code).name}" if code and code < 0 else ""
+        why = f"worker process {slot.process.pid} died (exit code {code}{signame}) while running this cell"
+        log.info("%s", why)
+        rest = self.ledger.salvage(slot.task, why, self.on_event)
+        if rest is not None:
+            self.pending.appendleft(rest)
+        if self.pending:
+            self.start_worker()
+
+    def read(self, slot: _Slot) -> None:
+        """Everything the worker has sent; its death if the pipe is closed or garbled."""
+        while slot in self.slots and slot.conn.poll():
+            try:
+                event = slot.conn.recv()
+            except Exception:  # EOF, or a message cut off by the worker's death
+                self.died(slot)
+                return
+            if isinstance(event, _TaskDone):
+                slot.task = None
+                self.assign(slot)
+            else:
+                self.ledger.see(event)
+                self.on_event(event)
+
+    def serve(self, timeout: float) -> None:
+        """Wait up to ``timeout`` for any worker to send or die, and handle what happened."""
+        from multiprocessing.connection import wait
+
+        by_handle = {}
+        for slot in self.slots:
+            by_handle[slot.conn] = slot
+            by_handle[slot.process.sentinel] = slot
+        for ready in wait(list(by_handle), timeout=timeout):
+            slot = by_handle[ready]
+            if slot not in self.slots:
+                continue
+            self.read(slot)
+            if slot in self.slots and not slot.process.is_alive():
+                self.read(slot)  # what it sent before it died
+                if slot in self.slots:
+                    self.died(slot)
+
+    def stop(self) -> None:
+        """Terminate the workers still running (an interrupt or an error), then kill what lingers."""
+        for slot in self.slots:
+            if slot.process.is_alive():
+                slot.process.terminate()
+        for slot in self.slots:
+            slot.process.join(timeout=5)
+            if slot.process.is_alive():
+                slot.process.kill()
+
+
 class LocalExecutor(Executor):
     """A pool of spawned worker processes on this machine, each with its own pipe.
 
@@ -271,93 +367,20 @@ class LocalExecutor(Executor):
 
     def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
         import multiprocessing as mp
-        from multiprocessing.connection import wait
 
         # spawn, not fork: the grid process holds a store connection and threads (same on every OS).
-        ctx = mp.get_context("spawn")
-        pending = deque(tasks)
-        slots: list[_Slot] = []
-        ledger = _Ledger()
-
-        def start_worker() -> None:
-            mine, theirs = ctx.Pipe(duplex=True)
-            proc = ctx.Process(target=_worker_main, args=(theirs, os.getpid()),
-                               name=f"ppmp-grid-worker-{len(slots)}", daemon=True)
-            proc.start()
-            theirs.close()
-            slot = _Slot(proc, mine)
-            slots.append(slot)
-            assign(slot)
-
-        def assign(slot: _Slot) -> None:
-            slot.task = pending.popleft() if pending else None
-            slot.conn.send(slot.task)  # None: stop
-            if slot.task is None:
-                retire(slot)
-
-        def retire(slot: _Slot) -> None:
-            slots.remove(slot)
-            slot.conn.close()
-
-        def died(slot: _Slot) -> None:
-            slot.process.join(timeout=5)
-            retire(slot)
-            if slot.task is None:
-                return
-            code = slot.process.exitcode
-            signame = f", killed by {signal.Signals(-code).name}" if code and code < 0 else ""
-            why = f"worker process {slot.process.pid} died (exit code {code}{signame}) while running this cell"
-            log.info("%s", why)
-            rest = ledger.salvage(slot.task, why, on_event)
-            if rest is not None:
-                pending.appendleft(rest)
-            if pending:
-                start_worker()
-
-        def read(slot: _Slot) -> None:
-            """Everything the worker has sent; its death if the pipe is closed or garbled."""
-            while slot in slots and slot.conn.poll():
-                try:
-                    event = slot.conn.recv()
-                except Exception:  # EOF, or a message cut off by the worker's death
-                    died(slot)
-                    return
-                if isinstance(event, _TaskDone):
-                    slot.task = None
-                    assign(slot)
-                else:
-                    ledger.see(event)
-                    on_event(event)
-
+        pool = _Pool(mp.get_context("spawn"), tasks, on_event)
         try:
-            for _ in range(min(self.workers, len(pending))):
-                start_worker()
+            for _ in range(min(self.workers, len(pool.pending))):
+                pool.start_worker()
             last_tick = 0.0
-            while slots:
-                by_handle = {}
-                for slot in slots:
-                    by_handle[slot.conn] = slot
-                    by_handle[slot.process.sentinel] = slot
-                for ready in wait(list(by_handle), timeout=0.2):
-                    slot = by_handle[ready]
-                    if slot not in slots:
-                        continue
-                    read(slot)
-                    if slot in slots and not slot.process.is_alive():
-                        read(slot)  # what it sent before it died
-                        if slot in slots:
-                            died(slot)
+            while pool.slots:
+                pool.serve(timeout=0.2)
                 if time.monotonic() - last_tick >= 0.5:
                     on_tick()
                     last_tick = time.monotonic()
         finally:
-            for slot in slots:
-                if slot.process.is_alive():
-                    slot.process.terminate()
-            for slot in slots:
-                slot.process.join(timeout=5)
-                if slot.process.is_alive():
-                    slot.process.kill()
+            pool.stop()
 
 
 # -- Ray ----------------------------------------------------------------------------------------------
