@@ -18,7 +18,7 @@ import importlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Annotated, Any, Literal
 
 import yaml
@@ -26,6 +26,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 
 from harness import yaml12
 from harness.config import ConfigError, RunConfig
+from harness.names import VARIANT
 from harness.setpath import SetError, apply_sets, parse_set
 
 # -- schema ----------------------------------------------------------------------------------------
@@ -163,7 +164,7 @@ class Cell:
 
         tags = run_tags(self.config)
         if self.variant is not None:
-            tags["variant"] = self.variant
+            tags[VARIANT] = self.variant
         return tags
 
 
@@ -309,11 +310,58 @@ class _PathError(Exception):
 
 def expand(spec: GridSpec) -> list[Cell]:
     """Check names against the registries and expand the spec to its cells (in a fixed order)."""
+    checked = _validate(spec)
+    cells = _build_cells(spec, checked)
+    keys: dict[str, Cell] = {}
+    for c in cells:
+        if c.key in keys:  # cannot happen with distinct names and values; guard the resume logic anyway
+            raise _PathError("(cells)", f"two cells resolve to the same configuration: {c.name}")
+        keys[c.key] = c
+    return cells
+
+
+# -- validation (before any cell is built; the first problem found is the error) -------------------
+
+
+@dataclass(frozen=True)
+class _Checked:
+    """What validation makes of a spec's parts that cells are built from."""
+
+    episodes: dict[str, int]
+    """Training episodes per env."""
+    agent_overrides: dict[str, dict[str, Any]]
+    """Agent config fields per agent, typed as the config's defaults."""
+    agent_env_overrides: dict[tuple[str, str], dict[str, Any]]
+    """Agent config fields per (agent, env), over the agent's own."""
+    env_overrides: dict[str, EnvOverrides]
+    """Run settings per env."""
+    variants: list[tuple[str, VariantSpec] | None]
+    """The variant axis ([None] without variants)."""
+    teacher_models: list[dict[str, Any] | None]
+    """The teachers axis (None: the plain oracle)."""
+
+
+def _validate(spec: GridSpec) -> _Checked:
+    """Check the spec against the registries, in the order its problems are reported."""
     from agents.registry import get_entry
     from harness.envs import check_env_id
-    from harness.teachers.experts import PARTIAL_EXPERTS
-    from harness.teachers.factory import TeacherConfig
 
+    _import_modules(spec)
+    _check_registered(spec.agents, "agents", get_entry)
+    _check_registered(spec.envs, "envs", check_env_id)
+    _no_duplicates(spec.error_rates, "error_rates")
+    _no_duplicates(spec.seeds, "seeds")
+    episodes = _episodes(spec)
+    _check_partial(spec)
+    agent_overrides, agent_env_overrides, env_overrides = _overrides(spec)
+    _check_preset(spec.preset, "preset")
+    variants = _variants(spec)
+    teacher_models = _teacher_models(spec)
+    return _Checked(episodes, agent_overrides, agent_env_overrides, env_overrides, variants, teacher_models)
+
+
+def _import_modules(spec: GridSpec) -> None:
+    """Import the grid's ``imports`` (they register custom envs and agents the names may refer to)."""
     for i, module in enumerate(spec.imports):
         try:
             importlib.import_module(module)
@@ -321,87 +369,71 @@ def expand(spec: GridSpec) -> list[Cell]:
             raise _PathError(f"imports[{i}]", f"cannot import {module!r} ({type(exc).__name__}: "
                              f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
 
-    def names(values: list[str], where: str, check) -> None:
-        seen = set()
-        for i, name in enumerate(values):
-            if name in seen:
-                raise _PathError(where, f"{name!r} is listed twice")
-            seen.add(name)
-            try:
-                check(name)
-            except ValueError as exc:
-                raise _PathError(f"{where}[{i}]", str(exc)) from None
 
-    names(spec.agents, "agents", get_entry)
-    names(spec.envs, "envs", check_env_id)
-    _no_duplicates(spec.error_rates, "error_rates")
-    _no_duplicates(spec.seeds, "seeds")
-
-    episodes = _episodes(spec)
-    partial = spec.partial
-    if partial is not None:
-        names(partial.agents, "partial.agents", get_entry)
-        for i, agent in enumerate(partial.agents):
-            if not get_entry(agent).cls.takes_feedback:
-                raise _PathError(f"partial.agents[{i}]", f"{agent} takes no feedback; expected an agent "
-                                 "that learns from a teacher")
-        for i, env_id in enumerate(partial.envs):
-            if env_id not in PARTIAL_EXPERTS:
-                raise _PathError(f"partial.envs[{i}]", f"no partial oracle for {env_id!r}; it exists for: "
-                                 f"{', '.join(PARTIAL_EXPERTS)}")
-            if env_id not in spec.envs:
-                raise _PathError(f"partial.envs[{i}]", f"{env_id!r} is not one of the grid's envs "
-                                 f"({', '.join(spec.envs)})")
-        _no_duplicates(partial.envs, "partial.envs")
-        _no_duplicates(partial.error_rates, "partial.error_rates")
-        _no_duplicates(partial.seeds or [], "partial.seeds")
-
-    agent_overrides, agent_env_overrides, env_overrides = _overrides(spec)
-    _check_preset(spec.preset, "preset")
-    variants = _variants(spec)
-    teacher_models = _teacher_models(spec)
-
-    def cell(env_id: str, agent: str, seed: int, teacher, variant: tuple[str, VariantSpec] | None) -> Cell:
-        env_over = env_overrides.get(env_id, EnvOverrides())
-        pick = lambda name: getattr(env_over, name) if getattr(env_over, name) is not None \
-            else getattr(spec, name)  # noqa: E731
-        overrides = {**agent_overrides.get(agent, {}), **agent_env_overrides.get((agent, env_id), {})}
-        preset = spec.preset
-        if variant is not None:
-            v = variant[1]
-            overrides.update(_variant_fields(v, agent))
-            preset = v.preset or preset
-        config = RunConfig(env_id=env_id, agent=agent, seed=seed, episodes=episodes[env_id], teacher=teacher,
-                           agent_overrides=overrides, eval_every=pick("eval_every"),
-                           eval_episodes=pick("eval_episodes"), max_episode_steps=pick("max_episode_steps"),
-                           checkpoint=spec.checkpoint, preset=preset, env_kwargs=dict(env_over.env_kwargs or {}))
-        where = f"cell {agent} x {env_id} x seed {seed}" + (f" [{variant[0]}]" if variant else "")
+def _check_registered(values: list[str], where: str, check: Callable[[str], Any]) -> None:
+    """Each name once, and known to ``check`` (which raises ValueError with the reason)."""
+    seen = set()
+    for i, name in enumerate(values):
+        if name in seen:
+            raise _PathError(where, f"{name!r} is listed twice")
+        seen.add(name)
         try:
-            config.validate()
-        except ConfigError as exc:
-            raise _PathError(where, str(exc)) from None
-        return Cell(config, config.cell_key(), episodes[env_id] * _step_limit(env_id, config.max_episode_steps),
-                    variant[0] if variant else None)
+            check(name)
+        except ValueError as exc:
+            raise _PathError(f"{where}[{i}]", str(exc)) from None
 
-    def teacher_for(kind: str, rate: float, variant: tuple[str, VariantSpec] | None):
-        extra = dict(variant[1].teacher) if variant is not None else {}
-        return TeacherConfig(kind=kind, error_rate=rate, error_model=spec.error_model, **extra)
 
+def _check_partial(spec: GridSpec) -> None:
+    """``partial``: agents that take feedback, envs of the grid that have a partial oracle, no repeats."""
+    from agents.registry import get_entry
+    from harness.teachers.experts import PARTIAL_EXPERTS
+
+    partial = spec.partial
+    if partial is None:
+        return
+    _check_registered(partial.agents, "partial.agents", get_entry)
+    for i, agent in enumerate(partial.agents):
+        if not get_entry(agent).cls.takes_feedback:
+            raise _PathError(f"partial.agents[{i}]", f"{agent} takes no feedback; expected an agent "
+                             "that learns from a teacher")
+    for i, env_id in enumerate(partial.envs):
+        if env_id not in PARTIAL_EXPERTS:
+            raise _PathError(f"partial.envs[{i}]", f"no partial oracle for {env_id!r}; it exists for: "
+                             f"{', '.join(PARTIAL_EXPERTS)}")
+        if env_id not in spec.envs:
+            raise _PathError(f"partial.envs[{i}]", f"{env_id!r} is not one of the grid's envs "
+                             f"({', '.join(spec.envs)})")
+    _no_duplicates(partial.envs, "partial.envs")
+    _no_duplicates(partial.error_rates, "partial.error_rates")
+    _no_duplicates(partial.seeds or [], "partial.seeds")
+
+
+# -- building cells --------------------------------------------------------------------------------
+
+
+def _build_cells(spec: GridSpec, checked: _Checked) -> list[Cell]:
+    """The cross product, in a fixed order: per variant, env, agent, teacher model, error rate, seed;
+    then the variant's partial-oracle cells. Agents without feedback run once, with no teacher."""
+    from agents.registry import get_entry
+    from harness.teachers.factory import TeacherConfig
+
+    partial = spec.partial
     cells: list[Cell] = []
-    for variant in variants:
+    for variant in checked.variants:
         agents = spec.agents if variant is None or variant[1].agents is None else variant[1].agents
         seeds = spec.seeds if variant is None or variant[1].seeds is None else variant[1].seeds
         for env_id in spec.envs:
             for agent in agents:
                 feedback = get_entry(agent).cls.takes_feedback
                 rates = spec.error_rates if feedback else [None]
-                for model in teacher_models if feedback else [None]:
+                for model in checked.teacher_models if feedback else [None]:
                     for rate in rates:
                         for seed in seeds:
-                            teacher = teacher_for("oracle", rate, variant) if feedback else TeacherConfig(kind="none")
+                            teacher = _teacher_for(spec, "oracle", rate, variant) if feedback \
+                                else TeacherConfig(kind="none")
                             if model is not None:
                                 teacher = dataclasses.replace(teacher, model=model)
-                            cells.append(cell(env_id, agent, seed, teacher, variant))
+                            cells.append(_cell(spec, checked, env_id, agent, seed, teacher, variant))
         if partial is not None:
             for env_id in partial.envs:
                 for agent in partial.agents:
@@ -409,13 +441,43 @@ def expand(spec: GridSpec) -> list[Cell]:
                         continue
                     for rate in partial.error_rates:
                         for seed in partial.seeds or seeds:
-                            cells.append(cell(env_id, agent, seed, teacher_for("partial", rate, variant), variant))
-    keys: dict[str, Cell] = {}
-    for c in cells:
-        if c.key in keys:  # cannot happen with distinct names and values; guard the resume logic anyway
-            raise _PathError("(cells)", f"two cells resolve to the same configuration: {c.name}")
-        keys[c.key] = c
+                            cells.append(_cell(spec, checked, env_id, agent, seed,
+                                               _teacher_for(spec, "partial", rate, variant), variant))
     return cells
+
+
+def _teacher_for(spec: GridSpec, kind: str, rate: float, variant: tuple[str, VariantSpec] | None):
+    """A synthetic teacher of the grid's error model, with the variant's teacher fields."""
+    from harness.teachers.factory import TeacherConfig
+
+    extra = dict(variant[1].teacher) if variant is not None else {}
+    return TeacherConfig(kind=kind, error_rate=rate, error_model=spec.error_model, **extra)
+
+
+def _cell(spec: GridSpec, checked: _Checked, env_id: str, agent: str, seed: int, teacher,
+          variant: tuple[str, VariantSpec] | None) -> Cell:
+    """One cell: the grid's settings, the env's over them, the agent's overrides and the variant's over those."""
+    env_over = checked.env_overrides.get(env_id, EnvOverrides())
+    pick = lambda name: getattr(env_over, name) if getattr(env_over, name) is not None \
+        else getattr(spec, name)  # noqa: E731
+    overrides = {**checked.agent_overrides.get(agent, {}), **checked.agent_env_overrides.get((agent, env_id), {})}
+    preset = spec.preset
+    if variant is not None:
+        v = variant[1]
+        overrides.update(_variant_fields(v, agent))
+        preset = v.preset or preset
+    episodes = checked.episodes[env_id]
+    config = RunConfig(env_id=env_id, agent=agent, seed=seed, episodes=episodes, teacher=teacher,
+                       agent_overrides=overrides, eval_every=pick("eval_every"),
+                       eval_episodes=pick("eval_episodes"), max_episode_steps=pick("max_episode_steps"),
+                       checkpoint=spec.checkpoint, preset=preset, env_kwargs=dict(env_over.env_kwargs or {}))
+    where = f"cell {agent} x {env_id} x seed {seed}" + (f" [{variant[0]}]" if variant else "")
+    try:
+        config.validate()
+    except ConfigError as exc:
+        raise _PathError(where, str(exc)) from None
+    return Cell(config, config.cell_key(), episodes * _step_limit(env_id, config.max_episode_steps),
+                variant[0] if variant else None)
 
 
 def _check_preset(name: str | None, where: str) -> None:
