@@ -260,7 +260,7 @@ class _Pool:
     front of the queue and a fresh worker takes its place.
     """
 
-    def __init__(self, ctx, tasks: Sequence[Task], on_event: EventSink) -> None:
+    def __init__(self, ctx: Any, tasks: Sequence[Task], on_event: EventSink) -> None:
         self.ctx, self.on_event = ctx, on_event
         self.pending = deque(tasks)
         self.slots: list[_Slot] = []
@@ -323,7 +323,7 @@ class _Pool:
         """Wait up to ``timeout`` for any worker to send or die, and handle what happened."""
         from multiprocessing.connection import wait
 
-        by_handle = {}
+        by_handle: dict[Any, _Slot] = {}
         for slot in self.slots:
             by_handle[slot.conn] = slot
             by_handle[slot.process.sentinel] = slot
