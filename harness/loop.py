@@ -24,6 +24,7 @@ import torch
 import yaml
 
 from agents import Agent, Transition, make_agent
+from harness import names as N
 from harness.config import ResolvedRun, RunConfig, flatten
 from harness.envs import make_env
 from harness.teachers import FeedbackContext, Teacher, make_teacher
@@ -44,7 +45,7 @@ class Streams:
     eval: np.random.Generator
 
     @classmethod
-    def from_seed(cls, seed: int) -> "Streams":
+    def from_seed(cls, seed: int) -> Streams:
         env, agent, teacher, ev = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
         return cls(env, agent, teacher, ev)
 
@@ -68,18 +69,18 @@ class EpisodeRecord:
 
     def metrics(self) -> dict[str, float]:
         m = {
-            "train/return": self.train_return,
-            "feedback/rate": self.feedback_count / max(self.steps, 1),
-            "feedback/events": self.feedback_events / max(self.steps, 1),
-            "feedback/count": self.feedback_count,
-            "feedback/cumulative": self.feedback_cumulative,
-            "feedback/errors": self.feedback_errors,
-            "env/steps": self.env_steps,
-            "episode/length": self.steps,
+            N.TRAIN_RETURN: self.train_return,
+            N.FEEDBACK_RATE: self.feedback_count / max(self.steps, 1),
+            N.FEEDBACK_EVENTS: self.feedback_events / max(self.steps, 1),
+            N.FEEDBACK_COUNT: self.feedback_count,
+            N.FEEDBACK_CUMULATIVE: self.feedback_cumulative,
+            N.FEEDBACK_ERRORS: self.feedback_errors,
+            N.ENV_STEPS: self.env_steps,
+            N.EPISODE_LENGTH: self.steps,
             **self.extra,
         }
         if self.eval_return is not None:
-            m["eval/return"] = self.eval_return
+            m[N.EVAL_RETURN] = self.eval_return
         return m
 
 
@@ -105,16 +106,16 @@ def run_tags(config: RunConfig | ResolvedRun, teacher_name: str | None = None) -
     run = config if isinstance(config, ResolvedRun) else config.resolve()
     teacher = run.teacher
     tags = {
-        "agent": run.config.agent,
-        "env": run.config.env_id,
-        "error_rate": str(teacher.error_rate),
-        "seed": str(run.config.seed),
-        "teacher": teacher_name or teacher.kind,
-        "teacher.model": model_label(teacher.model),
-        "cell_key": run.key,
+        N.AGENT: run.config.agent,
+        N.ENV: run.config.env_id,
+        N.ERROR_RATE: str(teacher.error_rate),
+        N.SEED: str(run.config.seed),
+        N.TEACHER: teacher_name or teacher.kind,
+        N.TEACHER_MODEL: model_label(teacher.model),
+        N.CELL_KEY: run.key,
     }
     if run.config.preset is not None:
-        tags["preset"] = run.config.preset
+        tags[N.PRESET] = run.config.preset
     return tags
 
 
