@@ -120,55 +120,70 @@ def worker_id() -> str:
 
 def run_task(task: Task, emit: EventSink, alive: Callable[[], bool] = lambda: True) -> None:
     """Run a task's cells, reporting through ``emit``; never raises for a cell."""
-    from harness.loop import train, train_seeds
-
-    import_error = None
-    try:
-        for module in task.imports:
-            importlib.import_module(module)
-    except Exception:
-        import_error = traceback.format_exc()
+    import_error = _import_modules(task.imports)
     if task.vectorized and len(task.cells) > 1 and not import_error:
-        keys = [cell.key for cell in task.cells]
-        start = time.perf_counter()
-        for key in keys:
-            emit(Started(key, worker_id()))
-
-        def on_seed_episode(i: int, record) -> None:
-            emit(Progress(keys[i], record.episode, record.env_steps))
-            if not alive():
-                raise ParentGone
-
-        # One process trains the seeds together: an error in one fails them all.
-        try:
-            train_seeds([cell.config for cell in task.cells], [EventTracker(k, emit) for k in keys],
-                        on_episode=on_seed_episode)
-        except Exception:
-            error = traceback.format_exc()
-            for key in keys:
-                emit(Done(key, error, time.perf_counter() - start))
-        else:
-            for key in keys:
-                emit(Done(key, None, time.perf_counter() - start))
+        _run_seeds_together(task, emit, alive)
         return
     for cell in task.cells:
-        start = time.perf_counter()
         emit(Started(cell.key, worker_id()))
         if import_error:
             emit(Done(cell.key, import_error, 0.0))
-            continue
-
-        def on_episode(record, key=cell.key) -> None:
-            emit(Progress(key, record.episode, record.env_steps))
-            if not alive():
-                raise ParentGone
-
-        try:
-            train(cell.config, EventTracker(cell.key, emit), on_episode=on_episode)
-        except Exception:
-            emit(Done(cell.key, traceback.format_exc(), time.perf_counter() - start))
         else:
-            emit(Done(cell.key, None, time.perf_counter() - start))
+            _run_cell(cell, emit, alive)
+
+
+def _import_modules(modules: Sequence[str]) -> str | None:
+    """Import a grid's modules (custom envs or agents); the traceback if one fails."""
+    try:
+        for module in modules:
+            importlib.import_module(module)
+    except Exception:
+        return traceback.format_exc()
+    return None
+
+
+def _run_cell(cell: Cell, emit: EventSink, alive: Callable[[], bool]) -> None:
+    from harness.loop import train
+
+    start = time.perf_counter()
+
+    def on_episode(record) -> None:
+        emit(Progress(cell.key, record.episode, record.env_steps))
+        if not alive():
+            raise ParentGone
+
+    try:
+        train(cell.config, EventTracker(cell.key, emit), on_episode=on_episode)
+    except Exception:
+        emit(Done(cell.key, traceback.format_exc(), time.perf_counter() - start))
+    else:
+        emit(Done(cell.key, None, time.perf_counter() - start))
+
+
+def _run_seeds_together(task: Task, emit: EventSink, alive: Callable[[], bool]) -> None:
+    """One process trains the task's seeds in lockstep: an error in one fails them all."""
+    from harness.loop import train_seeds
+
+    keys = [cell.key for cell in task.cells]
+    start = time.perf_counter()
+    for key in keys:
+        emit(Started(key, worker_id()))
+
+    def on_seed_episode(i: int, record) -> None:
+        emit(Progress(keys[i], record.episode, record.env_steps))
+        if not alive():
+            raise ParentGone
+
+    try:
+        train_seeds([cell.config for cell in task.cells], [EventTracker(k, emit) for k in keys],
+                    on_episode=on_seed_episode)
+    except Exception:
+        error = traceback.format_exc()
+        for key in keys:
+            emit(Done(key, error, time.perf_counter() - start))
+    else:
+        for key in keys:
+            emit(Done(key, None, time.perf_counter() - start))
 
 
 class ExecutorError(RuntimeError):
@@ -229,7 +244,10 @@ def _worker_main(conn, parent_pid: int) -> None:
     # Ctrl-C goes to the whole process group; the grid process decides what happens to the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     one_torch_thread()
-    alive = lambda: os.getppid() == parent_pid  # noqa: E731
+
+    def alive() -> bool:
+        return os.getppid() == parent_pid
+
     try:
         while True:
             if not conn.poll(1.0):
@@ -449,7 +467,7 @@ class RayExecutor(Executor):
         inflight: dict[Any, Task] = {}
         events = None
         try:
-            from ray.util.queue import Empty, Queue
+            from ray.util.queue import Queue
             from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
             if not self.workers:
@@ -461,37 +479,19 @@ class RayExecutor(Executor):
             remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
             pending = deque(tasks)
             ledger = _Ledger()
-
-            def drain(timeout: float) -> None:
-                try:
-                    batch = [events.get(timeout=timeout)] if timeout else []
-                except Empty:
-                    batch = []
-                size = events.size()
-                if size:
-                    batch += events.get_nowait_batch(size)
-                for event in batch:
-                    ledger.see(event)
-                    on_event(event)
-
             last_tick = 0.0
             while pending or inflight:
                 while pending and len(inflight) < self.workers:
                     task = pending.popleft()
                     inflight[remote.remote(task, events)] = task
-                drain(0.2)
+                _drain(events, ledger, on_event, 0.2)
                 ready, _ = ray.wait(list(inflight), num_returns=len(inflight), timeout=0)
                 if ready:
-                    drain(0)
+                    _drain(events, ledger, on_event, 0)
                 for ref in ready:
-                    task = inflight.pop(ref)
-                    try:
-                        ray.get(ref)
-                    except Exception as exc:  # the worker died (a cell's own exception is an event)
-                        why = f"Ray worker failed while running this cell: {str(exc).splitlines()[0]}"
-                        rest = ledger.salvage(task, why, on_event)
-                        if rest is not None:
-                            pending.appendleft(rest)
+                    rest = self._collect(ref, inflight.pop(ref), ledger, on_event)
+                    if rest is not None:
+                        pending.appendleft(rest)
                 if time.monotonic() - last_tick >= 0.5:
                     on_tick()
                     last_tick = time.monotonic()
@@ -503,6 +503,31 @@ class RayExecutor(Executor):
             if self._owns_ray:
                 ray.shutdown()
                 self._owns_ray = False
+
+    def _collect(self, ref: Any, task: Task, ledger: _Ledger, on_event: EventSink) -> Task | None:
+        """A finished Ray task; if its worker died, its cells' failure and the cells still to run."""
+        try:
+            self.ray.get(ref)
+        except Exception as exc:  # the worker died (a cell's own exception is an event)
+            why = f"Ray worker failed while running this cell: {str(exc).splitlines()[0]}"
+            return ledger.salvage(task, why, on_event)
+        return None
+
+
+def _drain(events: Any, ledger: _Ledger, on_event: EventSink, timeout: float) -> None:
+    """Hand the cells' events from Ray's queue to ``on_event`` (waiting up to ``timeout`` for the first)."""
+    from ray.util.queue import Empty
+
+    try:
+        batch = [events.get(timeout=timeout)] if timeout else []
+    except Empty:
+        batch = []
+    size = events.size()
+    if size:
+        batch += events.get_nowait_batch(size)
+    for event in batch:
+        ledger.see(event)
+        on_event(event)
 
 
 #: The packages a cell runs; shipped to a cluster's nodes with every grid (see ``cluster_runtime_env``).

@@ -306,35 +306,48 @@ def _check_partial(spec: GridSpec) -> None:
 def _build_cells(spec: GridSpec, checked: _Checked) -> list[Cell]:
     """The cross product, in a fixed order: per variant, env, agent, teacher model, error rate, seed;
     then the variant's partial-oracle cells. Agents without feedback run once, with no teacher."""
+    cells: list[Cell] = []
+    for variant in checked.variants:
+        seeds = spec.seeds if variant is None or variant[1].seeds is None else variant[1].seeds
+        cells += _oracle_cells(spec, checked, variant, seeds)
+        if spec.partial is not None:
+            cells += _partial_cells(spec, spec.partial, checked, variant, seeds)
+    return cells
+
+
+def _oracle_cells(spec: GridSpec, checked: _Checked, variant: tuple[str, VariantSpec] | None,
+                  seeds: list[int]) -> list[Cell]:
     from agents.registry import get_entry
     from harness.teachers.factory import TeacherConfig
 
-    partial = spec.partial
-    cells: list[Cell] = []
-    for variant in checked.variants:
-        agents = spec.agents if variant is None or variant[1].agents is None else variant[1].agents
-        seeds = spec.seeds if variant is None or variant[1].seeds is None else variant[1].seeds
-        for env_id in spec.envs:
-            for agent in agents:
-                feedback = get_entry(agent).cls.takes_feedback
-                rates = spec.error_rates if feedback else [None]
-                for model in checked.teacher_models if feedback else [None]:
-                    for rate in rates:
-                        for seed in seeds:
-                            teacher = _teacher_for(spec, "oracle", rate, variant) if feedback \
-                                else TeacherConfig(kind="none")
-                            if model is not None:
-                                teacher = dataclasses.replace(teacher, model=model)
-                            cells.append(_cell(spec, checked, env_id, agent, seed, teacher, variant))
-        if partial is not None:
-            for env_id in partial.envs:
-                for agent in partial.agents:
-                    if variant is not None and variant[1].agents is not None and agent not in variant[1].agents:
-                        continue
-                    for rate in partial.error_rates:
-                        for seed in partial.seeds or seeds:
-                            cells.append(_cell(spec, checked, env_id, agent, seed,
-                                               _teacher_for(spec, "partial", rate, variant), variant))
+    agents = spec.agents if variant is None or variant[1].agents is None else variant[1].agents
+    cells = []
+    for env_id in spec.envs:
+        for agent in agents:
+            feedback = get_entry(agent).cls.takes_feedback
+            rates: list[float] = spec.error_rates if feedback else [0.0]
+            for model in checked.teacher_models if feedback else [None]:
+                for rate in rates:
+                    for seed in seeds:
+                        teacher = _teacher_for(spec, "oracle", rate, variant) if feedback \
+                            else TeacherConfig(kind="none")
+                        if model is not None:
+                            teacher = dataclasses.replace(teacher, model=model)
+                        cells.append(_cell(spec, checked, env_id, agent, seed, teacher, variant))
+    return cells
+
+
+def _partial_cells(spec: GridSpec, partial: PartialSpec, checked: _Checked,
+                   variant: tuple[str, VariantSpec] | None, seeds: list[int]) -> list[Cell]:
+    cells = []
+    for env_id in partial.envs:
+        for agent in partial.agents:
+            if variant is not None and variant[1].agents is not None and agent not in variant[1].agents:
+                continue
+            for rate in partial.error_rates:
+                for seed in partial.seeds or seeds:
+                    cells.append(_cell(spec, checked, env_id, agent, seed,
+                                       _teacher_for(spec, "partial", rate, variant), variant))
     return cells
 
 
@@ -350,8 +363,10 @@ def _cell(spec: GridSpec, checked: _Checked, env_id: str, agent: str, seed: int,
           variant: tuple[str, VariantSpec] | None) -> Cell:
     """One cell: the grid's settings, the env's over them, the agent's overrides and the variant's over those."""
     env_over = checked.env_overrides.get(env_id, EnvOverrides())
-    pick = lambda name: getattr(env_over, name) if getattr(env_over, name) is not None \
-        else getattr(spec, name)  # noqa: E731
+
+    def pick(name: str) -> Any:
+        return getattr(env_over, name) if getattr(env_over, name) is not None else getattr(spec, name)
+
     overrides = {**checked.agent_overrides.get(agent, {}), **checked.agent_env_overrides.get((agent, env_id), {})}
     preset = spec.preset
     if variant is not None:
@@ -365,10 +380,10 @@ def _cell(spec: GridSpec, checked: _Checked, env_id: str, agent: str, seed: int,
                        checkpoint=spec.checkpoint, preset=preset, env_kwargs=dict(env_over.env_kwargs or {}))
     where = f"cell {agent} x {env_id} x seed {seed}" + (f" [{variant[0]}]" if variant else "")
     try:
-        config.validate()
+        key = config.resolve().key
     except ConfigError as exc:
         raise _PathError(where, str(exc)) from None
-    return Cell(config, config.cell_key(), episodes * _step_limit(env_id, config.max_episode_steps),
+    return Cell(config, key, episodes * _step_limit(env_id, config.max_episode_steps),
                 variant[0] if variant else None)
 
 
@@ -384,7 +399,6 @@ def _check_preset(name: str | None, where: str) -> None:
 
 def _variants(spec: GridSpec) -> list[tuple[str, VariantSpec] | None]:
     """The variant axis, each variant checked: [None] for a grid without ``variants``."""
-    from agents.registry import get_entry
 
     if spec.variants is None:
         return [None]
@@ -392,36 +406,46 @@ def _variants(spec: GridSpec) -> list[tuple[str, VariantSpec] | None]:
         raise _PathError("variants", "expected at least one named variant")
     out: list[tuple[str, VariantSpec] | None] = []
     for name, v in spec.variants.items():
-        where = f"variants.{name}"
-        if not re.fullmatch(r"[A-Za-z0-9_.=+-]{1,64}", name):
-            raise _PathError(where, "a variant name is 1-64 letters, digits or _ . = + -")
-        _check_preset(v.preset, f"{where}.preset")
-        for i, agent in enumerate(v.agents or []):
-            if agent not in spec.agents:
-                raise _PathError(f"{where}.agents[{i}]", f"{agent!r} is not one of the grid's agents "
-                                 f"({', '.join(spec.agents)})")
-        _no_duplicates(v.seeds or [], f"{where}.seeds")
-        agents = v.agents or spec.agents
-        for field_name, value in v.agent.items():
-            having = [a for a in agents if field_name in _config_fields(a)]
-            if not having:
-                known = sorted({f for a in agents for f in _config_fields(a)})
-                raise _PathError(f"{where}.agent.{field_name}", f"no agent of this variant has that field; "
-                                 f"expected one of: {', '.join(known)}")
-            for agent in having:
-                _field_value(agent, field_name, value, f"{where}.agent.{field_name}")
-        for field_name, value in v.teacher.items():
-            expected = VARIANT_TEACHER_FIELDS.get(field_name)
-            if expected is None:
-                raise _PathError(f"{where}.teacher.{field_name}", f"unknown key; expected one of: "
-                                 f"{', '.join(VARIANT_TEACHER_FIELDS)}")
-            is_bool = isinstance(value, bool)
-            if (expected == "true or false") != is_bool or not (is_bool or isinstance(value, (int, float))):
-                raise _PathError(f"{where}.teacher.{field_name}", f"expected {expected}, got {value!r}")
-        if not any(get_entry(a).cls.takes_feedback for a in agents) and v.teacher:
-            raise _PathError(f"{where}.teacher", "no agent of this variant takes feedback")
+        _check_variant(spec, name, v)
         out.append((name, v))
     return out
+
+
+def _check_variant(spec: GridSpec, name: str, v: VariantSpec) -> None:
+    from agents.registry import get_entry
+
+    where = f"variants.{name}"
+    if not re.fullmatch(r"[A-Za-z0-9_.=+-]{1,64}", name):
+        raise _PathError(where, "a variant name is 1-64 letters, digits or _ . = + -")
+    _check_preset(v.preset, f"{where}.preset")
+    for i, agent in enumerate(v.agents or []):
+        if agent not in spec.agents:
+            raise _PathError(f"{where}.agents[{i}]", f"{agent!r} is not one of the grid's agents "
+                             f"({', '.join(spec.agents)})")
+    _no_duplicates(v.seeds or [], f"{where}.seeds")
+    agents = v.agents or spec.agents
+    for field_name, value in v.agent.items():
+        having = [a for a in agents if field_name in _config_fields(a)]
+        if not having:
+            known = sorted({f for a in agents for f in _config_fields(a)})
+            raise _PathError(f"{where}.agent.{field_name}", f"no agent of this variant has that field; "
+                             f"expected one of: {', '.join(known)}")
+        for agent in having:
+            _field_value(agent, field_name, value, f"{where}.agent.{field_name}")
+    _check_variant_teacher(v.teacher, where)
+    if not any(get_entry(a).cls.takes_feedback for a in agents) and v.teacher:
+        raise _PathError(f"{where}.teacher", "no agent of this variant takes feedback")
+
+
+def _check_variant_teacher(teacher: dict[str, Any], where: str) -> None:
+    for field_name, value in teacher.items():
+        expected = VARIANT_TEACHER_FIELDS.get(field_name)
+        if expected is None:
+            raise _PathError(f"{where}.teacher.{field_name}", f"unknown key; expected one of: "
+                             f"{', '.join(VARIANT_TEACHER_FIELDS)}")
+        is_bool = isinstance(value, bool)
+        if (expected == "true or false") != is_bool or not (is_bool or isinstance(value, (int, float))):
+            raise _PathError(f"{where}.teacher.{field_name}", f"expected {expected}, got {value!r}")
 
 
 def _config_fields(agent: str) -> set[str]:

@@ -319,7 +319,8 @@ def train_seeds(configs: Sequence[RunConfig | ResolvedRun], trackers: Sequence[T
     tested equal to the per-seed update). Other agents update one by one.
     A seed that has used up its episodes stops stepping while the others go on.
     """
-    from agents.vectorized import BatchedActorCritic, batchable
+    from agents.actor_critic import ActorCriticAgent
+    from agents.vectorized import BatchedActorCritic
 
     trackers = list(trackers) if trackers is not None else [None] * len(configs)
     if len(trackers) != len(configs):
@@ -332,8 +333,9 @@ def train_seeds(configs: Sequence[RunConfig | ResolvedRun], trackers: Sequence[T
         for i, (config, tracker) in enumerate(zip(resolved, trackers)):
             callback = None if on_episode is None else functools.partial(on_episode, i)
             runs.append(Run(config, tracker, callback))
-        batch = BatchedActorCritic([r.agent for r in runs]) if len(runs) > 1 and batchable(runs[0].agent) \
-            else None
+        # Seeds of one cell are agents of one kind: all actor-critics, or none.
+        actor_critics = [r.agent for r in runs if isinstance(r.agent, ActorCriticAgent)]
+        batch = BatchedActorCritic(actor_critics) if len(runs) > 1 and len(actor_critics) == len(runs) else None
         while not all(r.finished for r in runs):
             active = [not r.finished for r in runs]
             done = [False] * len(runs)

@@ -28,6 +28,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -83,7 +84,7 @@ class StoreState:
 def _all_runs(client, experiment_id: str) -> list[Any]:
     runs, token = [], None
     while True:
-        page = with_retry(lambda: client.search_runs([experiment_id], max_results=1000, page_token=token),
+        page = with_retry(partial(client.search_runs, [experiment_id], max_results=1000, page_token=token),
                           "search runs")
         runs.extend(page)
         token = page.token
@@ -375,13 +376,13 @@ def _bury(client, state: StoreState) -> None:
     """Mark what killed grids left RUNNING as KILLED, so it neither counts as done nor stays RUNNING."""
     now = time.strftime("%Y-%m-%d %H:%M:%S")
     for run in state.stale_children:
-        with_retry(lambda: client.set_terminated(run.info.run_id, status="KILLED"), "mark killed")
+        with_retry(partial(client.set_terminated, run.info.run_id, status="KILLED"), "mark killed")
     for run in state.stale_parents:
         note = run.data.tags.get(N.NOTE, "")
         note = note.replace("Ended: still running.", "") + \
             f"\n\nEnded: killed (its process was gone when a later grid started, {now})."
-        with_retry(lambda: client.set_tag(run.info.run_id, N.NOTE, note.strip()), "note")
-        with_retry(lambda: client.set_terminated(run.info.run_id, status="KILLED"), "mark killed")
+        with_retry(partial(client.set_tag, run.info.run_id, N.NOTE, note.strip()), "note")
+        with_retry(partial(client.set_terminated, run.info.run_id, status="KILLED"), "mark killed")
 
 
 def _describe_start(grid: Grid, command: str, executor: Executor, skipped: int, todo: int,

@@ -20,6 +20,7 @@ import urllib.request
 from collections import defaultdict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
@@ -243,7 +244,7 @@ class MlflowRun:
         items = [Param(k, str(v)[:6000]) for k, v in params.items()]
         for i in range(0, len(items), 100):  # MLflow accepts at most 100 params per batch
             chunk = items[i:i + 100]
-            with_retry(lambda: self.client.log_batch(self.run_id, params=chunk), "log params")
+            with_retry(partial(self.client.log_batch, self.run_id, params=chunk), "log params")
 
     def log_metrics(self, metrics: dict[str, float], step: int) -> None:
         from mlflow.entities import Metric
@@ -256,7 +257,7 @@ class MlflowRun:
     def flush(self) -> None:
         while self._pending:
             chunk, self._pending = self._pending[:900], self._pending[900:]
-            with_retry(lambda: self.client.log_batch(self.run_id, metrics=chunk), "log metrics")
+            with_retry(partial(self.client.log_batch, self.run_id, metrics=chunk), "log metrics")
         self._last_flush = time.monotonic()
 
     def log_text(self, text: str, artifact_file: str) -> None:

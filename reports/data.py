@@ -23,6 +23,7 @@ import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -164,8 +165,8 @@ def search_all_runs(client, experiment_id: str, filter_string: str = "") -> list
 
     runs, token = [], None
     while True:
-        page = with_retry(lambda: client.search_runs([experiment_id], filter_string=filter_string,
-                                                     max_results=1000, page_token=token), "search runs")
+        page = with_retry(partial(client.search_runs, [experiment_id], filter_string=filter_string,
+                                  max_results=1000, page_token=token), "search runs")
         runs.extend(page)
         token = page.token
         if not token:

@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from harness import names as N
 from harness.provenance import NOT_A_CHECKOUT
@@ -41,6 +42,13 @@ class ReportConfig:
     tracking_uri: str | None
     """The store (already resolved: --tracking-uri, $MLFLOW_TRACKING_URI or the embedded default);
     None for a report on records alone."""
+
+    @property
+    def store(self) -> str:
+        """``tracking_uri``, for the parts that read experiments (there is one whenever there are experiments)."""
+        if self.tracking_uri is None:
+            raise ReportDataError("reading experiments needs a tracking store; expected --tracking-uri")
+        return self.tracking_uri
     records: tuple[Path, ...] = ()
     """Results records (reports.record) to report on with the experiments, read before them."""
     write_record: bool = False
@@ -129,12 +137,40 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
 
     data = FigureData(frame, summaries, thresholds, cfg.curve_reps, cfg.seed, cfg.cache,
                       cfg.teacher_episodes,
-                      human=(load_human(cfg.tracking_uri, cfg.human_experiment, cfg.cache, cfg.workers)
+                      human=(load_human(cfg.store, cfg.human_experiment, cfg.cache, cfg.workers)
                              if cfg.experiments else None),
                       authors=authors)
+    t0 = time.perf_counter()
+    files, skipped = _draw_figures(cfg, data, variants, models, over_envs, progress)
+    seconds["figures"] = time.perf_counter() - t0
+
+    header = [f"{sources}: {len(sel.runs)} finished training runs "
+              f"({summaries['agent'].nunique()} agents, {summaries['env'].nunique()} envs, "
+              f"{len(loaded.frame)} episodes)."]
+    notes = _notes(cfg, loaded, skipped, thresholds)
+    if variants is not None:
+        kept = sorted(set(frame["variant"]))
+        notes.append(f"The runs carry {loaded.frame['variant'].nunique()} variants; every figure and table but "
+                     f"*Effect of each detail* and variants.png uses variant {', '.join(kept)} only.")
+    if models is not None:
+        notes.append(f"The runs carry {by_model['teacher_model'].nunique()} teacher models; every figure and table "
+                     "but *Robustness per teacher model* and robustness_models.png uses the runs without one.")
+    sections, tables = _sections(cfg, frame, vs_authors, models, over_envs, variants)
+    files += tables
+    files += write_summary(cfg.out, agg, poi, summaries, cfg.reference, header, notes, sections)
+    append_code_versions(cfg.out / "summary.md", sel.runs)
+    if cfg.write_record:
+        files += _write_record(cfg, loaded)
+
+    run_id = _log_report_run(cfg, loaded, files) if cfg.log_to_mlflow and cfg.experiments else None
+    return ReportResult(files, skipped, loaded, run_id, seconds)
+
+
+def _draw_figures(cfg: ReportConfig, data: FigureData, variants: Any, models: Any, over_envs: Any,
+                  progress: Progress | None) -> tuple[list[Path], dict[str, str]]:
+    """Every figure that has data, saved in ``cfg.formats``; the files, and why each skipped one was."""
     files: list[Path] = []
     skipped: dict[str, str] = {}
-    t0 = time.perf_counter()
     for k, (stem, draw) in enumerate(FIGURES.items()):
         if progress:
             progress(f"figure {stem}", k, len(FIGURES))
@@ -152,28 +188,22 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     if models is not None:
         with theme():
             files += save(TM.models_figure(models), cfg.out, "robustness_models", cfg.formats)
-    for stem, draw in (AGGREGATE_FIGURES.items() if over_envs is not None else ()):
+    for stem, draw_over in (AGGREGATE_FIGURES.items() if over_envs is not None else ()):
         with theme():
             try:
-                files += save(draw(over_envs), cfg.out, stem, cfg.formats)
+                files += save(draw_over(over_envs), cfg.out, stem, cfg.formats)
             except Skipped as why:
                 skipped[stem] = str(why)
     if progress:
         progress("figures", len(FIGURES), len(FIGURES))
-    seconds["figures"] = time.perf_counter() - t0
+    return files, skipped
 
-    header = [f"{sources}: {len(sel.runs)} finished training runs "
-              f"({summaries['agent'].nunique()} agents, {summaries['env'].nunique()} envs, "
-              f"{len(loaded.frame)} episodes)."]
-    notes = _notes(cfg, loaded, skipped, thresholds)
-    if variants is not None:
-        kept = sorted(set(frame["variant"]))
-        notes.append(f"The runs carry {loaded.frame['variant'].nunique()} variants; every figure and table but "
-                     f"*Effect of each detail* and variants.png uses variant {', '.join(kept)} only.")
-    if models is not None:
-        notes.append(f"The runs carry {by_model['teacher_model'].nunique()} teacher models; every figure and table "
-                     "but *Robustness per teacher model* and robustness_models.png uses the runs without one.")
-    sections = []
+
+def _sections(cfg: ReportConfig, frame: Any, vs_authors: Any, models: Any, over_envs: Any,
+              variants: Any) -> tuple[list[str], list[Path]]:
+    """summary.md's optional sections (the authors', teacher models, over envs, variants) and their CSVs."""
+    sections: list[str] = []
+    files: list[Path] = []
     if vs_authors is not None:
         sections += S.authors_section(vs_authors, A.capped_envs(frame))
         files += S.write_csv(vs_authors, cfg.out / "vs_authors.csv")
@@ -186,13 +216,7 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
     if variants is not None:
         sections += S.variants_section(variants)
         files += S.write_csv(variants, cfg.out / "variants.csv")
-    files += write_summary(cfg.out, agg, poi, summaries, cfg.reference, header, notes, sections)
-    append_code_versions(cfg.out / "summary.md", sel.runs)
-    if cfg.write_record:
-        files += _write_record(cfg, loaded)
-
-    run_id = _log_report_run(cfg, loaded, files) if cfg.log_to_mlflow and cfg.experiments else None
-    return ReportResult(files, skipped, loaded, run_id, seconds)
+    return sections, files
 
 
 def _load(cfg: ReportConfig, progress: Progress | None) -> tuple[RunFrame, str]:
@@ -206,7 +230,7 @@ def _load(cfg: ReportConfig, progress: Progress | None) -> tuple[RunFrame, str]:
         made = f", made at commit {commits[0][:12]}" if len(commits) == 1 else ""
         said.append(f"Record `{path}` (experiment `{rec.name}`{made})")
     for name in cfg.experiments:
-        loaded = load_frame(cfg.tracking_uri, name, cfg.cache, cfg.workers,
+        loaded = load_frame(cfg.store, name, cfg.cache, cfg.workers,
                             progress=(lambda d, t: progress("reading runs", d, t)) if progress else None)
         sel = loaded.selection
         if not sel.runs:
@@ -230,10 +254,10 @@ def _write_record(cfg: ReportConfig, loaded: RunFrame) -> list[Path]:
     if cfg.records or len(cfg.experiments) != 1:
         raise ReportDataError("--record writes one experiment's runs; expected exactly one --experiment "
                               "and no --from")
-    client = get_client(cfg.tracking_uri)
+    client = get_client(cfg.store)
     exp = client.get_experiment_by_name(cfg.experiments[0])
     parents = {r.tags.get(N.PARENT_RUN_ID, "") for r in loaded.selection.runs}
-    return R.write_record(cfg.out, loaded, R.grids_of(client, exp.experiment_id, parents), cfg.tracking_uri)
+    return R.write_record(cfg.out, loaded, R.grids_of(client, exp.experiment_id, parents), cfg.store)
 
 
 def _notes(cfg: ReportConfig, loaded: RunFrame, skipped: dict[str, str],

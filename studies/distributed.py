@@ -22,6 +22,7 @@ import threading
 import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -329,10 +330,10 @@ def close_abandoned_runs(tracker: MlflowTracker, trial_run_id: str | None) -> No
         children = with_retry(lambda: tracker.client.search_runs(
             [tracker.experiment_id], f"tags.{N.PARENT_RUN_ID} = '{trial_run_id}'"), "find seed runs")
         for run_id in [r.info.run_id for r in children if r.info.status == "RUNNING"] + [trial_run_id]:
-            run = with_retry(lambda: tracker.client.get_run(run_id), "get run")
+            run = with_retry(partial(tracker.client.get_run, run_id), "get run")
             if run.info.status == "RUNNING":
-                with_retry(lambda: tracker.client.set_tag(run_id, N.OPTUNA_STATE, "FAIL"), "tag run")
-                with_retry(lambda: tracker.client.set_terminated(run_id, "FAILED"), "end run")
+                with_retry(partial(tracker.client.set_tag, run_id, N.OPTUNA_STATE, "FAIL"), "tag run")
+                with_retry(partial(tracker.client.set_terminated, run_id, "FAILED"), "end run")
     except Exception as exc:  # the study must go on even if the tracking store disagrees
         log.warning("could not close the MLflow runs of an abandoned trial: %s", exc)
 
