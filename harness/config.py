@@ -76,10 +76,12 @@ class RunConfig:
     def compute(self) -> Compute:
         return Compute(self.device, self.precision)
 
-    def resolve(self) -> ResolvedRun:
+    def resolve(self, here: bool = True) -> ResolvedRun:
         """Check every value and fill in every default, once: what the loop, tracker and grid read.
 
         Raises ConfigError with a one-line reason (and the setting's ``path``) for any bad value.
+        ``here``: also check that this machine computes on ``device`` in ``precision`` (a cell key or
+        the resolved settings of a cuda cell can be had on a CPU machine).
         """
         _check_budget(self)
         try:
@@ -88,7 +90,10 @@ class RunConfig:
                                   f"{self.env_kwargs!r}", "env_kwargs")
             check_env_id(self.env_id, self.env_kwargs)
             cls = get_entry(self.agent).cls
-            preset = get_preset(self.preset) if self.preset is not None else None
+            try:
+                preset = get_preset(self.preset) if self.preset is not None else None
+            except ValueError as exc:
+                raise ConfigError(str(exc), "preset") from None
             if preset is not None and preset.envs and self.env_id not in preset.envs:
                 raise ConfigError(f"preset {self.preset} is defined for {', '.join(preset.envs)} only, "
                                   f"got {self.env_id}", "preset")
@@ -99,7 +104,8 @@ class RunConfig:
                 self.teacher.validate(self.env_id)
             teacher = self._teacher(cls, preset)
             teacher.validate(self.env_id)
-            check(self.compute(), self.agent, cls.devices, cls.precisions)
+            if here:
+                check(self.compute(), self.agent, cls.devices, cls.precisions)
         except ConfigError:
             raise
         except (ValueError, TypeError) as exc:
@@ -144,11 +150,11 @@ class RunConfig:
 
     def resolved(self) -> dict[str, Any]:
         """The fully resolved configuration (every default filled in) as plain data."""
-        return self.resolve().as_dict()
+        return self.resolve(here=False).as_dict()
 
     def cell_key(self) -> str:
         """The hash of the resolved config, without fields at their ``implicit`` value (see below)."""
-        return self.resolve().key
+        return self.resolve(here=False).key
 
 
 @dataclass(frozen=True)

@@ -304,7 +304,7 @@ def test_grid_preset_key_and_unknown_preset(tmp_path):
 
 def test_cli_preset_and_yaml12_set(tmp_path, store):
     bad = run_cli("run", "--agent", "ppmp", "--env", "Pendulum-v1", "--preset", "nope", "--tracking-uri", store)
-    assert bad.returncode == 2 and "invalid choice: 'nope'" in bad.stderr and "authors" in bad.stderr
+    assert bad.returncode == 2 and "--preset: unknown preset 'nope'" in bad.stderr and "authors" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "mlflow.db").exists()
     ok = run_cli("run", "--agent", "pmp", "--env", "Pendulum-v1", "--episodes", "1", "--max-episode-steps", "10",
                  "--preset", "authors", "--set", "lr_actor=1e-4", "--set", "hidden=[8,8]", "--set", "init=lillicrap",

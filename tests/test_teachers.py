@@ -119,7 +119,7 @@ def test_resolution_is_an_eighth_of_the_action_range_and_zero_for_agents_without
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"kind": "wizard"}, "unknown teacher"),
-    ({"error_rate": 1.5}, "outside [0, 1]"),
+    ({"error_rate": 1.5}, "error_rate: expected a number in [0, 1], got 1.5"),
     ({"error_model": "gaussian"}, "unknown error model"),
 ])
 def test_bad_teacher_config_names_the_problem(kwargs, message):
