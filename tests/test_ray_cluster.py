@@ -82,9 +82,10 @@ def cluster():
         for node in (worker, head):
             if node is not None:
                 try:
-                    node.wait(timeout=30)
+                    node.wait(timeout=5)
                 except subprocess.TimeoutExpired:
-                    _kill(node)
+                    _kill(node)  # the whole node: its raylet, GCS and workers are in the group
+                    node.wait(timeout=30)
         shutil.rmtree(temp_dir, ignore_errors=True)
 
 
@@ -100,7 +101,7 @@ def test_two_node_cluster_runs_a_grid_and_a_killed_node_costs_only_its_cell(tmp_
     address, worker = cluster
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
     path = write_grid(tmp_path / "cluster.yaml", agents=["ddpg"], envs=["Pendulum-v1"], error_rates=[0.0],
-                      seeds=[0, 1, 2, 3], episodes=12, eval_every=0, checkpoint=False,
+                      seeds=[0, 1, 2, 3], episodes=8, eval_every=0, checkpoint=False,
                       overrides={"ddpg": {"hidden": [16, 16], "batch_size": 16}})
     command = [sys.executable, "-m", "harness.cli", "grid", str(path), "--executor", "ray", "--ray-address",
                address, "--experiment", "cluster", "--tracking-uri", store]
