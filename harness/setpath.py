@@ -35,16 +35,20 @@ class Assignment:
     """The value, parsed as YAML 1.2."""
 
 
-def parse_set(item: str) -> Assignment:
-    """``"a.b=[1, 2]"`` -> Assignment(key="a.b", value=[1, 2]); a SetError for anything else."""
+def parse_set(item: str, option: str = "--set", form: str = "KEY.PATH=VALUE (e.g. seeds=[0,1,2])") -> Assignment:
+    """``"a.b=[1, 2]"`` -> Assignment(key="a.b", value=[1, 2]); a SetError for anything else.
+
+    The one reader of ``KEY=VALUE`` items: grid and study ``--set`` and ``ppmp run``'s pairs flags
+    (``--set``, ``--teacher-model``); ``option`` and ``form`` name the flag in the message.
+    """
     key, sep, text = item.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise SetError(f"--set expects KEY.PATH=VALUE (e.g. seeds=[0,1,2]), got {item!r}")
+        raise SetError(f"{option} expects {form}, got {item!r}")
     try:
         value = yaml12.load(text)
     except yaml.YAMLError:
-        raise SetError(f"--set {key}: {text!r} is not a YAML value") from None
+        raise SetError(f"{option} {key}: {text!r} is not a YAML value") from None
     return Assignment(item, key, value)
 
 

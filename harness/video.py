@@ -50,8 +50,7 @@ class VideoWriter:
 
             # macro_block_size=2: keep the env's own size (yuv420p only needs even sides) instead of
             # scaling every frame up to a multiple of 16.
-            # The ignore: imageio's v2.pyi types `format` as a Format object, though its code takes the name.
-            self._mp4 = imageio.get_writer(self.path, format="FFMPEG", mode="I", fps=self.fps,  # type: ignore[arg-type]
+            self._mp4 = imageio.get_writer(self.path, format="FFMPEG", mode="I", fps=self.fps,
                                            codec="libx264", pixelformat="yuv420p", macro_block_size=2,
                                            ffmpeg_log_level="error")
         return self

@@ -26,6 +26,7 @@ from typing import Any
 import yaml
 
 from harness import yaml12
+from harness.setpath import SetError, parse_set
 
 
 @dataclasses.dataclass(frozen=True)
@@ -167,15 +168,13 @@ def pairs(items: list[str], option: str, form: str = "KEY=VALUE") -> dict[str, A
 
     out: dict[str, Any] = {}
     for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise CliError(f"{option} expects {form}, got {item!r}")
-        if key.strip() in out:
-            raise CliError(f"{option} {key.strip()} is given twice; expected each once")
         try:
-            out[key.strip()] = yaml12.load(text)
-        except yaml.YAMLError:
-            raise CliError(f"{option} {key.strip()}: {text!r} is not a YAML value") from None
+            pair = parse_set(item, option, form)
+        except SetError as exc:
+            raise CliError(str(exc)) from None
+        if pair.key in out:
+            raise CliError(f"{option} {pair.key} is given twice; expected each once")
+        out[pair.key] = pair.value
     return out
 
 
