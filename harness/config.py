@@ -128,13 +128,6 @@ class RunConfig:
         """Raise ConfigError with a one-line reason for any bad value (``resolve`` without its result)."""
         self.resolve()
 
-    def effective_agent_overrides(self) -> dict[str, Any]:
-        """The preset's agent fields, then ``agent_overrides`` over them (explicit settings win)."""
-        if self.preset is None:
-            return dict(self.agent_overrides)
-        config_cls = get_entry(self.agent).cls.config_cls
-        return {**get_preset(self.preset).agent_fields(config_cls), **self.agent_overrides}
-
     def resolved_teacher(self) -> TeacherConfig:
         """The teacher with every default filled in (unchecked: ``resolve`` checks it)."""
         cls = get_entry(self.agent).cls

@@ -529,9 +529,10 @@ def run_trial(trial, config: StudyConfig, tracker: MlflowTracker, study_run_id: 
     try:
         for i, seed in enumerate(config.seeds):
             run_cfg = config.run_config(seed, params)
-            with tracker.run(run_name(run_cfg), {**run_tags(run_cfg), **study_tags, N.KIND: N.KIND_SEED},
+            resolved = run_cfg.resolve()
+            with tracker.run(run_name(resolved), {**run_tags(resolved), **study_tags, N.KIND: N.KIND_SEED},
                              parent_run_id=trun.run_id) as mrun:
-                result = train(run_cfg, mrun, on_episode=progress.episode)
+                result = train(resolved, mrun, on_episode=progress.episode)
                 value = budget_return(result.records, config.budget_steps)
                 mrun.log_metrics({N.BUDGET_RETURN: value}, step=0)
             returns.append(value)

@@ -9,7 +9,7 @@ import sys
 from agents.registry import get_entry
 from harness.cli.common import CliError, add_store_options, one_torch_thread, progress_bar
 from harness.cli.flags import add_flags, flag_error, flags_of, values
-from harness.config import ConfigError, RunConfig
+from harness.config import ConfigError, ResolvedRun, RunConfig
 from harness.teachers.factory import TEACHER_KINDS, TeacherConfig
 
 #: RunConfig fields that are flags of ``ppmp run`` (all but the teacher, whose own fields follow).
@@ -32,8 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=handle)
 
 
-def run_config(args: argparse.Namespace) -> RunConfig:
-    """The RunConfig of parsed ``ppmp run`` flags, checked; a bad value is a one-line CliError naming its flag."""
+def run_config(args: argparse.Namespace) -> ResolvedRun:
+    """The run of parsed ``ppmp run`` flags, resolved; a bad value is a one-line CliError naming its flag."""
     settings = values(args, RUN_FLAGS)
     teacher_settings = values(args, TEACHER_FLAGS)
     teacher = None
@@ -49,12 +49,10 @@ def run_config(args: argparse.Namespace) -> RunConfig:
                 raise CliError(str(exc)) from None
             kind = "oracle" if takes else "none"
         teacher = TeacherConfig(**{**teacher_settings, "kind": kind})
-    config = RunConfig(**settings, teacher=teacher)
     try:
-        config.validate()
+        return RunConfig(**settings, teacher=teacher).resolve()
     except ConfigError as exc:
         raise CliError(flag_error(exc, [*RUN_FLAGS, *TEACHER_FLAGS])) from None
-    return config
 
 
 def handle(args: argparse.Namespace) -> int:
@@ -67,7 +65,7 @@ def handle(args: argparse.Namespace) -> int:
     name = run_name(config)
     last_eval = "-"
     with progress_bar() as bar, tracker.run(name) as mrun:
-        task = bar.add_task(name, total=config.episodes, status="")
+        task = bar.add_task(name, total=config.config.episodes, status="")
 
         def on_episode(rec) -> None:
             nonlocal last_eval
