@@ -609,8 +609,8 @@ def with_compute(grid: Grid, device: str = "cpu", precision: str = "fp32") -> Gr
     for cell in grid.cells:
         config = dataclasses.replace(cell.config, device=device, precision=precision)
         try:
-            config.validate()
+            key = config.resolve().key
         except ConfigError as exc:
             raise GridError(f"{grid.path}: {cell.name}: {exc}") from None
-        cells.append(dataclasses.replace(cell, config=config, key=config.cell_key()))
+        cells.append(dataclasses.replace(cell, config=config, key=key))
     return dataclasses.replace(grid, cells=tuple(cells))

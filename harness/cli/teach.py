@@ -44,10 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("teach", help="give corrective feedback from the keyboard (human teacher)",
                        description=DESCRIPTION, epilog=help_text(),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_flags(p, TEACH_FLAGS[:1])
+    add_flags(p, TEACH_FLAGS)
     p.add_argument("--participant", default=None, metavar="ID",
                    help="who teaches (letters, digits, _ . -); required unless --replay")
-    add_flags(p, TEACH_FLAGS[1:])
     p.add_argument("--fps", type=fps_value, default=20.0, help="env steps per second to start at (default: 20)")
     p.add_argument("--runs", type=positive_int, default=None,
                    help="recorded runs (default: 1, or 4 with --protocol paper)")
