@@ -13,6 +13,7 @@ from agents.base import Agent
 from agents.compute import Compute, check
 from agents.registry import get_entry, resolve_config
 from harness.envs import check_env_id
+from harness.fields import Range, out_of_range
 from harness.presets import Preset, get_preset
 from harness.teachers.factory import HUMAN_KIND, TeacherConfig
 
@@ -34,29 +35,33 @@ class RunConfig:
     """One run: env x agent x teacher x seed x budget.
 
     Each field is a setting once: ``ppmp run`` and ``ppmp teach`` make their flags from these fields
-    and docstrings (harness/cli/flags.py; ``metadata["flag"]`` only renames or reads one as YAML).
+    and docstrings (harness/cli/flags.py; ``metadata["flag"]`` only renames or reads one as YAML), and
+    grid and study files their keys (``file_settings``; harness/schema.py). ``metadata["range"]`` bounds
+    a number for all of them and for ``resolve``. ``metadata["file"] = False``: not a file key, because
+    a file names it its own way (env, agent, seed, episodes, teacher and agent fields are a grid's axes
+    and overrides) or the machine chooses it (``--device``/``--precision`` of ``ppmp grid``).
     """
 
-    env_id: str = field(metadata={"flag": {"option": "--env", "required": True, "metavar": "ID"}})
+    env_id: str = field(metadata={"file": False, "flag": {"option": "--env", "required": True, "metavar": "ID"}})
     """A gymnasium id with a continuous Box action space, e.g. Pendulum-v1, or module:id to import the module
     that registers it (my_package.envs:MyEnv-v0)."""
-    agent: str = field(metadata={"flag": {"option": "--agent", "required": True, "metavar": "NAME"}})
+    agent: str = field(metadata={"file": False, "flag": {"option": "--agent", "required": True, "metavar": "NAME"}})
     """A registered agent name (``ppmp agents`` lists them)."""
-    seed: int = 0
+    seed: int = field(default=0, metadata={"file": False, "range": Range(0, integer=True)})
     """Master seed; env, agent, teacher and evaluation streams are spawned from it."""
-    episodes: int = 100
+    episodes: int = field(default=100, metadata={"file": False, "range": Range(1, integer=True)})
     """Number of training episodes."""
-    teacher: TeacherConfig | None = field(default=None, metadata={"flag": {"skip": True}})
+    teacher: TeacherConfig | None = field(default=None, metadata={"file": False, "flag": {"skip": True}})
     """The teacher; None = the env's oracle for agents that take feedback, else none."""
     agent_overrides: dict[str, Any] = field(default_factory=dict, metadata={
-        "flag": {"option": "--set", "kind": "pairs", "metavar": "KEY=VALUE"}})
+        "file": False, "flag": {"option": "--set", "kind": "pairs", "metavar": "KEY=VALUE"}})
     """Agent config fields that differ from the paper's defaults (YAML values), e.g. --set lr_actor=1e-4;
     repeatable."""
-    eval_every: int = 5
+    eval_every: int = field(default=5, metadata={"range": Range(0, integer=True)})
     """Greedy evaluation after every this many training episodes (0: never)."""
-    eval_episodes: int = 3
+    eval_episodes: int = field(default=3, metadata={"range": Range(0, integer=True)})
     """Episodes per greedy evaluation (fixed start states, shared by all agents)."""
-    max_episode_steps: int | None = None
+    max_episode_steps: int | None = field(default=None, metadata={"range": Range(1, integer=True)})
     """The episodes' time limit, in place of the env's registered one (shorter or longer; gymnasium's
     ``max_episode_steps``); None: the env's own."""
     checkpoint: bool = True
@@ -66,10 +71,10 @@ class RunConfig:
     participants) under ``agent_overrides`` and the teacher's set fields, which win; ``ppmp agents`` lists them."""
     env_kwargs: dict[str, Any] = field(default_factory=dict, metadata={"implicit": {}, "flag": {"metavar": "YAML"}})
     """Keyword arguments of ``gymnasium.make`` for the env's constructor, as a YAML mapping (e.g. '{g: 9.81}')."""
-    precision: str = field(default="fp32", metadata={"implicit": "fp32"})
+    precision: str = field(default="fp32", metadata={"implicit": "fp32", "file": False})
     """Matrix products of the learning step in fp32, or bf16 (fp32 master weights and Adam state;
     AMX CPUs or GPUs). Part of ``cell_key`` when not fp32: bf16 rounds differently."""
-    device: str = field(default="cpu", metadata={"implicit": "cpu", "cell_key": False})
+    device: str = field(default="cpu", metadata={"implicit": "cpu", "cell_key": False, "file": False})
     """The torch device the agent computes on (cpu, cuda, cuda:N). Never part of ``cell_key``: a cell's
     result is the same on every device up to float rounding."""
 
@@ -83,7 +88,7 @@ class RunConfig:
         ``here``: also check that this machine computes on ``device`` in ``precision`` (a cell key or
         the resolved settings of a cuda cell can be had on a CPU machine).
         """
-        _check_budget(self)
+        _check_ranges(self)
         try:
             if not isinstance(self.env_kwargs, dict) or not all(isinstance(k, str) for k in self.env_kwargs):
                 raise ConfigError(f"env_kwargs: expected a mapping of keyword names to values, got "
@@ -170,14 +175,15 @@ class ResolvedRun:
         return copy.deepcopy(self.data)
 
 
-def _check_budget(config: RunConfig) -> None:
-    for name, low in (("episodes", 1), ("eval_every", 0), ("eval_episodes", 0), ("max_episode_steps", 1)):
-        value = getattr(config, name)
-        if value is None and name == "max_episode_steps":
-            continue
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            expected = "a positive integer" if low else "an integer >= 0"
-            raise ConfigError(f"{name}: expected {expected}, got {value!r}", name)
+def _check_ranges(config: RunConfig) -> None:
+    bad = out_of_range(config)
+    if bad is not None:
+        raise ConfigError(f"{bad[0]}: {bad[1]}", bad[0])
+
+
+def file_settings() -> tuple[dataclasses.Field, ...]:
+    """The RunConfig fields that grid and study files set by name (all but ``metadata["file"] = False``)."""
+    return tuple(f for f in dataclasses.fields(RunConfig) if f.metadata.get("file", True))
 
 
 def _hashed_key(resolved: dict[str, Any], agent_config_cls: type) -> str:

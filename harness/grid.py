@@ -19,30 +19,40 @@ import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, ValidationError
 
 from harness.config import ConfigError, RunConfig
 from harness.names import VARIANT
-from harness.schema import Probability, Strict, describe, parse_file, read_text
+from harness.schema import (
+    TEACHER_KEYS,
+    Probability,
+    Seed,
+    Strict,
+    describe,
+    model_of,
+    parse_file,
+    read_text,
+    settings_model,
+    settings_of,
+)
+from harness.teachers.factory import TeacherConfig
 
 # -- schema ----------------------------------------------------------------------------------------
 
-Seed = Annotated[int, Field(ge=0)]
+
+class _EnvKeys(Strict):
+    """Run settings for every cell of one env: any of the grid's top-level run settings, which they
+    replace for that env's cells (keys a block leaves out keep the top-level value)."""
 
 
-class EnvOverrides(Strict):
-    """Run settings for every cell of one env (they replace the grid's top-level values)."""
-
-    max_episode_steps: Annotated[int, Field(gt=0)] | None = None
-    """Time limit of training and evaluation episodes, in place of the env's own (shorter or longer)."""
-    eval_every: Annotated[int, Field(ge=0)] | None = None
-    """Greedy evaluation after every this many training episodes (0: never)."""
-    eval_episodes: Annotated[int, Field(ge=0)] | None = None
-    """Episodes per greedy evaluation."""
-    env_kwargs: dict[str, Any] | None = None
-    """Keyword arguments of ``gymnasium.make`` for this env (e.g. Pendulum-v1: {g: 9.81})."""
+# The run settings are RunConfig's fields (harness/config.py ``file_settings``), made into keys at import
+# time; code reads them generically (``settings_of``), so mypy sees only the hand-written keys.
+if TYPE_CHECKING:
+    EnvOverrides = _EnvKeys
+else:
+    EnvOverrides = settings_model("EnvOverrides", _EnvKeys.__doc__, base=_EnvKeys, optional=True)
 
 
 class PartialSpec(Strict):
@@ -58,6 +68,19 @@ class PartialSpec(Strict):
     """Seeds (default: the grid's seeds)."""
 
 
+class _VariantTeacherKeys(Strict):
+    """Teacher fields a variant sets: TeacherConfig's, less those the grid's axes give."""
+
+
+if TYPE_CHECKING:
+    VariantTeacher = _VariantTeacherKeys
+else:
+    VariantTeacher = model_of(TeacherConfig, "VariantTeacher", _VariantTeacherKeys.__doc__, base=_VariantTeacherKeys,
+                              names=[f.name for f in dataclasses.fields(TeacherConfig)
+                                     if f.name not in ("kind", "error_rate", "model")],
+                              types=TEACHER_KEYS, optional=True, numbers_as_given=True)
+
+
 class VariantSpec(Strict):
     """One named set of settings on the variant axis (an ablation: one switch at a time)."""
 
@@ -65,21 +88,18 @@ class VariantSpec(Strict):
     """A preset for this variant's cells (replaces the grid's ``preset``)."""
     agent: dict[str, Any] = Field(default_factory=dict)
     """Agent config fields, applied over ``overrides`` to every agent of the variant whose config has them."""
-    teacher: dict[str, Any] = Field(default_factory=dict)
-    """Teacher fields (resolution, amount, end, span, zero_feedback) for the cells with a synthetic teacher."""
+    teacher: VariantTeacher = Field(default_factory=lambda: VariantTeacher())
+    """Teacher fields for the cells with a synthetic teacher (``ppmp agents`` lists them; kind, error_rate
+    and model are the grid's axes)."""
     agents: list[str] | None = None
     """Only these grid agents run this variant (default: all of them)."""
     seeds: list[Seed] | None = None
     """This variant's seeds (default: the grid's)."""
 
 
-#: Teacher fields a variant may set (kind and error_rate come from the grid's axes).
-VARIANT_TEACHER_FIELDS = {"resolution": "a number", "amount": "a number", "end": "a number",
-                          "span": "a number", "zero_feedback": "true or false"}
-
-
-class GridSpec(Strict):
-    """A grid file, validated for structure and types (names are checked by ``load_grid``)."""
+class _GridKeys(Strict):
+    """A grid file, validated for structure and types (names are checked by ``load_grid``), with
+    RunConfig's run settings (``eval_every``, ``max_episode_steps``, ``preset``, ...) as top-level keys."""
 
     missing_hint = {
         "agents": "a list of agent names", "envs": "a list of gymnasium env ids",
@@ -99,28 +119,25 @@ class GridSpec(Strict):
     """Training episodes: one number, or a map with an entry for every env (checked by ``expand``)."""
     overrides: dict[str, dict[str, Any]] = Field(default_factory=dict)
     """Per agent name: agent config fields, and under an env id the fields for that env only
-    ({ppmp: {n_q: 2000, MountainCarContinuous-v0: {n_p: 100}}}); per env id: run settings (EnvOverrides)."""
-    eval_every: Annotated[int, Field(ge=0)] = 5
-    """Greedy evaluation after every this many training episodes (0: never)."""
-    eval_episodes: Annotated[int, Field(ge=0)] = 3
-    """Episodes per greedy evaluation."""
-    max_episode_steps: Annotated[int, Field(gt=0)] | None = None
-    """Episodes' time limit in place of the envs' own, shorter or longer (default: each env's)."""
+    ({ppmp: {n_q: 2000, MountainCarContinuous-v0: {n_p: 100}}}); per env id: run settings for that env
+    (EnvOverrides)."""
     error_model: Literal["vector", "per_dim"] = "vector"
     """How an erroneous signal is made: negate the whole h (vector) or flip components (per_dim)."""
-    checkpoint: bool = True
-    """Save each cell's final networks as an artifact."""
     imports: list[str] = Field(default_factory=list)
     """Modules imported before validation and in every worker (register custom envs or agents)."""
     partial: PartialSpec | None = None
     """Extra partial-oracle cells."""
-    preset: str | None = None
-    """A preset (``ppmp agents`` lists them) applied to every cell, under ``overrides``."""
     variants: dict[str, VariantSpec] | None = None
     """Named variants: the grid runs once per variant, each cell tagged ``variant`` = its name."""
     teachers: list[str | dict[str, Any]] | None = None
     """Teacher axis for agents that take feedback: oracle, or a mapping of teacher models such as
     {delay: 8} (harness/teachers/models.py); crossed with the error rates. Default: [oracle]."""
+
+
+if TYPE_CHECKING:
+    GridSpec = _GridKeys
+else:
+    GridSpec = settings_model("GridSpec", _GridKeys.__doc__, base=_GridKeys)
 
 
 class GridError(ConfigError):
@@ -246,7 +263,7 @@ def _validate(spec: GridSpec) -> _Checked:
     episodes = _episodes(spec)
     _check_partial(spec)
     agent_overrides, agent_env_overrides, env_overrides = _overrides(spec)
-    _check_preset(spec.preset, "preset")
+    _check_settings(spec, settings_of(spec), "")
     variants = _variants(spec)
     teacher_models = _teacher_models(spec)
     return _Checked(episodes, agent_overrides, agent_env_overrides, env_overrides, variants, teacher_models)
@@ -318,7 +335,6 @@ def _build_cells(spec: GridSpec, checked: _Checked) -> list[Cell]:
 def _oracle_cells(spec: GridSpec, checked: _Checked, variant: tuple[str, VariantSpec] | None,
                   seeds: list[int]) -> list[Cell]:
     from agents.registry import get_entry
-    from harness.teachers.factory import TeacherConfig
 
     agents = spec.agents if variant is None or variant[1].agents is None else variant[1].agents
     cells = []
@@ -353,31 +369,25 @@ def _partial_cells(spec: GridSpec, partial: PartialSpec, checked: _Checked,
 
 def _teacher_for(spec: GridSpec, kind: str, rate: float, variant: tuple[str, VariantSpec] | None):
     """A synthetic teacher of the grid's error model, with the variant's teacher fields."""
-    from harness.teachers.factory import TeacherConfig
-
-    extra = dict(variant[1].teacher) if variant is not None else {}
-    return TeacherConfig(kind=kind, error_rate=rate, error_model=spec.error_model, **extra)
+    fields: dict[str, Any] = {"error_model": spec.error_model}
+    if variant is not None:
+        fields.update(variant[1].teacher.model_dump(exclude_unset=True))
+    return TeacherConfig(kind=kind, error_rate=rate, **fields)
 
 
 def _cell(spec: GridSpec, checked: _Checked, env_id: str, agent: str, seed: int, teacher,
           variant: tuple[str, VariantSpec] | None) -> Cell:
-    """One cell: the grid's settings, the env's over them, the agent's overrides and the variant's over those."""
-    env_over = checked.env_overrides.get(env_id, EnvOverrides())
-
-    def pick(name: str) -> Any:
-        return getattr(env_over, name) if getattr(env_over, name) is not None else getattr(spec, name)
-
+    """One cell: the grid's run settings, the env's over them; the agent's overrides and the variant's over those."""
+    settings = settings_of(spec)
+    if env_id in checked.env_overrides:
+        settings.update(settings_of(checked.env_overrides[env_id], only_set=True))
     overrides = {**checked.agent_overrides.get(agent, {}), **checked.agent_env_overrides.get((agent, env_id), {})}
-    preset = spec.preset
     if variant is not None:
-        v = variant[1]
-        overrides.update(_variant_fields(v, agent))
-        preset = v.preset or preset
+        overrides.update(_variant_fields(variant[1], agent))
+        settings["preset"] = variant[1].preset or settings["preset"]
     episodes = checked.episodes[env_id]
     config = RunConfig(env_id=env_id, agent=agent, seed=seed, episodes=episodes, teacher=teacher,
-                       agent_overrides=overrides, eval_every=pick("eval_every"),
-                       eval_episodes=pick("eval_episodes"), max_episode_steps=pick("max_episode_steps"),
-                       checkpoint=spec.checkpoint, preset=preset, env_kwargs=dict(env_over.env_kwargs or {}))
+                       agent_overrides=overrides, **settings)
     where = f"cell {agent} x {env_id} x seed {seed}" + (f" [{variant[0]}]" if variant else "")
     try:
         key = config.resolve().key
@@ -385,6 +395,21 @@ def _cell(spec: GridSpec, checked: _Checked, env_id: str, agent: str, seed: int,
         raise _PathError(where, str(exc)) from None
     return Cell(config, key, episodes * _step_limit(env_id, config.max_episode_steps),
                 variant[0] if variant else None)
+
+
+def _check_settings(spec: GridSpec, settings: dict[str, Any], where: str, envs: list[str] | None = None) -> None:
+    """The run settings that name something (``preset``, ``env_kwargs``), checked at their key path; the
+    rest are checked when each cell resolves."""
+    from harness.envs import check_env_id
+
+    if "preset" in settings:
+        _check_preset(settings["preset"], f"{where}preset")
+    kwargs = settings.get("env_kwargs")
+    for env_id in (envs or spec.envs) if kwargs else []:
+        try:
+            check_env_id(env_id, kwargs)
+        except ValueError as exc:
+            raise _PathError(f"{where}env_kwargs", str(exc)) from None
 
 
 def _check_preset(name: str | None, where: str) -> None:
@@ -432,20 +457,8 @@ def _check_variant(spec: GridSpec, name: str, v: VariantSpec) -> None:
                              f"expected one of: {', '.join(known)}")
         for agent in having:
             _field_value(agent, field_name, value, f"{where}.agent.{field_name}")
-    _check_variant_teacher(v.teacher, where)
-    if not any(get_entry(a).cls.takes_feedback for a in agents) and v.teacher:
+    if not any(get_entry(a).cls.takes_feedback for a in agents) and v.teacher.model_fields_set:
         raise _PathError(f"{where}.teacher", "no agent of this variant takes feedback")
-
-
-def _check_variant_teacher(teacher: dict[str, Any], where: str) -> None:
-    for field_name, value in teacher.items():
-        expected = VARIANT_TEACHER_FIELDS.get(field_name)
-        if expected is None:
-            raise _PathError(f"{where}.teacher.{field_name}", f"unknown key; expected one of: "
-                             f"{', '.join(VARIANT_TEACHER_FIELDS)}")
-        is_bool = isinstance(value, bool)
-        if (expected == "true or false") != is_bool or not (is_bool or isinstance(value, (int, float))):
-            raise _PathError(f"{where}.teacher.{field_name}", f"expected {expected}, got {value!r}")
 
 
 def _config_fields(agent: str) -> set[str]:
@@ -570,11 +583,7 @@ def _overrides(spec: GridSpec) -> tuple[dict[str, dict[str, Any]], dict[tuple[st
             else:
                 msg = describe(exc, EnvOverrides).split(": ", 1)[1]
             raise _PathError(f"{where}.{sub}", msg) from None
-        if env_over[key].env_kwargs:
-            try:
-                check_env_id(key, env_over[key].env_kwargs)
-            except ValueError as exc:
-                raise _PathError(f"{where}.env_kwargs", str(exc)) from None
+        _check_settings(spec, settings_of(env_over[key], only_set=True), f"{where}.", [key])
     return agent_over, agent_env_over, env_over
 
 

@@ -10,20 +10,24 @@ ConfigError in one line: ``FILE: key.path: what was wrong, what was expected``.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import types
 import typing
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, Generic, Literal, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Generic, Literal, TypeVar
 
 import yaml
-from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from harness import yaml12
-from harness.config import ConfigError
+from harness.config import ConfigError, RunConfig, file_settings
+from harness.fields import Range, field_docs, range_of
 from harness.setpath import Assignment, SetError, apply_sets, parse_set
-from harness.teachers.factory import TeacherConfig
+from harness.teachers.errors import ERROR_MODELS
+from harness.teachers.factory import TEACHER_KINDS, TeacherConfig
 
 
 class Strict(BaseModel):
@@ -42,12 +46,6 @@ M = TypeVar("M", bound=BaseModel)
 # -- shared field types ----------------------------------------------------------------------------
 
 
-def _probability(value: float) -> float:
-    if not 0.0 <= value <= 1.0:
-        raise ValueError("a number in [0, 1]")
-    return float(value)
-
-
 def _number(value: Any) -> Any:
     # An int stays an int: whether the field is an integer is the caller's check (coerce_field).
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -55,47 +53,103 @@ def _number(value: Any) -> Any:
     return value
 
 
-def _at_least(bound: float, strict: bool = False) -> Callable[[float], float]:
-    def check(value: float) -> float:
-        if value < bound or (strict and value == bound):
-            raise ValueError(f"a number {'>' if strict else '>='} {bound:g}")
-        return value
-    return check
+def ranged(bounds: Range, as_given: bool = False) -> Any:
+    """The annotation of a number in ``bounds``, refused in the dataclass's words (``expected an integer
+    >= 0, got 1.5``): a float field reads an int as a float unless ``as_given`` (the number keeps the type
+    the YAML gave it)."""
+    def check(value: Any) -> Any:
+        if not bounds.holds(value):
+            raise ValueError(bounds.expected)
+        return value if bounds.integer or as_given else float(value)
+    return Annotated[Any, AfterValidator(check)]
 
 
-#: A float in [0, 1] (an int is read as a float).
-Probability = Annotated[float, AfterValidator(_probability)]
+def _range(cls: type, name: str) -> Range:
+    bounds = range_of(next(f for f in dataclasses.fields(cls) if f.name == name))
+    assert bounds is not None, f"{cls.__name__}.{name} declares no range"
+    return bounds
+
+
+#: An error rate: TeacherConfig.error_rate's range, [0, 1].
+Probability = ranged(_range(TeacherConfig, "error_rate"))
+#: A master seed: RunConfig.seed's range, an integer >= 0.
+Seed = ranged(_range(RunConfig, "seed"))
 #: An int or a float, kept as given.
 Number = Annotated[Any, AfterValidator(_number)]
-NonNegative = Annotated[float, AfterValidator(_at_least(0.0))]
-Positive = Annotated[float, AfterValidator(_at_least(0.0, strict=True))]
 
 
-class TeacherSpec(Strict):
+# -- models made from config dataclasses ----------------------------------------------------------
+
+
+def model_of(cls: type, name: str, doc: str, *, base: type[M], names: Iterable[str] | None = None,
+             defaults: Mapping[str, Any] | None = None, types: Mapping[str, Any] | None = None,
+             optional: bool = False, numbers_as_given: bool = False) -> type[M]:
+    """A file model whose keys are fields of the dataclass ``cls``: one setting, written once.
+
+    Each key has the field's type (``types`` replaces one, e.g. with a Literal of the values a file
+    may give), its ``metadata["range"]`` (the same words as the dataclass's own check), its default
+    (``defaults`` replaces one: a study trains without evaluations) and its docstring as description.
+    ``names``: those fields only, in ``cls``'s order. ``optional``: every key defaults to None, and
+    what a file leaves unset is read from ``model_fields_set`` (a per-env block over the grid's top).
+    ``numbers_as_given``: a ranged float field keeps an int as an int (``end: 97`` hashes as 97, as the
+    cell keys of grids stored before this model existed do).
+    """
+    keep = None if names is None else set(names)
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    spec: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        if keep is not None and f.name not in keep:
+            continue
+        ann = (types or {}).get(f.name, hints[f.name])
+        bounds = range_of(f)
+        if bounds is not None:
+            checked = ranged(bounds, numbers_as_given)
+            ann = checked | None if type(None) in typing.get_args(ann) else checked
+        info: dict[str, Any] = {"description": docs.get(f.name)}
+        if optional:
+            ann, info["default"] = ann | None, None
+        elif f.name in (defaults or {}):
+            info["default"] = (defaults or {})[f.name]
+        elif f.default_factory is not dataclasses.MISSING:
+            info["default_factory"] = f.default_factory
+        elif f.default is not dataclasses.MISSING:
+            info["default"] = f.default
+        spec[f.name] = (ann, Field(**info))
+    return create_model(name, __base__=base, __doc__=doc, __module__=base.__module__, **spec)
+
+
+def settings_model(name: str, doc: str, *, base: type[M], defaults: Mapping[str, Any] | None = None,
+                   optional: bool = False) -> type[M]:
+    """``model_of`` RunConfig's file settings (harness/config.py ``file_settings``) over ``base``'s keys."""
+    return model_of(RunConfig, name, doc, base=base, names=[f.name for f in file_settings()],
+                    defaults=defaults, optional=optional)
+
+
+def settings_of(model: BaseModel, only_set: bool = False) -> dict[str, Any]:
+    """The run settings a ``settings_model`` holds, as RunConfig's keyword arguments (copies);
+    ``only_set``: those the file gave."""
+    return {f.name: copy.deepcopy(getattr(model, f.name)) for f in file_settings()
+            if not only_set or f.name in model.model_fields_set}
+
+
+class _TeacherSpec(Strict):
     """A synthetic teacher as a file gives it (TeacherConfig's fields; unset ones keep its defaults)."""
-
-    kind: Literal["oracle", "partial", "none"] = "oracle"
-    """oracle (the env's expert), partial (LunarLander: can fly, cannot land) or none."""
-    error_rate: Probability = 0.0
-    """Probability that a feedback signal is erroneous, in [0, 1]."""
-    error_model: Literal["vector", "per_dim"] = "vector"
-    """vector (negate the whole h) or per_dim (flip each component)."""
-    resolution: NonNegative | None = None
-    """d as a fraction of the action range; default 0.125, or 0 for agents that assume no d (D-COACH)."""
-    amount: Probability | None = None
-    """Flat feedback probability of the schedule; default: the env's."""
-    end: NonNegative | None = None
-    """Episode at which feedback stops; default: the env's."""
-    span: Positive | None = None
-    """Episodes over which the rate anneals to 0; default: the env's."""
-    zero_feedback: bool | None = None
-    """Give h = 0 when every channel is within d, as the authors' oracle did (default: no feedback then)."""
-    model: dict[str, Any] | None = None
-    """Teacher models by name (harness/teachers/models.py), e.g. {delay: 8}; checked with the env."""
 
     def to_config(self) -> TeacherConfig:
         """The TeacherConfig: the fields the file set, the dataclass defaults for the rest."""
         return TeacherConfig(**self.model_dump(exclude_unset=True))
+
+
+#: The values a file may give the teacher's kind (not human: a person teaches through ppmp teach) and
+#: error model.
+TEACHER_KEYS: dict[str, Any] = {"kind": Literal[TEACHER_KINDS], "error_model": Literal[tuple(ERROR_MODELS)]}
+
+if TYPE_CHECKING:  # the keys are made at run time; code reads them generically or through to_config
+    TeacherSpec = _TeacherSpec
+else:
+    TeacherSpec = model_of(TeacherConfig, "TeacherSpec", _TeacherSpec.__doc__, base=_TeacherSpec,
+                           types=TEACHER_KEYS)
 
 
 # -- reading a file --------------------------------------------------------------------------------

@@ -14,17 +14,22 @@
 # command line, e.g. ppmp grid studies/paper.yaml --set seeds=[0,1] --set overrides.ppmp.n_q=2000):
 #   agents, envs, error_rates, seeds   the axes; an agent that takes no feedback ignores error_rates
 #   episodes                           one number, or a map with an entry for every env
-#   eval_every, eval_episodes          greedy evaluation cadence (defaults 5 and 3)
-#   max_episode_steps                  the episodes' time limit in place of the env's, shorter or longer
-#                                      (gymnasium's max_episode_steps; default: the env's)
+#   run settings                       every field of RunConfig that is not an axis (harness/config.py;
+#                                      the same settings as `ppmp run`'s flags, with their defaults):
+#     eval_every, eval_episodes          greedy evaluation cadence (defaults 5 and 3)
+#     max_episode_steps                  the episodes' time limit in place of the env's, shorter or longer
+#                                        (gymnasium's max_episode_steps; default: the env's)
+#     checkpoint                         save each cell's final networks (default true)
+#     preset                             a set of switches for every cell (authors: as the authors'
+#                                        code did; human-like: a teacher fitted to the authors'
+#                                        participants, Pendulum only; `ppmp agents` lists them)
+#     env_kwargs                         keyword arguments of gymnasium.make (better given per env)
 #   error_model                        vector (negate h, the reference code) or per_dim (default vector)
-#   checkpoint                         save each cell's final networks (default true)
 #   overrides                          per agent name: agent config fields (see `ppmp agents`), e.g.
 #                                        ppmp: {n_q: 2000}
 #                                      and under an env id, fields for that env's cells (over the agent's):
 #                                        ppmp: {n_q: 2000, MountainCarContinuous-v0: {n_p: 100}}
-#                                      per env id: max_episode_steps, env_kwargs (for gymnasium.make),
-#                                      eval_every, eval_episodes, e.g.
+#                                      per env id: any run setting, for that env's cells, e.g.
 #                                        MountainCarContinuous-v0: {eval_every: 10}
 #                                        Pendulum-v1: {env_kwargs: {g: 9.81}}
 #   partial                            extra cells taught by the partial oracle: envs (each one of the
@@ -32,15 +37,12 @@
 #                                      error_rates (default [0.0]), seeds (default the grid's)
 #   imports                            modules to import first (they may register custom envs/agents);
 #                                      an env id may also be module:id (gymnasium's convention)
-#   preset                             a set of switches for every cell (authors: as the authors'
-#                                      code did; human-like: a teacher fitted to the authors'
-#                                      participants, Pendulum only; `ppmp agents` lists them)
 #   teachers                           teacher-model axis for agents that take feedback, crossed with
 #                                      the error rates: [oracle, {delay: 8}, {lapses: {on: 0.9}}, ...]
 #                                      (default [oracle]; studies/teachers.yaml is an example)
 #   variants                           named override sets, one grid pass each, tagged `variant`:
-#                                      {NAME: {preset, agent: {fields}, teacher: {resolution, amount,
-#                                      end, span, zero_feedback}, agents: [subset], seeds: [...]}}
+#                                      {NAME: {preset, agent: {fields}, teacher: {error_model, resolution,
+#                                      amount, end, span, zero_feedback}, agents: [subset], seeds: [...]}}
 #                                      (studies/fidelity-*.yaml are examples)
 agents: [ppmp, pmp, ddpg, ddpg-authors, dcoach]
 envs: [Pendulum-v1, MountainCarContinuous-v0, LunarLanderContinuous-v3]

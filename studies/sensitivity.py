@@ -20,6 +20,7 @@ one-line errors at ``search_space.FIELD``.
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import itertools
 import json
@@ -31,7 +32,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal, Protocol
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Protocol
 
 import numpy as np
 from optuna.distributions import BaseDistribution, CategoricalDistribution, FloatDistribution, IntDistribution
@@ -39,9 +40,10 @@ from pydantic import AfterValidator, BeforeValidator, Field
 
 from agents.registry import coerce_field, config_fields, get_entry
 from harness import names as N
-from harness.config import ConfigError, RunConfig
+from harness.config import ConfigError, RunConfig, file_settings
 from harness.loop import EpisodeRecord, run_name, run_tags, train
-from harness.schema import Number, Strict, TeacherSpec, load_file
+from harness.presets import get_preset
+from harness.schema import Number, Strict, TeacherSpec, load_file, settings_model, settings_of
 from harness.setpath import Assignment
 from harness.teachers.factory import TeacherConfig
 from harness.teachers.models import ModelError
@@ -114,8 +116,9 @@ class StudySection(Strict):
     """Seed of the sampler (grid order, tpe/random draws; combined with the trial number)."""
 
 
-class RunSection(Strict):
-    """What each trial trains (``run:``)."""
+class _RunKeys(Strict):
+    """What each trial trains (``run:``): the env, agent, budget, fixed agent fields and teacher, and
+    RunConfig's run settings (``max_episode_steps``, ``preset``, ``env_kwargs``, ...) as keys."""
 
     env: str = "Pendulum-v1"
     """The gymnasium env id."""
@@ -123,12 +126,21 @@ class RunSection(Strict):
     """The registered agent whose config is searched (``ppmp agents``)."""
     budget_steps: Annotated[int, Field(gt=0)] = 15_000
     """The objective averages the training returns of the episodes within the first this many env steps."""
-    max_episode_steps: Annotated[int, Field(gt=0)] | None = None
-    """Cut episodes shorter than the env's own limit (tests)."""
     overrides: Annotated[dict[str, Any], BeforeValidator(_none_is_empty)] = Field(default_factory=dict)
     """Agent config fields fixed for every trial (the searched ones are set on top)."""
     teacher: TeacherSpec | None = None
     """The teacher; default: the env's oracle for agents that take feedback."""
+
+
+#: Run settings where a study's default is not RunConfig's: its objective reads training returns only.
+STUDY_SETTINGS = {"eval_every": 0, "eval_episodes": 0, "checkpoint": False}
+
+# The run settings are made into keys from RunConfig at import time (harness/schema.py settings_model);
+# code reads them through settings_of, so mypy sees only the hand-written keys.
+if TYPE_CHECKING:
+    RunSection = _RunKeys
+else:
+    RunSection = settings_model("RunSection", _RunKeys.__doc__, base=_RunKeys, defaults=STUDY_SETTINGS)
 
 
 class StudyFile(Strict):
@@ -279,12 +291,18 @@ class StudyConfig:
     """The registered agent whose config is searched."""
     budget_steps: int = 15_000
     """The objective averages training returns of the episodes within the first this many env steps."""
-    max_episode_steps: int | None = None
-    """Cut episodes shorter than the env's own limit (tests)."""
     overrides: Mapping[str, Any] = field(default_factory=dict)
     """Agent config fields fixed for every trial (the searched ones are set on top)."""
     teacher: TeacherConfig | None = None
     """The teacher; None = the env's oracle for agents that take feedback."""
+    settings: Mapping[str, Any] = field(default_factory=lambda: dict(STUDY_SETTINGS))
+    """RunConfig's run settings for every seed's run (``max_episode_steps``, ``preset``, ...; the file's
+    ``run:`` keys); those not given keep RunConfig's defaults, except STUDY_SETTINGS'."""
+
+    @property
+    def max_episode_steps(self) -> int | None:
+        """The time limit of every episode in place of the env's (None: the env's)."""
+        return self.settings.get("max_episode_steps")
 
     @property
     def param_names(self) -> list[str]:
@@ -350,8 +368,8 @@ class StudyConfig:
                 (teacher is None or teacher.resolution is None):
             teacher = dataclasses.replace(teacher or TeacherConfig(), resolution=float(params["resolution"]))
         return RunConfig(env_id=self.env_id, agent=self.agent, seed=seed, episodes=self.episodes,
-                         teacher=teacher, agent_overrides={**self.overrides, **params}, eval_every=0,
-                         eval_episodes=0, max_episode_steps=self.max_episode_steps, checkpoint=False)
+                         teacher=teacher, agent_overrides={**self.overrides, **params},
+                         **{**STUDY_SETTINGS, **copy.deepcopy(dict(self.settings))})
 
     def validate(self) -> None:
         """Raise StudyConfigError (one line, at a key path where there is one) for anything that cannot run.
@@ -412,12 +430,18 @@ class StudyConfig:
         Stored in the study: the same file must give the same dict, key for key and value for value,
         as earlier versions (tests/test_study_file.py pins it), or its storage would refuse to resume.
         """
+        # A run setting other than max_episode_steps is recorded only away from its default, so the
+        # studies stored before it was a key resume.
+        defaults = {f.name: f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+                    for f in file_settings()} | STUDY_SETTINGS
+        settings = {k: v for k, v in self.settings.items() if k != "max_episode_steps" and v != defaults.get(k)}
         return json.loads(json.dumps({
             "env": self.env_id, "agent": self.agent, "budget_steps": self.budget_steps,
             "max_episode_steps": self.max_episode_steps, "seeds": list(self.seeds),
             "overrides": dict(self.overrides), "sampler": self.sampler,
             "teacher": dataclasses.asdict(self.teacher) if self.teacher else None,
             "space": [{"name": name, **self.dimensions[name].model_dump()} for name in self.space],
+            **settings,
         }, default=str))
 
 
@@ -456,6 +480,17 @@ def _resolve(spec: StudyFile) -> StudyConfig:
         check_env_id(run.env)
     except ValueError as exc:
         raise StudyConfigError(f"run.env: {exc}") from None
+    settings = settings_of(run)
+    if settings["env_kwargs"]:
+        try:
+            check_env_id(run.env, settings["env_kwargs"])
+        except ValueError as exc:
+            raise StudyConfigError(f"run.env_kwargs: {exc}") from None
+    if settings["preset"] is not None:
+        try:
+            get_preset(settings["preset"])
+        except ValueError as exc:
+            raise StudyConfigError(f"run.preset: {exc}") from None
     for name, value in run.overrides.items():
         try:
             coerce_field(run.agent, name, value)  # checked; kept as written (the fingerprint records it)
@@ -475,8 +510,8 @@ def _resolve(spec: StudyFile) -> StudyConfig:
         dimensions={name: dim for name, (_, dim) in built.items()},
         name=study.name, sampler=study.sampler, trials=study.trials, seeds=study.seeds,
         pruner=study.pruner, pruner_startup_trials=study.pruner_startup_trials, sampler_seed=study.sampler_seed,
-        env_id=run.env, agent=run.agent, budget_steps=run.budget_steps, max_episode_steps=run.max_episode_steps,
-        overrides=dict(run.overrides), teacher=teacher,
+        env_id=run.env, agent=run.agent, budget_steps=run.budget_steps, overrides=dict(run.overrides),
+        teacher=teacher, settings=settings,
     )
 
 

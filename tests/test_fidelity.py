@@ -281,7 +281,7 @@ def test_grid_variants_expand_with_their_own_agents_seeds_and_tags(tmp_path):
 @pytest.mark.parametrize("change, message", [
     ("  x: {agent: {nope: 1}}", "variants.x.agent.nope: no agent of this variant has that field"),
     ("  x: {preset: nope}", "variants.x.preset: unknown preset 'nope'; expected one of: authors"),
-    ("  x: {teacher: {kind: human}}", "variants.x.teacher.kind: unknown key; expected one of: resolution"),
+    ("  x: {teacher: {kind: human}}", "variants.x.teacher.kind: unknown key; expected one of: error_model, resolution"),
     ("  x: {teacher: {zero_feedback: 1}}", "variants.x.teacher.zero_feedback: expected true or false, got 1"),
     ("  x: {agent: {init: 3}}", "variants.x.agent.init: expected a string, got 3"),
     ("  x: {agents: [dcoach]}", "variants.x.agents[0]: 'dcoach' is not one of the grid's agents"),

@@ -9,8 +9,9 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from harness.cli import build_parser
-from harness.cli.flags import field_docs, flags_of
+from harness.cli.flags import flags_of
 from harness.config import RunConfig
+from harness.fields import field_docs
 from harness.teachers.factory import TeacherConfig
 from tests.conftest import run_cli
 

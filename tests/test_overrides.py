@@ -97,7 +97,7 @@ def test_a_bad_set_on_the_command_line_is_one_line_exit_2_and_stores_nothing(tmp
                    "--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}")
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
-    assert lines[0].endswith("g.yaml: seeds[0]: expected an integer, got 'a'")
+    assert lines[0].endswith("g.yaml: seeds[0]: expected an integer >= 0, got 'a'")
     assert not (tmp_path / "mlflow.db").exists()
 
 

@@ -42,7 +42,7 @@ TPE = {"sampler": "tpe"}
 
 
 @pytest.mark.parametrize("space, study, run, message", [
-    (None, None, {"teacher": {"error_rate": "x"}}, "run.teacher.error_rate: expected a number, got 'x'"),
+    (None, None, {"teacher": {"error_rate": "x"}}, "run.teacher.error_rate: expected a number in [0, 1], got 'x'"),
     (None, None, {"teacher": {"error_rate": 1.5}}, "run.teacher.error_rate: expected a number in [0, 1], got 1.5"),
     (None, None, {"teacher": {"kind": "human"}},
      "run.teacher.kind: expected 'oracle', 'partial' or 'none', got 'human'"),

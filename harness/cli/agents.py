@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+from harness.fields import field_docs
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("agents", help="list the agents and their default hyperparameters")
@@ -28,7 +30,7 @@ def handle(args: argparse.Namespace) -> int:
         table.add_column("default")
         table.add_column("meaning")
         cfg = resolve_config(name)
-        docs = _field_docs(type(cfg))
+        docs = field_docs(type(cfg))
         for f in dataclasses.fields(cfg):
             table.add_row(f.name, repr(getattr(cfg, f.name)), docs.get(f.name, ""))
         console.print(table)
@@ -47,7 +49,7 @@ def _teacher_table(console) -> None:
                   title_justify="left")
     for col in ("field", "default", "meaning"):
         table.add_column(col)
-    docs = _field_docs(TeacherConfig)
+    docs = field_docs(TeacherConfig)
     for f in dataclasses.fields(TeacherConfig):
         table.add_row(f.name, repr(f.default), docs.get(f.name, ""))
     console.print(table)
@@ -79,27 +81,3 @@ def _preset_table(console) -> None:
                 for key, value in values.items():
                     table.add_row(f"teacher of {cls.__name__} agents on {env_id}", key, repr(value))
         console.print(table)
-
-
-def _field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings (the string right after each field) from the class sources."""
-    import ast
-    import inspect
-
-    docs: dict[str, str] = {}
-    for klass in reversed(cls.__mro__):
-        if not dataclasses.is_dataclass(klass):
-            continue
-        try:
-            tree = ast.parse(inspect.getsource(klass))
-        except (OSError, TypeError):
-            continue
-        top = tree.body[0]
-        if not isinstance(top, ast.ClassDef):
-            continue
-        body = top.body
-        for node, nxt in zip(body, body[1:]):
-            if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and \
-                    isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-                docs[node.target.id] = " ".join(str(nxt.value.value).split())
-    return docs

@@ -12,20 +12,17 @@ are parsed here (int, float, YAML); what they mean is checked once, by
 from __future__ import annotations
 
 import argparse
-import ast
 import copy
 import dataclasses
-import inspect
-import textwrap
 import types
 import typing
 from collections.abc import Callable, Iterable, Mapping
-from functools import cache
 from typing import Any
 
 import yaml
 
 from harness import yaml12
+from harness.fields import field_docs
 from harness.setpath import SetError, parse_set
 
 
@@ -50,24 +47,6 @@ class Flag:
     """The command cannot run without it."""
     metavar: str | None = None
     """Shown in --help in place of the value."""
-
-
-def field_docs(cls: type) -> dict[str, str]:
-    """The attribute docstrings of a dataclass (the string literal under each field), by field name."""
-    return dict(_field_docs(cls))
-
-
-@cache
-def _field_docs(cls: type) -> tuple[tuple[str, str], ...]:
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = next(node for node in tree.body if isinstance(node, ast.ClassDef)).body
-    docs = []
-    for node, nxt in zip(body, body[1:]):
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and \
-                isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
-            first = inspect.cleandoc(nxt.value.value).split("\n\n")[0]
-            docs.append((node.target.id, " ".join(first.replace("``", "").split())))
-    return tuple(docs)
 
 
 def _kind(annotation: Any) -> str | None:

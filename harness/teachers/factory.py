@@ -9,6 +9,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from harness.fields import Range, out_of_range
 from harness.teachers.base import NoTeacher, Teacher
 from harness.teachers.errors import ERROR_MODELS
 from harness.teachers.experts import EXPERTS, PARTIAL_EXPERTS
@@ -36,17 +37,17 @@ class TeacherConfig:
 
     kind: str = field(default="oracle", metadata={"flag": {"option": "--teacher", "metavar": "KIND"}})
     """oracle (the env's expert), partial (LunarLander: can fly, cannot land), none, or human."""
-    error_rate: float = field(default=0.0, metadata={"flag": {"option": "--error-rate"}})
+    error_rate: float = field(default=0.0, metadata={"range": Range(0.0, 1.0), "flag": {"option": "--error-rate"}})
     """Probability that a feedback signal is erroneous, in [0, 1]."""
     error_model: str = field(default="vector", metadata={"flag": {"option": "--error-model"}})
     """vector (negate the whole h, the reference code) or per_dim (flip each component, D-COACH)."""
-    resolution: float | None = None
+    resolution: float | None = field(default=None, metadata={"range": Range(0.0)})
     """d as a fraction of the action range; None = 0.125, or 0 for agents that assume no d (D-COACH)."""
-    amount: float | None = None
+    amount: float | None = field(default=None, metadata={"range": Range(0.0, 1.0)})
     """Flat feedback probability of the schedule; None = the env's default (0.3)."""
-    end: float | None = None
+    end: float | None = field(default=None, metadata={"range": Range(0.0)})
     """Episode at which feedback stops; None = the env's default."""
-    span: float | None = None
+    span: float | None = field(default=None, metadata={"range": Range(0.0, low_open=True)})
     """Episodes over which the rate anneals to 0; None = the env's default."""
     zero_feedback: bool | None = field(default=None, metadata={"implicit": False})
     """Give h = 0 (a feedback event with nothing to correct) when the coin lands but every channel is
@@ -83,9 +84,9 @@ class TeacherConfig:
         if self.kind not in (*TEACHER_KINDS, HUMAN_KIND):
             raise TeacherConfigError("kind", f"unknown teacher {self.kind!r}; expected one of: "
                                      f"{', '.join(TEACHER_KINDS)}, {HUMAN_KIND}")
-        if isinstance(self.error_rate, bool) or not isinstance(self.error_rate, (int, float)) or \
-                not 0.0 <= self.error_rate <= 1.0:
-            raise TeacherConfigError("error_rate", f"expected a number in [0, 1], got {self.error_rate!r}")
+        bad = out_of_range(self)
+        if bad is not None:
+            raise TeacherConfigError(*bad)
         if self.error_model not in ERROR_MODELS:
             raise TeacherConfigError("error_model", f"unknown error model {self.error_model!r}; expected one of: "
                                      f"{', '.join(ERROR_MODELS)}")
