@@ -26,6 +26,7 @@ import traceback
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -122,14 +123,14 @@ def run_task(task: Task, emit: EventSink, alive: Callable[[], bool] = lambda: Tr
     """Run a task's cells, reporting through ``emit``; never raises for a cell."""
     import_error = _import_modules(task.imports)
     if task.vectorized and len(task.cells) > 1 and not import_error:
-        _run_seeds_together(task, emit, alive)
+        _run_cells(task.cells, emit, alive)
         return
     for cell in task.cells:
-        emit(Started(cell.key, worker_id()))
         if import_error:
+            emit(Started(cell.key, worker_id()))
             emit(Done(cell.key, import_error, 0.0))
         else:
-            _run_cell(cell, emit, alive)
+            _run_cells([cell], emit, alive)
 
 
 def _import_modules(modules: Sequence[str]) -> str | None:
@@ -142,48 +143,31 @@ def _import_modules(modules: Sequence[str]) -> str | None:
     return None
 
 
-def _run_cell(cell: Cell, emit: EventSink, alive: Callable[[], bool]) -> None:
-    from harness.loop import train
+def _run_cells(cells: Sequence[Cell], emit: EventSink, alive: Callable[[], bool]) -> None:
+    """Train one cell, or several seeds in lockstep in this process (an error in one fails them all)."""
+    from harness.loop import train, train_seeds
 
-    start = time.perf_counter()
-
-    def on_episode(record) -> None:
-        emit(Progress(cell.key, record.episode, record.env_steps))
-        if not alive():
-            raise ParentGone
-
-    try:
-        train(cell.config, EventTracker(cell.key, emit), on_episode=on_episode)
-    except Exception:
-        emit(Done(cell.key, traceback.format_exc(), time.perf_counter() - start))
-    else:
-        emit(Done(cell.key, None, time.perf_counter() - start))
-
-
-def _run_seeds_together(task: Task, emit: EventSink, alive: Callable[[], bool]) -> None:
-    """One process trains the task's seeds in lockstep: an error in one fails them all."""
-    from harness.loop import train_seeds
-
-    keys = [cell.key for cell in task.cells]
+    keys = [cell.key for cell in cells]
     start = time.perf_counter()
     for key in keys:
         emit(Started(key, worker_id()))
 
-    def on_seed_episode(i: int, record) -> None:
+    def on_episode(i: int, record) -> None:
         emit(Progress(keys[i], record.episode, record.env_steps))
         if not alive():
             raise ParentGone
 
+    error = None
     try:
-        train_seeds([cell.config for cell in task.cells], [EventTracker(k, emit) for k in keys],
-                    on_episode=on_seed_episode)
+        if len(cells) == 1:
+            train(cells[0].config, EventTracker(keys[0], emit), on_episode=partial(on_episode, 0))
+        else:
+            train_seeds([cell.config for cell in cells], [EventTracker(k, emit) for k in keys],
+                        on_episode=on_episode)
     except Exception:
         error = traceback.format_exc()
-        for key in keys:
-            emit(Done(key, error, time.perf_counter() - start))
-    else:
-        for key in keys:
-            emit(Done(key, None, time.perf_counter() - start))
+    for key in keys:
+        emit(Done(key, error, time.perf_counter() - start))
 
 
 class ExecutorError(RuntimeError):

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import Field, ValidationError
 
-from harness.config import ConfigError, RunConfig
+from harness.config import ConfigError, ResolvedRun, RunConfig
 from harness.names import VARIANT
 from harness.schema import (
     TEACHER_KEYS,
@@ -149,28 +149,36 @@ class GridError(ConfigError):
 
 @dataclass(frozen=True)
 class Cell:
-    """One cell of a grid: a run configuration and its identity."""
+    """One cell of a grid: a run, resolved once, and its identity."""
 
-    config: RunConfig
-    """The run."""
-    key: str
-    """``config.cell_key()``: the stable hash that makes a grid resumable."""
+    run: ResolvedRun
+    """The run's settings as given (``run.config``) and resolved; name, tags and key read it."""
     budget_steps: int
     """Upper bound on its training env steps (episodes x step limit), for the ETA."""
     variant: str | None = None
     """The variant's name (grids with ``variants``), a tag that reports group by."""
 
     @property
+    def config(self) -> RunConfig:
+        """The run as given; a worker trains it (and resolves it on its own machine, device included)."""
+        return self.run.config
+
+    @property
+    def key(self) -> str:
+        """``cell_key``: the stable hash that makes a grid resumable."""
+        return self.run.key
+
+    @property
     def name(self) -> str:
         from harness.loop import run_name
 
-        name = run_name(self.config)
+        name = run_name(self.run)
         return name if self.variant is None else f"{name} [{self.variant}]"
 
     def tags(self) -> dict[str, str]:
         from harness.loop import run_tags
 
-        tags = run_tags(self.config)
+        tags = run_tags(self.run)
         if self.variant is not None:
             tags[VARIANT] = self.variant
         return tags
@@ -390,11 +398,10 @@ def _cell(spec: GridSpec, checked: _Checked, env_id: str, agent: str, seed: int,
                        agent_overrides=overrides, **settings)
     where = f"cell {agent} x {env_id} x seed {seed}" + (f" [{variant[0]}]" if variant else "")
     try:
-        key = config.resolve().key
+        run = config.resolve()
     except ConfigError as exc:
         raise _PathError(where, str(exc)) from None
-    return Cell(config, key, episodes * _step_limit(env_id, config.max_episode_steps),
-                variant[0] if variant else None)
+    return Cell(run, episodes * _step_limit(env_id, config.max_episode_steps), variant[0] if variant else None)
 
 
 def _check_settings(spec: GridSpec, settings: dict[str, Any], where: str, envs: list[str] | None = None) -> None:
@@ -618,8 +625,8 @@ def with_compute(grid: Grid, device: str = "cpu", precision: str = "fp32") -> Gr
     for cell in grid.cells:
         config = dataclasses.replace(cell.config, device=device, precision=precision)
         try:
-            key = config.resolve().key
+            run = config.resolve()
         except ConfigError as exc:
             raise GridError(f"{grid.path}: {cell.name}: {exc}") from None
-        cells.append(dataclasses.replace(cell, config=config, key=key))
+        cells.append(dataclasses.replace(cell, run=run))
     return dataclasses.replace(grid, cells=tuple(cells))

@@ -432,7 +432,7 @@ def _cells_csv(rows: list[tuple[Cell, str]]) -> str:
     w = csv.writer(buf)
     w.writerow(["cell_key", "agent", "env", "teacher", "error_rate", "seed", "episodes", "status_at_start"])
     for cell, status in rows:
-        t = cell.config.resolved_teacher()
+        t = cell.run.teacher
         w.writerow([cell.key, cell.config.agent, cell.config.env_id, t.kind, t.error_rate, cell.config.seed,
                     cell.config.episodes, status])
     return buf.getvalue()

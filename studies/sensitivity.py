@@ -41,6 +41,7 @@ from pydantic import AfterValidator, BeforeValidator, Field
 from agents.registry import coerce_field, config_fields, get_entry
 from harness import names as N
 from harness.config import ConfigError, RunConfig, file_settings
+from harness.fields import Range, range_of
 from harness.loop import EpisodeRecord, run_name, run_tags, train
 from harness.presets import get_preset
 from harness.schema import Number, Strict, TeacherSpec, load_file, settings_model, settings_of
@@ -67,12 +68,15 @@ def _none_is_empty(value: Any) -> Any:
     return {} if value is None else value  # "study:" with nothing under it
 
 
+#: A master seed's range (RunConfig.seed's).
+_SEED = next(range_of(f) for f in dataclasses.fields(RunConfig) if f.name == "seed") or Range(0, integer=True)
+
+
 def _seeds(value: Any) -> tuple[int, ...]:
     """``3`` = seeds 0, 1, 2; a list = those seeds."""
     if isinstance(value, int) and not isinstance(value, bool) and value > 0:
         return tuple(range(value))
-    if isinstance(value, list) and value and len(set(value)) == len(value) \
-            and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value):
+    if isinstance(value, list) and value and len(set(value)) == len(value) and all(_SEED.holds(s) for s in value):
         return tuple(value)
     raise ValueError("a positive count of seeds or a non-empty list of distinct integer seeds >= 0")
 

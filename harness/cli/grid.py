@@ -128,12 +128,12 @@ def _print_plan(rows, experiment: str, uri: str, workers: int) -> None:
     from harness.teachers.models import model_label
 
     variants = any(cell.variant is not None for cell, _ in rows)
-    models = any(cell.config.resolved_teacher().model for cell, _ in rows)
+    models = any(cell.run.teacher.model for cell, _ in rows)
     header = ["#", "status", "agent", "env", "teacher", "error_rate", "seed", "episodes", "cell_key"]
     header += (["variant"] if variants else []) + (["teacher.model"] if models else [])
     table = [header]
     for i, (cell, status) in enumerate(rows, 1):
-        c, t = cell.config, cell.config.resolved_teacher()
+        c, t = cell.config, cell.run.teacher
         table.append([str(i), status, c.agent, c.env_id, t.kind, f"{t.error_rate:g}", str(c.seed),
                       str(c.episodes), cell.key] + ([cell.variant or ""] if variants else [])
                      + ([model_label(t.model)] if models else []))
