@@ -186,7 +186,7 @@ class Precision:
 def forward(x: torch.Tensor, layers: list[Layer], ws: list[torch.Tensor], p: Precision) -> list[torch.Tensor]:
     """Activations of a ReLU MLP: [x, relu(h1), ..., pre-activation of the last layer]."""
     acts = [x]
-    for i, (ly, w) in enumerate(zip(layers, ws)):
+    for i, (ly, w) in enumerate(zip(layers, ws, strict=True)):
         z = p.addmm(ly.b, acts[-1], w)
         if i < len(layers) - 1:
             z.relu_()

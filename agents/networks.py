@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from itertools import pairwise
 
 import numpy as np
 import torch
@@ -57,7 +58,7 @@ def init_linear(layer: nn.Linear, generator: torch.Generator, bound: float | Non
 def mlp(sizes: Sequence[int], generator: torch.Generator, init: str = "lillicrap") -> nn.Sequential:
     """Linear+ReLU layers through ``sizes`` (no activation after the last)."""
     layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+    for i, (a, b) in enumerate(pairwise(sizes)):
         lin = skip_init(nn.Linear, a, b)
         init_linear(lin, generator, scheme=init)
         layers.append(lin)

@@ -179,7 +179,7 @@ class BatchedActorCritic:
         """One learning step for every active agent that is ready, as each would do alone."""
         out: list[dict[str, float]] = [{} for _ in self.agents]
         c = self.config
-        ready = [bool(on) and a.ready_to_update() for on, a in zip(active, self.agents)]
+        ready = [bool(on) and a.ready_to_update() for on, a in zip(active, self.agents, strict=True)]
         if any(ready):
             idx, sel = self._subset(ready)
             batches = [self.agents[s].buffer.sample(c.batch_size, self.agents[s].rng, self.device) for s in sel]
@@ -197,12 +197,12 @@ class BatchedActorCritic:
             self.actor_opt.step(sel)
             _soft_update(self.critic_target, self.critic, c.tau, sel)
             _soft_update(self.actor_target, self.actor, c.tau, sel)
-            for s, cl, al in zip(sel, closs.detach().tolist(), aloss.detach().tolist()):
+            for s, cl, al in zip(sel, closs.detach().tolist(), aloss.detach().tolist(), strict=True):
                 self.agents[s].updates += 1
                 out[s]["loss/critic"] = cl
                 out[s]["loss/actor"] = al / c.heads
         if self.predictor is not None:
-            pready = [bool(on) and a.predictor_ready() for on, a in zip(active, self._ppmps)]
+            pready = [bool(on) and a.predictor_ready() for on, a in zip(active, self._ppmps, strict=True)]
             if any(pready):
                 idx, sel = self._subset(pready)
                 batches = [self._ppmps[s].corrections.sample(c.batch_size, self._ppmps[s].rng, self.device)
@@ -212,7 +212,7 @@ class BatchedActorCritic:
                     ploss = self._predictor_obj(self.predictor.select(idx), batch)
                 ploss.sum().backward()
                 self.predictor_opt.step(sel)
-                for s, pl in zip(sel, ploss.detach().tolist()):
+                for s, pl in zip(sel, ploss.detach().tolist(), strict=True):
                     out[s]["loss/predictor"] = pl
         return out
 

@@ -40,6 +40,9 @@ class RunConfig:
     a number for all of them and for ``resolve``. ``metadata["file"] = False``: not a file key, because
     a file names it its own way (env, agent, seed, episodes, teacher and agent fields are a grid's axes
     and overrides) or the machine chooses it (``--device``/``--precision`` of ``ppmp grid``).
+    Every field is part of the resolved settings (params) and of ``cell_key``, except where
+    ``metadata["cell_key"] = False`` (it does not change what a run learns) or it is at its
+    ``metadata["implicit"]`` value (how runs behaved before the field existed).
     """
 
     env_id: str = field(metadata={"file": False, "flag": {"option": "--env", "required": True, "metavar": "ID"}})
@@ -64,9 +67,9 @@ class RunConfig:
     max_episode_steps: int | None = field(default=None, metadata={"range": Range(1, integer=True)})
     """The episodes' time limit, in place of the env's registered one (shorter or longer; gymnasium's
     ``max_episode_steps``); None: the env's own."""
-    checkpoint: bool = True
+    checkpoint: bool = field(default=True, metadata={"cell_key": False})
     """Save the final networks as an artifact."""
-    preset: str | None = field(default=None, metadata={"flag": {"metavar": "NAME"}})
+    preset: str | None = field(default=None, metadata={"cell_key": False, "flag": {"metavar": "NAME"}})
     """A named set of switches (authors: as the authors' code did; human-like: a teacher fitted to the authors'
     participants) under ``agent_overrides`` and the teacher's set fields, which win; ``ppmp agents`` lists them."""
     env_kwargs: dict[str, Any] = field(default_factory=dict, metadata={"implicit": {}, "flag": {"metavar": "YAML"}})
@@ -122,11 +125,10 @@ class RunConfig:
             "seed": self.seed,
             "episodes": self.episodes,
             "eval": {"every": self.eval_every, "episodes": self.eval_episodes},
-            "max_episode_steps": self.max_episode_steps,
-            "env_kwargs": dict(self.env_kwargs),
-            "precision": self.precision,
-            "device": self.device,
         }
+        # Every other field as it is, so a new one reaches the params and (unless metadata says not) cell_key.
+        data.update({f.name: copy.deepcopy(getattr(self, f.name)) for f in dataclasses.fields(RunConfig)
+                     if f.name not in _WRITTEN_ABOVE})
         return ResolvedRun(self, agent_config, teacher, _hashed_key(data, cls.config_cls), data)
 
     def validate(self) -> None:
@@ -175,6 +177,11 @@ class ResolvedRun:
         return copy.deepcopy(self.data)
 
 
+#: The RunConfig fields that ``resolve`` writes into the resolved settings in their own shape (above).
+_WRITTEN_ABOVE = frozenset({"env_id", "agent", "teacher", "agent_overrides", "seed", "episodes", "eval_every",
+                            "eval_episodes"})
+
+
 def _check_ranges(config: RunConfig) -> None:
     bad = out_of_range(config)
     if bad is not None:
@@ -194,8 +201,8 @@ def _hashed_key(resolved: dict[str, Any], agent_config_cls: type) -> str:
             if resolved[section].get(name, value) == value:
                 resolved[section].pop(name, None)
     for f in dataclasses.fields(RunConfig):
-        if "implicit" in f.metadata and (not f.metadata.get("cell_key", True)
-                                         or resolved.get(f.name) == f.metadata["implicit"]):
+        if not f.metadata.get("cell_key", True) or \
+                ("implicit" in f.metadata and resolved.get(f.name) == f.metadata["implicit"]):
             resolved.pop(f.name, None)
     return cell_key(resolved)
 

@@ -16,6 +16,7 @@ import inspect
 import textwrap
 from dataclasses import dataclass
 from functools import cache
+from itertools import pairwise
 from typing import Any
 
 
@@ -87,7 +88,7 @@ def _field_docs(cls: type) -> tuple[tuple[str, str], ...]:
         return ()
     body = next(node for node in tree.body if isinstance(node, ast.ClassDef)).body
     docs = []
-    for node, nxt in zip(body, body[1:]):
+    for node, nxt in pairwise(body):
         if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and \
                 isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant) and isinstance(nxt.value.value, str):
             first = inspect.cleandoc(nxt.value.value).split("\n\n")[0]

@@ -331,7 +331,7 @@ def train_seeds(configs: Sequence[RunConfig | ResolvedRun], trackers: Sequence[T
         raise ValueError("train_seeds needs configs that differ only in their seed")
     runs: list[Run] = []
     try:
-        for i, (config, tracker) in enumerate(zip(resolved, trackers)):
+        for i, (config, tracker) in enumerate(zip(resolved, trackers, strict=True)):
             callback = None if on_episode is None else functools.partial(on_episode, i)
             runs.append(Run(config, tracker, callback))
         # Seeds of one cell are agents of one kind: all actor-critics, or none.
@@ -346,7 +346,7 @@ def train_seeds(configs: Sequence[RunConfig | ResolvedRun], trackers: Sequence[T
                         r.begin_episode()
                     done[i] = r.act()
             losses = batch.update(active) if batch is not None else \
-                [r.agent.update() if on else {} for r, on in zip(runs, active)]
+                [r.agent.update() if on else {} for r, on in zip(runs, active, strict=True)]
             for i, r in enumerate(runs):
                 if active[i]:
                     r.learn(losses[i])

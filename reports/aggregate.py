@@ -79,7 +79,7 @@ def normalized_scores(summaries: pd.DataFrame, frame: pd.DataFrame, cache_dir: P
         return pd.DataFrame(columns=SCORE_COLUMNS), {}, {}
     metric = _score_metric(runs)
     runs["max_episode_steps"] = runs["run_id"].map(_caps(frame))
-    keys = {(e, None if pd.isna(c) else int(c)) for e, c in zip(runs["env"], runs["max_episode_steps"])}
+    keys = {(e, None if pd.isna(c) else int(c)) for e, c in zip(runs["env"], runs["max_episode_steps"], strict=True)}
     refs, missing = N.references(keys, cache_dir, episodes, table)
     rows = []
     for r in runs.itertuples(index=False):
@@ -98,7 +98,8 @@ def normalized_scores(summaries: pd.DataFrame, frame: pd.DataFrame, cache_dir: P
 def conditions(scores: pd.DataFrame) -> list[tuple[str, float]]:
     """The (teacher, error rate) conditions of the taught runs, base first; ('none', nan) if there are none."""
     taught = scores[scores["teacher"] != "none"]
-    found = sorted({(t, float(e)) for t, e in zip(taught["teacher"], taught["error_rate"])}, key=lambda c: (c[1], c[0]))
+    pairs = zip(taught["teacher"], taught["error_rate"], strict=True)
+    found = sorted({(t, float(e)) for t, e in pairs}, key=lambda c: (c[1], c[0]))
     return found or [("none", math.nan)]
 
 

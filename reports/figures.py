@@ -260,7 +260,7 @@ def robustness_curves(data: FigureData) -> Figure:
     panels_of = {env: ([("eval_return", None, "greedy eval return")]
                        if main.loc[main["env"] == env, "eval_return"].notna().any() else []) + [training]
                  for env in envs}
-    first_row = dict(zip(envs, np.cumsum([0] + [len(panels_of[e]) for e in envs])[:-1].tolist()))
+    first_row = dict(zip(envs, np.cumsum([0] + [len(panels_of[e]) for e in envs])[:-1].tolist(), strict=True))
     n_rows = sum(len(p) for p in panels_of.values())
     fig, axes = _new_figure(n_rows, len(rates), sharex="all", sharey="row")
     counts: dict[str, set[int]] = {}
@@ -384,7 +384,7 @@ def feedback_efficiency(data: FigureData) -> Figure:
         agg = M.aggregate(s, ["feedback_to_threshold"], reps=max(data.reps, 2000), seed=data.seed)
         agg = agg.set_index("agent").reindex(agents).dropna(subset=["iqm"])
         ys = np.arange(len(agg))
-        for y, (agent, r) in zip(ys, agg.iterrows()):
+        for y, (agent, r) in zip(ys, agg.iterrows(), strict=True):
             color = agent_color(agent)
             censored = r["reached"] < r["runs"]  # hollow: some runs never got there (a lower bound)
             ax.errorbar([r["iqm"]], [y], xerr=[[r["iqm"] - r["ci_low"]], [r["ci_high"] - r["iqm"]]],
@@ -523,7 +523,7 @@ def aggregate_intervals_figure(agg) -> Figure:
     metrics = list(M.AGGREGATE_METRICS)
     fig = Figure(figsize=(3.1 * len(metrics) + 1.2, 0.55 * len(agents) + 2.0), layout="constrained")
     axes = fig.subplots(1, len(metrics), sharey=True, squeeze=False)[0]
-    for ax, metric in zip(axes, metrics):
+    for ax, metric in zip(axes, metrics, strict=True):
         rows = []
         for agent in agents:
             r = base[(base["agent"] == agent) & (base["metric"] == metric)].iloc[0]

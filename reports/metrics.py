@@ -117,7 +117,7 @@ def probability_of_improvement(x: Sequence[np.ndarray] | np.ndarray, y: Sequence
     xs, ys = _strata(x), _strata(y)
     if len(xs) != len(ys):
         raise ValueError(f"x has {len(xs)} tasks and y has {len(ys)}; they must match")
-    return float(np.mean([_poi_rows(a[None, :], b[None, :])[0] for a, b in zip(xs, ys)]))
+    return float(np.mean([_poi_rows(a[None, :], b[None, :])[0] for a, b in zip(xs, ys, strict=True)]))
 
 
 def _poi_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -134,7 +134,7 @@ def poi_interval(x: Sequence[np.ndarray] | np.ndarray, y: Sequence[np.ndarray] |
         raise ValueError(f"x has {len(xs)} tasks and y has {len(ys)}; they must match")
     rng = rng if rng is not None else np.random.default_rng(0)
     per_task = []
-    for a, b in zip(xs, ys):
+    for a, b in zip(xs, ys, strict=True):
         ra = a[rng.integers(0, a.size, size=(reps, a.size))]
         rb = b[rng.integers(0, b.size, size=(reps, b.size))]
         per_task.append(_poi_rows(ra, rb))
@@ -378,7 +378,7 @@ def aggregate(summaries: pd.DataFrame, metrics: Sequence[str], by: Sequence[str]
             if values.size == 0:
                 continue
             est = interval(values, reps=reps, rng=rng)
-            rows.append({**dict(zip(by, key)), "metric": metric, "iqm": est.value, "ci_low": est.low,
+            rows.append({**dict(zip(by, key, strict=True)), "metric": metric, "iqm": est.value, "ci_low": est.low,
                          "ci_high": est.high, "n": est.n, "reached": int(group["reached"].sum()),
                          "runs": len(group)})
     return pd.DataFrame(rows, columns=[*by, "metric", "iqm", "ci_low", "ci_high", "n", "reached", "runs"])

@@ -87,7 +87,7 @@ def sensitivity_figure(seeds: pd.DataFrame, params: list[str], *, agent: str, en
     fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 4.2), squeeze=False, sharey=False)
     axes = axes[0]
     ylabel = f"mean training return,\nfirst {budget_steps:,} env steps"
-    for ax, p in zip(axes, params):
+    for ax, p in zip(axes[:len(params)], params, strict=True):  # the heat map, if any, is the last panel
         if p in gridded:
             order = sorted(seeds[p].unique())
             sns.boxplot(data=seeds, x=p, y="return", order=order, color=colour, ax=ax, width=0.6, saturation=1,

@@ -46,7 +46,7 @@ def headline_table(agg: pd.DataFrame, metrics: Sequence[str] = tuple(HEADLINE)) 
     rows = []
     keys = ["env", "teacher", "error_rate", "agent"]
     for key, group in agg.groupby(keys, sort=False):
-        row = dict(zip(keys, key))
+        row = dict(zip(keys, key, strict=True))
         by_metric = group.set_index("metric")
         row["runs"] = int(group["runs"].iloc[0])
         for metric in metrics:
@@ -124,7 +124,8 @@ def authors_section(table: pd.DataFrame, capped: Sequence[str]) -> list[str]:
                         f"{', '.join(map(str, COMPARE_EPISODES))} in both sets)", ""]
     out = pd.DataFrame({
         "env": table["env"], "agent": table["agent"].map(agent_label),
-        "error rate": [("–" if t == "none" else percent(e)) for t, e in zip(table["teacher"], table["error_rate"])],
+        "error rate": [("–" if t == "none" else percent(e))
+                       for t, e in zip(table["teacher"], table["error_rate"], strict=True)],
         "episode": table["episode"],
         "ours": [format_estimate(r.iqm, r.ci_low, r.ci_high) + f" (n={r.n})" for r in table.itertuples()],
         "authors'": [format_estimate(r.iqm_authors, r.ci_low_authors, r.ci_high_authors) + f" (n={r.n_authors})"

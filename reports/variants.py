@@ -103,7 +103,7 @@ def variants_figure(table: pd.DataFrame) -> Figure:
     height = max(2.2, 0.32 * table.groupby("env").size().max() + 1.2)
     fig = Figure(figsize=(PANEL_W * len(envs) + 1.6, height + 0.8), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(envs), squeeze=False)[0])
-    for ax, env in zip(axes, envs):
+    for ax, env in zip(axes, envs, strict=True):
         rows = table[table["env"] == env].copy()
         order = {a: i for i, a in enumerate(sort_agents(rows["agent"].unique()))}
         rows["_o"] = rows["agent"].map(order)
@@ -118,7 +118,8 @@ def variants_figure(table: pd.DataFrame) -> Figure:
                         capsize=3, ls="none")
             if default and (rows["agent"] == r["agent"]).sum() > 1:  # the line the variants are read against
                 ax.axvline(r["final_iqm"], color=color, lw=0.7, ls="--", alpha=0.6)
-        ax.set_yticks(range(len(rows)), [f"{agent_label(a)} · {v}" for a, v in zip(rows["agent"], rows["variant"])])
+        labels = [f"{agent_label(a)} · {v}" for a, v in zip(rows["agent"], rows["variant"], strict=True)]
+        ax.set_yticks(range(len(rows)), labels)
         ax.set_ylim(-0.6, len(rows) - 0.4)
         ax.invert_yaxis()
         metric = "greedy eval" if (rows["final_metric"] == "final_eval_return").all() else "training"

@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
 
     def fmt(cells: list[str]) -> str:
-        return "  ".join(c.rjust(w) for c, w in zip(cells, widths))
+        return "  ".join(c.rjust(w) for c, w in zip(cells, widths, strict=True))
 
     out = sys.stdout
     out.write(f"{a.env}, seeds {a.seeds}, {a.episodes} episodes, greedy eval every {a.eval_every} "

@@ -309,7 +309,7 @@ def markdown(train: Sequence[Claim], greedy: Sequence[Claim], figures: dict[str,
     lines = ["| claim | verdict (training return, as the paper) | verdict (greedy eval) "
              "| numbers: training return or feedback, IQM [95% CI], P(A>B) [95% CI] | figure |",
              "|---|---|---|---|---|"]
-    for c, g in zip(train, greedy):
+    for c, g in zip(train, greedy, strict=True):
         fig = f"[{c.figure}]({figures[c.figure]})" if c.figure in figures else c.figure
         lines.append(f"| {c.claim} | **{c.verdict}** | **{g.verdict}** | {c.evidence} | {fig} |")
     return "\n".join(lines) + "\n"

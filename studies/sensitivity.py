@@ -349,7 +349,7 @@ class StudyConfig:
     def grid_points(self) -> list[dict[str, Any]]:
         """Every combination of the grid values, in a fixed shuffled order (a capped grid stays spread)."""
         grid = self.grid_values
-        points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
+        points = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
         order = np.random.default_rng(self.sampler_seed).permutation(len(points))
         return [points[i] for i in order]
 

@@ -6,7 +6,7 @@ import json
 
 from agents.compute import cpu_has_bf16
 from harness.bench import floor_shapes
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_main
 
 
 def test_bench_json_shape(tmp_path):
@@ -37,7 +37,7 @@ def test_bench_json_shape(tmp_path):
 
 
 def test_bench_rejects_unknown_agent_in_one_line():
-    proc = run_cli("bench", "--agents", "nope", timeout=60)
+    proc = run_main("bench", "--agents", "nope")
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1
     assert "unknown agent 'nope'" in proc.stderr
 

@@ -7,7 +7,7 @@ import json
 import pytest
 from mlflow.tracking import MlflowClient
 
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_main
 
 
 def test_ppmp_run_tracks_a_run_and_says_how_to_open_it(tmp_path):
@@ -70,7 +70,7 @@ def test_teacher_model_flags_reach_the_run_as_tag_and_params(tmp_path):
      "ppmp config field batch_size: expected an integer, got 'big'"),
 ])
 def test_bad_input_is_one_line_and_nonzero_and_records_nothing(tmp_path, args, message):
-    proc = run_cli("run", *args, cwd=tmp_path, timeout=120)
+    proc = run_main("run", *args, cwd=tmp_path)
     assert proc.returncode != 0
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1, proc.stderr

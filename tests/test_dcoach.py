@@ -15,7 +15,7 @@ from agents.dcoach import AUTHORS_DCOACH, DCOACHConfig, corrected_target, is_cor
 from agents.registry import make_agent, resolve_config
 from harness.loop import RunConfig, train
 from harness.tracking import MemoryTracker
-from tests.conftest import run_cli
+from tests.conftest import run_main
 
 ACT = gym.spaces.Box(np.array([-2.0, 0.0], np.float32), np.array([2.0, 1.0], np.float32))
 OBS = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
@@ -136,7 +136,7 @@ def test_all_zero_h_is_exactly_no_feedback():
         assert lz == ln
         assert ("loss/policy" in lz) == (h is not None)
     assert len(with_zero.buffer) == len(with_none.buffer) == 3
-    for p, q in zip(with_zero.policy.parameters(), with_none.policy.parameters()):
+    for p, q in zip(with_zero.policy.parameters(), with_none.policy.parameters(), strict=True):
         assert torch.equal(p, q)
 
 
@@ -158,7 +158,7 @@ def test_sgd_step_and_loss_factor_by_hand():
     a.observe(Transition(obs, p.action, 0.0, obs, False, False, h, p))
     losses = a.update()
     assert losses["loss/policy"] == pytest.approx(float(loss.detach()), rel=1e-6)
-    for b, g, after in zip(before, grads, a.policy.parameters()):
+    for b, g, after in zip(before, grads, a.policy.parameters(), strict=True):
         torch.testing.assert_close(after.detach(), b - 0.05 * g, rtol=1e-5, atol=1e-7)
 
 
@@ -212,8 +212,8 @@ def test_bad_switch_values_name_the_field_and_what_was_expected(store):
         resolve_config("dcoach", {"optimizer": "rmsprop"})
     with pytest.raises(ValueError, match="min_fill must be 0 or more"):
         resolve_config("dcoach", {"min_fill": -1})
-    proc = run_cli("run", "--agent", "dcoach-authors", "--env", "Pendulum-v1", "--set", "init=xavier",
-                   "--episodes", "1", "--tracking-uri", store)
+    proc = run_main("run", "--agent", "dcoach-authors", "--env", "Pendulum-v1", "--set", "init=xavier",
+                    "--episodes", "1", "--tracking-uri", store)
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert "init must be one of fan_in, glorot, got 'xavier'" in proc.stderr.strip().splitlines()[-1]
 

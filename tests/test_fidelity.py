@@ -22,7 +22,7 @@ from harness.loop import train
 from harness.presets import get_preset
 from harness.teachers.base import FeedbackContext
 from harness.teachers.factory import TeacherConfig, make_teacher
-from tests.conftest import TINY, run_cli
+from tests.conftest import TINY, run_cli, run_main
 
 OBS = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 ACT = gym.spaces.Box(np.array([-2.0], np.float32), np.array([2.0], np.float32))
@@ -233,8 +233,9 @@ def test_new_fields_at_their_implicit_value_keep_the_old_cell_key():
                          ("teacher", TeacherConfig)):
         for name in implicit_values(cls):
             old[section].pop(name)
-    for name in implicit_values(RunConfig):  # run-level fields added since (precision, device)
-        old.pop(name)
+    for f in dataclasses.fields(RunConfig):  # run-level fields added since (precision, device), and those
+        if "implicit" in f.metadata or not f.metadata.get("cell_key", True):  # never hashed (checkpoint, preset)
+            old.pop(f.name)
     blob = json.dumps(old, sort_keys=True, separators=(",", ":"), default=str)
     assert cfg.cell_key() == hashlib.sha256(blob.encode()).hexdigest()[:16]
     # the device never enters the key (same result on every device); a precision other than fp32 does
@@ -303,7 +304,7 @@ def test_grid_preset_key_and_unknown_preset(tmp_path):
 # -- CLI ---------------------------------------------------------------------------------------------
 
 def test_cli_preset_and_yaml12_set(tmp_path, store):
-    bad = run_cli("run", "--agent", "ppmp", "--env", "Pendulum-v1", "--preset", "nope", "--tracking-uri", store)
+    bad = run_main("run", "--agent", "ppmp", "--env", "Pendulum-v1", "--preset", "nope", "--tracking-uri", store)
     assert bad.returncode == 2 and "--preset: unknown preset 'nope'" in bad.stderr and "authors" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "mlflow.db").exists()
     ok = run_cli("run", "--agent", "pmp", "--env", "Pendulum-v1", "--episodes", "1", "--max-episode-steps", "10",

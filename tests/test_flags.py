@@ -13,7 +13,7 @@ from harness.cli.flags import flags_of
 from harness.config import RunConfig
 from harness.fields import field_docs
 from harness.teachers.factory import TeacherConfig
-from tests.conftest import run_cli
+from tests.conftest import run_cli, run_main
 
 
 def test_every_run_and_teacher_field_has_a_flag_with_its_docstring_and_default():
@@ -84,7 +84,7 @@ def test_help_lists_every_field_and_the_teach_defaults_are_its_own(capsys, monke
     (["--set", "lr_actor"], "--set expects KEY=VALUE, got 'lr_actor'"),
 ])
 def test_a_bad_flag_is_one_line_naming_the_flag(tmp_path, args, message):
-    proc = run_cli("run", "--agent", "ppmp", "--env", "Pendulum-v1", *args, cwd=tmp_path, timeout=120)
+    proc = run_main("run", "--agent", "ppmp", "--env", "Pendulum-v1", *args, cwd=tmp_path)
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert message in lines[0]

@@ -41,7 +41,8 @@ def filled(name: str, seed: int = 0, steps: int = 60, compute: Compute | None = 
 def assert_same(a, b, names, **tol):
     tol = tol or {"atol": 1e-6, "rtol": 1e-5}
     for name in names:
-        for (n, p), (_, q) in zip(getattr(a, name).named_parameters(), getattr(b, name).named_parameters()):
+        pairs = zip(getattr(a, name).named_parameters(), getattr(b, name).named_parameters(), strict=True)
+        for (n, p), (_, q) in pairs:
             torch.testing.assert_close(p, q, msg=f"{name}.{n}", **tol)
 
 
@@ -61,7 +62,8 @@ def test_fused_update_equals_the_reference_on_a_fixed_sequence_of_batches(name, 
     assert fast.rng.bit_generator.state == slow.rng.bit_generator.state
     # it did learn: every network moved (a test that compares two frozen agents would pass too)
     for n in nets(name):
-        moved = [not torch.equal(p, q) for p, q in zip(getattr(fast, n).parameters(), getattr(before, n).parameters())]
+        pairs = zip(getattr(fast, n).parameters(), getattr(before, n).parameters(), strict=True)
+        moved = [not torch.equal(p, q) for p, q in pairs]
         assert any(moved), n
 
 
@@ -112,7 +114,8 @@ def test_bf16_products_stay_close_to_fp32_with_fp32_master_weights(name):
     assert all(p.dtype == torch.float32 for p in bf16.actor.parameters())
     assert bf16.learner.critic_opt.exp_avg.dtype == torch.float32
     assert_same(fp32, bf16, nets(name), atol=2e-3, rtol=0.05)
-    diff = max(float((p - q).abs().max()) for p, q in zip(fp32.critic.parameters(), bf16.critic.parameters()))
+    pairs = zip(fp32.critic.parameters(), bf16.critic.parameters(), strict=True)
+    diff = max(float((p - q).abs().max()) for p, q in pairs)
     assert diff > 0  # the products really ran in bf16
 
 

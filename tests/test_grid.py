@@ -19,7 +19,7 @@ from mlflow.tracking import MlflowClient
 
 from harness.grid import GridError, load_grid, parse_grid
 from harness.orchestrator import plan, read_state
-from tests.conftest import ROOT, TINY, run_cli
+from tests.conftest import ROOT, TINY, run_cli, run_main
 
 #: Metrics every cell run must have at every episode (README "What a run records").
 PER_EPISODE = {"train/return", "feedback/rate", "feedback/count", "feedback/cumulative", "feedback/errors",
@@ -385,7 +385,8 @@ def test_the_shipped_studies_expand_to_their_documented_cell_counts():
     (lambda t: t.replace("Pendulum-v1, Lunar", "CartPole-v1, Lunar"),
      "g.yaml: envs[0]: env 'CartPole-v1' has a Discrete action space, expected a continuous Box"),
     (lambda t: t.replace("[0.0, 0.1]", "[0.0, 1.5]"), "g.yaml: error_rates[1]: expected a number in [0, 1], got 1.5"),
-    (lambda t: t.replace("[0.0, 0.1]", "[0.0, high]"), "g.yaml: error_rates[1]: expected a number in [0, 1], got 'high'"),
+    (lambda t: t.replace("[0.0, 0.1]", "[0.0, high]"),
+     "g.yaml: error_rates[1]: expected a number in [0, 1], got 'high'"),
     (lambda t: t.replace("seeds: [0, 1]", "seeds: [0, a]"), "g.yaml: seeds[1]: expected an integer >= 0, got 'a'"),
     (lambda t: t.replace("seeds: [0, 1]", "seeds: [-1]"), "g.yaml: seeds[0]: expected an integer >= 0, got -1"),
     (lambda t: t.replace("seeds: [0, 1]", "seeds: [0, 0]"), "g.yaml: seeds: 0 is listed twice"),
@@ -446,7 +447,7 @@ def test_bad_grid_on_the_command_line_is_one_line_exit_2_and_starts_nothing(tmp_
         ([str(path), "--ray-address", "auto"], "--ray-address needs --executor ray"),
         ([str(path), "-j", "0"], "expected a positive integer, got 0"),
     ]:
-        proc = run_cli("grid", *args, *store, cwd=ROOT, timeout=60)
+        proc = run_main("grid", *args, *store)
         lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
         assert proc.returncode == 2 and len(lines) == 1 and message in lines[0], proc.stderr
     assert not (tmp_path / "mlflow.db").exists()

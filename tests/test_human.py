@@ -16,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from itertools import pairwise
 from pathlib import Path
 
 import gymnasium as gym
@@ -198,7 +199,7 @@ def test_teacher_feedback_records_events_and_returns_none_without_keys(window):
     assert [None if h is None else h.tolist() for h in hs] == [[1.0], [1.0], None, [-1.0], [-1.0]]
     assert [(e.episode, e.step, e.h) for e in t.events] == [(1, 0, (1.0,)), (1, 1, (1.0,)), (1, 3, (-1.0,)),
                                                             (1, 4, (-1.0,))]
-    assert all(b.t >= a.t for a, b in zip(t.events, t.events[1:]))
+    assert all(b.t >= a.t for a, b in pairwise(t.events))
     with pytest.raises(ValueError, match="render_mode='rgb_array'"):
         t.attach(gym.make(PENDULUM))
 
@@ -459,7 +460,7 @@ gym.register("HumanTestDrawn-v0", entry_point=_Drawn, max_episode_steps=10)
 def test_bad_teach_input_is_one_line(capsys, tmp_path, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)
     argv = list(TEACH)
-    for flag, value in zip(args[::2], args[1::2]):
+    for flag, value in zip(args[::2], args[1::2], strict=True):
         if flag in argv:
             argv[argv.index(flag) + 1] = value
         else:

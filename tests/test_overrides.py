@@ -17,7 +17,7 @@ from harness.envs import make_env
 from harness.grid import GridError, load_grid
 from harness.loop import Run, train
 from harness.teachers.factory import TeacherConfig
-from tests.conftest import TINY, run_cli
+from tests.conftest import TINY, run_cli, run_main
 
 GRID = {
     "agents": ["ppmp", "ddpg"], "envs": ["Pendulum-v1"], "error_rates": [0.0], "seeds": [0, 1], "episodes": 3,
@@ -93,7 +93,7 @@ def test_a_bad_set_is_one_line_naming_the_key_path(tmp_path, item, message):
 
 
 def test_a_bad_set_on_the_command_line_is_one_line_exit_2_and_stores_nothing(tmp_path):
-    proc = run_cli("grid", str(write(tmp_path / "g.yaml", GRID)), "--set", "seeds=[a]",
+    proc = run_main("grid", str(write(tmp_path / "g.yaml", GRID)), "--set", "seeds=[a]",
                    "--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}")
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
@@ -238,6 +238,6 @@ def test_a_grid_with_a_module_env_id_runs_in_worker_processes(tmp_path):
                                  "register it); supported: Pendulum-v1"),
 ])
 def test_a_missing_module_or_id_is_one_line(tmp_path, env_id, message):
-    proc = run_cli("run", "--agent", "ddpg", "--env", env_id, "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}")
+    proc = run_main("run", "--agent", "ddpg", "--env", env_id, "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}")
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and lines[0].startswith(message), proc.stderr

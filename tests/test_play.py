@@ -161,7 +161,7 @@ def test_play_prints_the_greedy_returns_of_the_trained_agent(store, capsys):
             total += float(r)
         want.append(total)
     lines = out.splitlines()
-    assert lines[:2] == [f"episode reset seed {s}: return {w:.2f}" for s, w in zip((5, 6), want)]
+    assert lines[:2] == [f"episode reset seed {s}: return {w:.2f}" for s, w in zip((5, 6), want, strict=True)]
     assert lines[2] == f"mean return over 2 episodes: {np.mean(want):.2f}"
     assert "Downloading" not in err and "XDG_RUNTIME_DIR" not in err
 

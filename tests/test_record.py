@@ -12,7 +12,7 @@ import pytest
 from harness.provenance import CPU, GIT_COMMIT, current_tags
 from reports.data import load_frame
 from reports.record import PROVENANCE, RECORD_COLUMNS, TABLE, read_record
-from tests.conftest import TINY, run_cli
+from tests.conftest import TINY, run_cli, run_main
 from tests.tiny_grid import Budget, build_grid, tiny_cells
 
 EXPERIMENT = "rec"
@@ -122,7 +122,7 @@ def test_two_records_of_different_envs_join_without_relabelling(recorded, tmp_pa
     (lambda d: _write(d / "t.csv", ""), "not a results record"),
 ])
 def test_what_is_not_a_record_is_a_one_line_error(tmp_path, make, expected):
-    res = run_cli("report", "--from", str(make(tmp_path)), "--out", str(tmp_path / "out"))
+    res = run_main("report", "--from", str(make(tmp_path)), "--out", str(tmp_path / "out"))
     assert res.returncode == 2
     assert expected in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
     assert "Traceback" not in res.stderr
@@ -131,17 +131,17 @@ def test_what_is_not_a_record_is_a_one_line_error(tmp_path, make, expected):
 def test_a_record_with_a_damaged_value_or_provenance_is_a_one_line_error(recorded, tmp_path):
     frame = read_record(recorded["out"]).frame
     frame.astype({"seed": str}).assign(seed="x").to_csv(tmp_path / TABLE, index=False)
-    res = run_cli("report", "--from", str(tmp_path), "--out", str(tmp_path / "out"))
+    res = run_main("report", "--from", str(tmp_path), "--out", str(tmp_path / "out"))
     assert res.returncode == 2 and "a value is not what a results record holds" in res.stderr, res.stderr
     frame.to_csv(tmp_path / TABLE, index=False)
     (tmp_path / PROVENANCE).write_text("{not json")
-    res = run_cli("report", "--from", str(tmp_path), "--out", str(tmp_path / "out"))
+    res = run_main("report", "--from", str(tmp_path), "--out", str(tmp_path / "out"))
     assert res.returncode == 2 and f"{PROVENANCE}: not JSON" in res.stderr, res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
 
 
 def test_record_needs_exactly_one_experiment(recorded, tmp_path):
-    res = run_cli("report", "--from", str(recorded["out"]), "--record", "--out", str(tmp_path / "o"))
+    res = run_main("report", "--from", str(recorded["out"]), "--record", "--out", str(tmp_path / "o"))
     assert res.returncode == 2 and "--record writes one experiment's runs" in res.stderr
     assert not (tmp_path / "o").exists()
 

@@ -229,7 +229,7 @@ def test_run_summary_on_a_hand_made_run():
 
 def test_learning_curve_is_the_pointwise_iqm_of_the_runs():
     frame = pd.DataFrame([{"run_id": r, "episode": e, "v": base + e}
-                          for r, base in zip("abcd", (0.0, 1.0, 2.0, 100.0)) for e in (1, 2, 3)])
+                          for r, base in zip("abcd", (0.0, 1.0, 2.0, 100.0), strict=True) for e in (1, 2, 3)])
     cur = M.curve(frame, "v", reps=300)
     assert cur["episode"].tolist() == [1, 2, 3]
     assert cur["iqm"].tolist() == pytest.approx([1.5 + e for e in (1, 2, 3)])  # the 100-run is trimmed away

@@ -168,3 +168,32 @@ def test_the_paper_grid_documents_every_key_a_grid_file_has():
                          if line.startswith("#"))
     for name in GridSpec.model_fields:
         assert name in comments, name
+
+
+def test_every_field_away_from_its_default_changes_the_cell_key_unless_it_says_it_does_not():
+    # A field that reached flags and files but not the hash would let a resumed grid skip a cell that
+    # differs from the stored one: resolve() writes every field, and cell_key drops only those marked.
+    base = RunConfig(env_id="Pendulum-v1", agent="ppmp")
+    away = {**AWAY, "seed": 3, "episodes": 7, "agent_overrides": {"n_q": 10}, "precision": "bf16",
+            "device": "cuda", "teacher": TeacherConfig(error_rate=0.1)}
+    assert set(away) == {f.name for f in dataclasses.fields(RunConfig)} - {"env_id", "agent"}
+    run = base.resolve(here=False)
+    for f in dataclasses.fields(RunConfig):
+        if f.name in away:
+            changed = dataclasses.replace(base, **{f.name: away[f.name]}).resolve(here=False)
+            if f.metadata.get("cell_key", True) and f.name != "preset":
+                assert changed.key != run.key, f.name
+            elif f.name == "checkpoint" or f.name == "device":
+                assert changed.key == run.key, f.name
+            assert changed.as_dict() != run.as_dict(), f"{f.name} is not in the resolved settings"
+    assert {f.name for f in dataclasses.fields(RunConfig) if not f.metadata.get("cell_key", True)} == {
+        "checkpoint", "preset", "device"}
+    # preset is not hashed by name: what it sets is, so a preset and its switches given by hand are one cell.
+    by_hand = RunConfig(env_id="Pendulum-v1", agent="ppmp", preset="authors").resolve(here=False)
+    from agents.ppmp import PPMPConfig
+    from harness.presets import get_preset
+    fields = get_preset("authors").agent_fields(PPMPConfig)
+    teacher = get_preset("authors").teacher_fields("Pendulum-v1", PPMPConfig)
+    same = RunConfig(env_id="Pendulum-v1", agent="ppmp", agent_overrides=fields,
+                     teacher=TeacherConfig(**teacher)).resolve(here=False)
+    assert same.key == by_hand.key

@@ -61,7 +61,7 @@ def mlflow_runs(tmp_path: Path) -> dict[str, list]:
 
 def records(lengths: list[int], returns: list[float]) -> list[EpisodeRecord]:
     out, total = [], 0
-    for i, (n, ret) in enumerate(zip(lengths, returns), 1):
+    for i, (n, ret) in enumerate(zip(lengths, returns, strict=True), 1):
         total += n
         out.append(EpisodeRecord(i, ret, n, total, 0, 0, 0))
     return out
@@ -124,7 +124,7 @@ def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplica
     procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
     outs = [p.communicate(timeout=240) for p in procs]
-    for p, (_, err) in zip(procs, outs):
+    for p, (_, err) in zip(procs, outs, strict=True):
         assert p.returncode == 0, err
 
     trials = load(tmp_path).get_trials()

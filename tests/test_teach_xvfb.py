@@ -125,8 +125,8 @@ def test_teach_in_an_x_window_takes_held_keys_as_feedback_and_replays_exactly(di
 
     session = load_session(run_id, MlflowTracker(store, "human"))
     steps = [(e.episode - 1) * 40 + e.step for e in session.events]
-    right = [s for s, e in zip(steps, session.events) if list(e.h) == [1.0]]
-    left = [s for s, e in zip(steps, session.events) if list(e.h) == [-1.0]]
+    right = [s for s, e in zip(steps, session.events, strict=True) if list(e.h) == [1.0]]
+    left = [s for s, e in zip(steps, session.events, strict=True) if list(e.h) == [-1.0]]
     assert len(session.events) == len(right) + len(left)
     # a held key is feedback on every step it is held: one unbroken stretch per key, Right before Left
     assert len(right) >= 8 and right == list(range(right[0], right[-1] + 1))

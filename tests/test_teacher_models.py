@@ -40,7 +40,7 @@ def pendulum_obs(rng: np.random.Generator, n: int) -> np.ndarray:
 def drive(t, obs, actions, episode_len=200, returns=None):
     """Ask ``t`` once per step; episodes of ``episode_len`` steps; ``returns(i)`` is episode i's return."""
     out, past = [], ()
-    for n, (o, a) in enumerate(zip(obs, actions)):
+    for n, (o, a) in enumerate(zip(obs, actions, strict=True)):
         episode, step = n // episode_len + 1, n % episode_len
         if step == 0 and episode > 1 and returns is not None:
             past = (*past, returns(episode - 1))
@@ -142,7 +142,7 @@ def test_no_op_model_gives_exactly_the_inner_oracles_feedback(model):
                     returns=lambda i: 0.0)
     assert sum(h is not None for h in plain) > 300
     assert all((p is None and w is None) or (p is not None and w is not None and np.array_equal(p, w))
-               for p, w in zip(plain, wrapped))
+               for p, w in zip(plain, wrapped, strict=True))
 
 
 # -- statistics, >= 10,000 events each -------------------------------------------------------------
@@ -166,7 +166,7 @@ def test_delay_distribution_and_the_pair_it_judges():
     assert np.all(np.abs(counts / n - 1 / 9) < 0.013)  # sd 0.0027 each
     d = 0.125 * 4.0
     events = 0
-    for i, (h, k) in enumerate(zip(hs, ks)):
+    for i, (h, k) in enumerate(zip(hs, ks, strict=True)):
         step = i % 500
         if step < k:
             assert h is None  # nothing k steps back within this episode
@@ -230,12 +230,12 @@ def test_bias_flip_share_and_prefer_share():
     plain = drive(teacher(), obs, actions)
     flipped = teacher({"bias": {"rate": 0.3}})
     hs = drive(flipped, obs, actions)
-    pairs = [(p[0], h[0]) for p, h in zip(plain, hs) if p is not None]
-    assert len(pairs) >= 10_000 and all(h is not None for p, h in zip(plain, hs) if p is not None)
+    pairs = [(p[0], h[0]) for p, h in zip(plain, hs, strict=True) if p is not None]
+    assert len(pairs) >= 10_000 and all(h is not None for p, h in zip(plain, hs, strict=True) if p is not None)
     share = np.mean([h == -p for p, h in pairs])
     assert abs(share - 0.3) < 0.015  # sd about 0.0045
     preferred = drive(teacher({"bias": {"kind": "prefer", "direction": -1, "rate": 0.5}}), obs, actions)
-    pairs = [(p[0], h[0]) for p, h in zip(plain, preferred) if p is not None]
+    pairs = [(p[0], h[0]) for p, h in zip(plain, preferred, strict=True) if p is not None]
     assert all(h == -1 for p, h in pairs if p == -1)
     ups = [h for p, h in pairs if p == 1]
     assert len(pairs) >= 10_000 and abs(np.mean(np.array(ups) == -1) - 0.5) < 0.02

@@ -43,7 +43,7 @@ def test_report_draws_robustness_per_teacher_model_and_keeps_the_other_figures_t
     assert png.is_file() and png.stat().st_size > 10_000 and (out / "robustness_final.png").is_file()
     table = pd.read_csv(out / "teacher_models.csv")
     # 2 agents with a teacher x 3 teachers; ddpg (no teacher) is not a row
-    assert sorted(zip(table["agent"], table["model"])) == sorted(
+    assert sorted(zip(table["agent"], table["model"], strict=True)) == sorted(
         (a, m) for a in ("dcoach", "ppmp") for m in ("oracle", "delay", "lapses"))
     assert (table["runs"] == 2).all()
     assert (table["final_ci_low"] <= table["final_iqm"]).all() and (table["final_iqm"] <= table["final_ci_high"]).all()

@@ -27,7 +27,8 @@ def filled(name: str, seed: int, steps: int = 40):
 
 def assert_same_networks(a, b, names):
     for name in names:
-        for (n, p), (_, q) in zip(getattr(a, name).named_parameters(), getattr(b, name).named_parameters()):
+        pairs = zip(getattr(a, name).named_parameters(), getattr(b, name).named_parameters(), strict=True)
+        for (n, p), (_, q) in pairs:
             torch.testing.assert_close(p, q, atol=2e-6, rtol=1e-5, msg=f"{name}.{n}")
 
 
@@ -39,12 +40,12 @@ def test_batched_update_equals_each_seed_alone(name):
     for _ in range(4):
         expected = [a.update() for a in alone]
         got = batch.update([True, True, True])
-        for e, g in zip(expected, got):
+        for e, g in zip(expected, got, strict=True):
             assert set(e) == set(g)
             for k in e:
                 assert g[k] == pytest.approx(e[k], rel=1e-4, abs=1e-6)
     nets = NETS + (["predictor"] if name == "ppmp" else [])
-    for a, b in zip(alone, together):
+    for a, b in zip(alone, together, strict=True):
         assert_same_networks(a, b, nets)
         # acting reads the stacked weights: the same proposal from the same state
         obs = np.full(3, 0.2, np.float32)
@@ -92,7 +93,7 @@ def test_seeds_in_lockstep_log_what_each_seed_logs_alone(agent):
     configs = cells(agent)
     vec_trackers = [MemoryTracker() for _ in configs]
     together = train_seeds(configs, vec_trackers)
-    for config, result, vt in zip(configs, together, vec_trackers):
+    for config, result, vt in zip(configs, together, vec_trackers, strict=True):
         at = MemoryTracker()
         alone = train(config, at)
         np.testing.assert_allclose(result.train_returns, alone.train_returns, **CLOSE)
@@ -114,7 +115,7 @@ def test_seeds_whose_episodes_end_at_different_times():
     together = train_seeds(configs)
     lengths = [[r.steps for r in res.records] for res in together]
     assert len({sum(x) for x in lengths}) > 1  # the seeds really did run out of step
-    for config, result in zip(configs, together):
+    for config, result in zip(configs, together, strict=True):
         np.testing.assert_allclose(result.train_returns, train(config).train_returns, **CLOSE)
 
 

@@ -139,7 +139,7 @@ def _print_plan(rows, experiment: str, uri: str, workers: int) -> None:
                      + ([model_label(t.model)] if models else []))
     widths = [max(len(r[i]) for r in table) for i in range(len(header))]
     for r in table:
-        print("  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
+        print("  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip())
     counts = {s: sum(1 for _, st in rows if st == s) for s in ("done", "failed", "new")}
     steps: dict[str, int] = {}
     for cell, status in rows:

@@ -59,7 +59,7 @@ def handle(args: argparse.Namespace) -> int:
                     returns = play(agent, env, seeds, ckpt.max_episode_steps, on_frame=writer.append)
         finally:
             env.close()
-        for s, ret in zip(seeds, returns):
+        for s, ret in zip(seeds, returns, strict=True):
             print(f"episode reset seed {s}: return {ret:.2f}")
         print(f"mean return over {len(returns)} episodes: {sum(returns) / len(returns):.2f}")
         err = sys.stderr

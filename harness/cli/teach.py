@@ -182,8 +182,10 @@ def _replay(args: argparse.Namespace) -> int:
     print(f"replayed {n} of {session.episodes_finished} episodes of {session.participant}'s session into run "
           f"{run_id}: returns {'identical to' if same else 'DIFFER from'} the recording", file=sys.stderr)
     if not same:
-        first = next((i for i, (a, b) in enumerate(zip(result.train_returns, session.returns)) if a != b),
-                     len(session.returns))
+        # A replay cut short differs in length: the first difference is then where it stopped.
+        pairs = zip(result.train_returns, session.returns, strict=False)
+        shorter = min(len(result.train_returns), len(session.returns))
+        first = next((i for i, (a, b) in enumerate(pairs) if a != b), shorter)
         print(f"first difference at episode {first + 1}", file=sys.stderr)
         return 1
     return 0

@@ -116,7 +116,7 @@ def fit_quit(logs: Sequence[EpisodeLog], window: int = 1) -> QuitFit:
     if not candidates:
         raise ValueError("no run quit after its window filled: nothing to fit the quit threshold to")
     counts = np.array([sum(b.low < t <= b.high for b in bounds) for t in candidates])
-    tied = [t for t, c in zip(candidates, counts) if c == counts.max()]
+    tied = [t for t, c in zip(candidates, counts, strict=True) if c == counts.max()]
     return QuitFit(float(np.median(tied)), window, int(counts.max()), len(bounds))
 
 
