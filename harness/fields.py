@@ -59,6 +59,14 @@ def range_of(f: dataclasses.Field) -> Range | None:
     return f.metadata.get("range")
 
 
+def field_range(cls: type, name: str) -> Range:
+    """The declared range of the dataclass field ``cls.name`` (which must declare one)."""
+    bounds = range_of(next(f for f in dataclasses.fields(cls) if f.name == name))
+    if bounds is None:
+        raise TypeError(f"{cls.__name__}.{name} declares no range")
+    return bounds
+
+
 def out_of_range(config: Any) -> tuple[str, str] | None:
     """The first field of a dataclass instance whose value is outside its ``Range``, as (name, message);
     None when every value is inside (or None)."""

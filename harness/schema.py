@@ -24,7 +24,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 
 from harness import yaml12
 from harness.config import ConfigError, RunConfig, file_settings
-from harness.fields import Range, field_docs, range_of
+from harness.fields import Range, field_docs, field_range, range_of
 from harness.setpath import Assignment, SetError, apply_sets, parse_set
 from harness.teachers.errors import ERROR_MODELS
 from harness.teachers.factory import TEACHER_KINDS, TeacherConfig
@@ -64,16 +64,10 @@ def ranged(bounds: Range, as_given: bool = False) -> Any:
     return Annotated[Any, AfterValidator(check)]
 
 
-def _range(cls: type, name: str) -> Range:
-    bounds = range_of(next(f for f in dataclasses.fields(cls) if f.name == name))
-    assert bounds is not None, f"{cls.__name__}.{name} declares no range"
-    return bounds
-
-
 #: An error rate: TeacherConfig.error_rate's range, [0, 1].
-Probability = ranged(_range(TeacherConfig, "error_rate"))
+Probability = ranged(field_range(TeacherConfig, "error_rate"))
 #: A master seed: RunConfig.seed's range, an integer >= 0.
-Seed = ranged(_range(RunConfig, "seed"))
+Seed = ranged(field_range(RunConfig, "seed"))
 #: An int or a float, kept as given.
 Number = Annotated[Any, AfterValidator(_number)]
 

@@ -40,8 +40,8 @@ from pydantic import AfterValidator, BeforeValidator, Field
 
 from agents.registry import coerce_field, config_fields, get_entry
 from harness import names as N
-from harness.config import ConfigError, RunConfig, file_settings
-from harness.fields import Range, range_of
+from harness.config import ConfigError, RunConfig
+from harness.fields import field_range
 from harness.loop import EpisodeRecord, run_name, run_tags, train
 from harness.presets import get_preset
 from harness.schema import Number, Strict, TeacherSpec, load_file, settings_model, settings_of
@@ -69,7 +69,7 @@ def _none_is_empty(value: Any) -> Any:
 
 
 #: A master seed's range (RunConfig.seed's).
-_SEED = next(range_of(f) for f in dataclasses.fields(RunConfig) if f.name == "seed") or Range(0, integer=True)
+_SEED = field_range(RunConfig, "seed")
 
 
 def _seeds(value: Any) -> tuple[int, ...]:
@@ -436,9 +436,8 @@ class StudyConfig:
         """
         # A run setting other than max_episode_steps is recorded only away from its default, so the
         # studies stored before it was a key resume.
-        defaults = {f.name: f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
-                    for f in file_settings()} | STUDY_SETTINGS
-        settings = {k: v for k, v in self.settings.items() if k != "max_episode_steps" and v != defaults.get(k)}
+        settings = {k: v for k, v in self.settings.items() if k != "max_episode_steps"
+                    and v != RunSection.model_fields[k].get_default(call_default_factory=True)}
         return json.loads(json.dumps({
             "env": self.env_id, "agent": self.agent, "budget_steps": self.budget_steps,
             "max_episode_steps": self.max_episode_steps, "seeds": list(self.seeds),
