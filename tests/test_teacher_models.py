@@ -82,8 +82,9 @@ def test_config_without_model_keeps_its_cell_key():
         for name, value in implicit_values(cls).items():
             if resolved[section].get(name, value) == value:
                 resolved[section].pop(name, None)
-    for name in implicit_values(RunConfig):  # env_kwargs, precision, device: at their defaults here
-        resolved.pop(name)
+    for f in dataclasses.fields(RunConfig):  # env_kwargs, precision, device at their defaults here; checkpoint
+        if "implicit" in f.metadata or not f.metadata.get("cell_key", True):  # and preset never hashed
+            resolved.pop(f.name)
     assert config.cell_key() == cell_key(resolved)
     with_model = dataclasses.replace(config, teacher=TeacherConfig(model={"delay": 8}))
     assert with_model.cell_key() != config.cell_key()
