@@ -36,6 +36,7 @@ from harness.schema import (
     read_text,
     settings_model,
     settings_of,
+    settings_problem,
 )
 from harness.teachers.factory import TeacherConfig
 
@@ -271,7 +272,7 @@ def _validate(spec: GridSpec) -> _Checked:
     episodes = _episodes(spec)
     _check_partial(spec)
     agent_overrides, agent_env_overrides, env_overrides = _overrides(spec)
-    _check_settings(spec, settings_of(spec), "")
+    _check_settings(settings_of(spec), "", spec.envs)
     variants = _variants(spec)
     teacher_models = _teacher_models(spec)
     return _Checked(episodes, agent_overrides, agent_env_overrides, env_overrides, variants, teacher_models)
@@ -404,19 +405,11 @@ def _cell(spec: GridSpec, checked: _Checked, env_id: str, agent: str, seed: int,
     return Cell(run, episodes * _step_limit(env_id, config.max_episode_steps), variant[0] if variant else None)
 
 
-def _check_settings(spec: GridSpec, settings: dict[str, Any], where: str, envs: list[str] | None = None) -> None:
-    """The run settings that name something (``preset``, ``env_kwargs``), checked at their key path; the
-    rest are checked when each cell resolves."""
-    from harness.envs import check_env_id
-
-    if "preset" in settings:
-        _check_preset(settings["preset"], f"{where}preset")
-    kwargs = settings.get("env_kwargs")
-    for env_id in (envs or spec.envs) if kwargs else []:
-        try:
-            check_env_id(env_id, kwargs)
-        except ValueError as exc:
-            raise _PathError(f"{where}env_kwargs", str(exc)) from None
+def _check_settings(settings: dict[str, Any], where: str, envs: list[str]) -> None:
+    """The run settings that name something (``preset``, ``env_kwargs``), at their key path below ``where``."""
+    bad = settings_problem(settings, envs)
+    if bad is not None:
+        raise _PathError(f"{where}{bad[0]}", bad[1])
 
 
 def _check_preset(name: str | None, where: str) -> None:
@@ -590,7 +583,7 @@ def _overrides(spec: GridSpec) -> tuple[dict[str, dict[str, Any]], dict[tuple[st
             else:
                 msg = describe(exc, EnvOverrides).split(": ", 1)[1]
             raise _PathError(f"{where}.{sub}", msg) from None
-        _check_settings(spec, settings_of(env_over[key], only_set=True), f"{where}.", [key])
+        _check_settings(settings_of(env_over[key], only_set=True), f"{where}.", [key])
     return agent_over, agent_env_over, env_over
 
 

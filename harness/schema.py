@@ -127,6 +127,26 @@ def settings_of(model: BaseModel, only_set: bool = False) -> dict[str, Any]:
             if not only_set or f.name in model.model_fields_set}
 
 
+def settings_problem(settings: Mapping[str, Any], envs: Iterable[str]) -> tuple[str, str] | None:
+    """The first run setting that names something unknown, as (key, message): a ``preset`` that does not
+    exist, or ``env_kwargs`` one of ``envs`` cannot be made with. The other settings are checked when
+    each run resolves; None when nothing is wrong."""
+    from harness.envs import check_env_id
+    from harness.presets import get_preset
+
+    if settings.get("preset") is not None:
+        try:
+            get_preset(settings["preset"])
+        except ValueError as exc:
+            return "preset", str(exc)
+    for env_id in envs if settings.get("env_kwargs") else ():
+        try:
+            check_env_id(env_id, settings["env_kwargs"])
+        except ValueError as exc:
+            return "env_kwargs", str(exc)
+    return None
+
+
 class _TeacherSpec(Strict):
     """A synthetic teacher as a file gives it (TeacherConfig's fields; unset ones keep its defaults)."""
 

@@ -43,8 +43,7 @@ from harness import names as N
 from harness.config import ConfigError, RunConfig
 from harness.fields import field_range
 from harness.loop import EpisodeRecord, run_name, run_tags, train
-from harness.presets import get_preset
-from harness.schema import Number, Strict, TeacherSpec, load_file, settings_model, settings_of
+from harness.schema import Number, Strict, TeacherSpec, load_file, settings_model, settings_of, settings_problem
 from harness.setpath import Assignment
 from harness.teachers.factory import TeacherConfig
 from harness.teachers.models import ModelError
@@ -484,16 +483,9 @@ def _resolve(spec: StudyFile) -> StudyConfig:
     except ValueError as exc:
         raise StudyConfigError(f"run.env: {exc}") from None
     settings = settings_of(run)
-    if settings["env_kwargs"]:
-        try:
-            check_env_id(run.env, settings["env_kwargs"])
-        except ValueError as exc:
-            raise StudyConfigError(f"run.env_kwargs: {exc}") from None
-    if settings["preset"] is not None:
-        try:
-            get_preset(settings["preset"])
-        except ValueError as exc:
-            raise StudyConfigError(f"run.preset: {exc}") from None
+    bad = settings_problem(settings, [run.env])
+    if bad is not None:
+        raise StudyConfigError(f"run.{bad[0]}: {bad[1]}")
     for name, value in run.overrides.items():
         try:
             coerce_field(run.agent, name, value)  # checked; kept as written (the fingerprint records it)
