@@ -25,12 +25,12 @@ import sys
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from multiprocessing.connection import wait
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from harness.grid import Cell
 from harness.threads import one_torch_thread
@@ -172,6 +172,46 @@ def _run_cells(cells: Sequence[Cell], emit: EventSink, alive: Callable[[], bool]
         emit(Done(key, error, time.perf_counter() - start))
 
 
+class TaskSource(Protocol):
+    """Where an executor takes its tasks from as workers come free: a grid's fixed list (``TaskQueue``),
+    or a study that makes a trial's next seed once the one before it is in (harness/study/engine.py)."""
+
+    def next_task(self) -> Task | None:
+        """The next task to run now, or None: none now (the executor asks again after the next event)
+        or none ever (``exhausted``)."""
+        ...
+
+    def requeue(self, task: Task) -> None:
+        """Take back the cells a dead worker never started (they run first, elsewhere)."""
+        ...
+
+    @property
+    def exhausted(self) -> bool:
+        """No task is left and none will come."""
+        ...
+
+
+class TaskQueue:
+    """A fixed list of tasks, run in order (a grid's cells)."""
+
+    def __init__(self, tasks: Iterable[Task]) -> None:
+        self.pending = deque(tasks)
+
+    def next_task(self) -> Task | None:
+        return self.pending.popleft() if self.pending else None
+
+    def requeue(self, task: Task) -> None:
+        self.pending.appendleft(task)
+
+    @property
+    def exhausted(self) -> bool:
+        return not self.pending
+
+
+def as_source(tasks: Sequence[Task] | TaskSource) -> TaskSource:
+    return TaskQueue(tasks) if isinstance(tasks, Sequence) else tasks
+
+
 class ExecutorError(RuntimeError):
     """The executor cannot start (Ray missing, cluster unreachable); one line."""
 
@@ -184,10 +224,13 @@ class Executor(abc.ABC):
     """local or ray (recorded on the parent run)."""
 
     @abc.abstractmethod
-    def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
+    def run(self, tasks: Sequence[Task] | TaskSource, on_event: EventSink, on_tick: Callable[[], None]) -> None:
         """Run every task; call ``on_event`` in this thread for each event (in order per cell) and
         ``on_tick`` about twice a second. A cell whose worker died gets a ``Done`` with the reason.
-        On KeyboardInterrupt the workers are stopped and the interrupt re-raised."""
+        On KeyboardInterrupt the workers are stopped and the interrupt re-raised.
+
+        A ``TaskSource`` is asked for a task whenever a worker is free; the run ends when it is
+        exhausted, or when no task is running and it has none to give (nothing could make one)."""
 
 
 class _Ledger:
@@ -257,36 +300,53 @@ class _Slot:
 
 
 class _Pool:
-    """The live worker processes of one ``LocalExecutor.run``, the tasks still to hand out, and the ledger.
+    """The live worker processes of one ``LocalExecutor.run``, where their tasks come from, and the ledger.
 
-    One worker per slot; a slot leaves the pool when its worker is told to stop
-    (nothing left to run) or dies. A dead worker's unstarted cells go back to the
-    front of the queue and a fresh worker takes its place.
+    One worker per slot, started when there is a task for it; a worker whose source has no task now
+    waits idle, and is told to stop once the source is exhausted. A slot leaves the pool when its
+    worker stops or dies. A dead worker's unstarted cells go back to the source, to run first.
     """
 
-    def __init__(self, ctx: Any, tasks: Sequence[Task], on_event: EventSink) -> None:
-        self.ctx, self.on_event = ctx, on_event
-        self.pending = deque(tasks)
+    def __init__(self, ctx: Any, source: TaskSource, on_event: EventSink, workers: int) -> None:
+        self.ctx, self.source, self.on_event, self.workers = ctx, source, on_event, workers
         self.slots: list[_Slot] = []
         self.ledger = _Ledger()
 
-    def start_worker(self) -> None:
-        """Spawn a worker and give it the next task."""
+    @property
+    def busy(self) -> bool:
+        return any(slot.task is not None for slot in self.slots)
+
+    def fill(self) -> None:
+        """Give idle workers the source's tasks, start workers for the rest (up to ``workers``), and
+        stop the idle ones once no task will come."""
+        for slot in [s for s in self.slots if s.task is None]:
+            if not self.assign(slot):
+                break
+        while len(self.slots) < self.workers and (task := self.source.next_task()) is not None:
+            self.start_worker(task)
+        if self.source.exhausted or not self.busy:
+            for slot in [s for s in self.slots if s.task is None]:
+                slot.conn.send(None)  # stop
+                self.retire(slot)
+
+    def start_worker(self, task: Task) -> None:
+        """Spawn a worker and give it ``task``."""
         mine, theirs = self.ctx.Pipe(duplex=True)
         proc = self.ctx.Process(target=_worker_main, args=(theirs, os.getpid()),
                                 name=f"ppmp-grid-worker-{len(self.slots)}", daemon=True)
         proc.start()
         theirs.close()
-        slot = _Slot(proc, mine)
+        slot = _Slot(proc, mine, task)
         self.slots.append(slot)
-        self.assign(slot)
+        mine.send(task)
 
-    def assign(self, slot: _Slot) -> None:
-        """Send the slot's worker the next task, or None (stop) when there is none."""
-        slot.task = self.pending.popleft() if self.pending else None
-        slot.conn.send(slot.task)  # None: stop
+    def assign(self, slot: _Slot) -> bool:
+        """Send the slot's idle worker the source's next task; False when the source has none now."""
+        slot.task = self.source.next_task()
         if slot.task is None:
-            self.retire(slot)
+            return False
+        slot.conn.send(slot.task)
+        return True
 
     def retire(self, slot: _Slot) -> None:
         self.slots.remove(slot)
@@ -304,9 +364,7 @@ class _Pool:
         log.info("%s", why)
         rest = self.ledger.salvage(slot.task, why, self.on_event)
         if rest is not None:
-            self.pending.appendleft(rest)
-        if self.pending:
-            self.start_worker()
+            self.source.requeue(rest)
 
     def read(self, slot: _Slot) -> None:
         """Everything the worker has sent; its death if the pipe is closed or garbled."""
@@ -317,8 +375,7 @@ class _Pool:
                 self.died(slot)
                 return
             if isinstance(event, _TaskDone):
-                slot.task = None
-                self.assign(slot)
+                slot.task = None  # idle: the next fill() gives it a task, or stops it
             else:
                 self.ledger.see(event)
                 self.on_event(event)
@@ -367,15 +424,15 @@ class LocalExecutor(Executor):
             raise ExecutorError(f"-j must be at least 1, got {workers}")
         self.workers = workers
 
-    def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
+    def run(self, tasks: Sequence[Task] | TaskSource, on_event: EventSink, on_tick: Callable[[], None]) -> None:
         # spawn, not fork: the grid process holds a store connection and threads (same on every OS).
-        pool = _Pool(mp.get_context("spawn"), tasks, on_event)
+        pool = _Pool(mp.get_context("spawn"), as_source(tasks), on_event, self.workers)
         try:
-            for _ in range(min(self.workers, len(pool.pending))):
-                pool.start_worker()
+            pool.fill()
             last_tick = 0.0
             while pool.slots:
                 pool.serve(timeout=0.2)
+                pool.fill()
                 if time.monotonic() - last_tick >= 0.5:
                     on_tick()
                     last_tick = time.monotonic()
@@ -443,8 +500,9 @@ class RayExecutor(Executor):
             raise ExecutorError(f"cannot start {where}: {first}") from None
         self._owns_ray = True
 
-    def run(self, tasks: Sequence[Task], on_event: EventSink, on_tick: Callable[[], None]) -> None:
+    def run(self, tasks: Sequence[Task] | TaskSource, on_event: EventSink, on_tick: Callable[[], None]) -> None:
         ray = self.ray
+        source = as_source(tasks)
         self._connect()
         inflight: dict[Any, Task] = {}
         events = None
@@ -459,13 +517,13 @@ class RayExecutor(Executor):
             here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
             events = Queue(actor_options={"num_cpus": 0, "scheduling_strategy": here})
             remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
-            pending = deque(tasks)
             ledger = _Ledger()
             last_tick = 0.0
-            while pending or inflight:
-                while pending and len(inflight) < self.workers:
-                    task = pending.popleft()
+            while True:
+                while len(inflight) < self.workers and (task := source.next_task()) is not None:
                     inflight[remote.remote(task, events)] = task
+                if not inflight:
+                    break  # the source is exhausted, or has nothing to give with nothing running
                 _drain(events, ledger, on_event, 0.2)
                 ready, _ = ray.wait(list(inflight), num_returns=len(inflight), timeout=0)
                 if ready:
@@ -473,7 +531,7 @@ class RayExecutor(Executor):
                 for ref in ready:
                     rest = self._collect(ref, inflight.pop(ref), ledger, on_event)
                     if rest is not None:
-                        pending.appendleft(rest)
+                        source.requeue(rest)
                 if time.monotonic() - last_tick >= 0.5:
                     on_tick()
                     last_tick = time.monotonic()

@@ -80,7 +80,7 @@ EXECUTOR = "executor"
 WORKERS = "workers"
 """Parallel workers of the grid."""
 
-# -- Optuna studies (studies/sensitivity.py, studies/distributed.py) -------------------------------
+# -- Optuna studies (harness/study/) ----------------------------------------------------------------
 
 OPTUNA_STUDY = "optuna.study"
 """The study's name, on its study, trial and seed runs."""

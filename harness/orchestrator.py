@@ -185,22 +185,33 @@ class NullObserver:
 
 
 class CellWriter:
-    """Replays workers' events onto one MLflow child run per cell (the store's only writer)."""
+    """Replays workers' events onto one MLflow child run per cell (the store's only writer).
+
+    A grid's cells are known at the start and sit under its parent run; a study's seeds come one by
+    one, each under its trial's run (``expect``).
+    """
 
     def __init__(self, tracker: MlflowTracker, parent_run_id: str, cells: dict[str, Cell],
                  imports: tuple[str, ...] = ()) -> None:
         self.tracker, self.parent_run_id, self.cells = tracker, parent_run_id, cells
         # a cell's agent or env may come from the grid's imports: ppmp play needs them to rebuild it
         self.extra_tags = {N.IMPORTS: ",".join(imports)} if imports else {}
+        self.parents: dict[str, str] = {}
+        """cell key -> its parent run, where it is not ``parent_run_id``."""
         self.runs: dict[str, MlflowRun] = {}
         self.run_ids: dict[str, str] = {}
         """cell key -> the run id of each cell that finished here."""
         self.finished: list[Cell] = []
         self.failed: list[Cell] = []
 
+    def expect(self, cell: Cell, parent_run_id: str) -> None:
+        """A cell made after the start, its run to go under ``parent_run_id``."""
+        self.cells[cell.key] = cell
+        self.parents[cell.key] = parent_run_id
+
     def _open(self, cell: Cell, worker: str) -> MlflowRun:
         run = self.tracker.start_run(cell.name, {**cell.tags(), **self.extra_tags, N.GRID_WORKER: worker},
-                                     self.parent_run_id)
+                                     self.parents.get(cell.key, self.parent_run_id))
         self.runs[cell.key] = run
         return run
 

@@ -1,6 +1,6 @@
 """File models and their errors: one YAML reader, one ``--set``, one one-line message for every file.
 
-Grid files (harness/grid.py) and study files (studies/sensitivity.py) are
+Grid files (harness/grid.py) and study files (harness/study/config.py) are
 pydantic models built on ``Strict``. ``load_file`` reads a file as YAML 1.2
 (harness/yaml12.py), applies ``--set KEY.PATH=VALUE`` items at the file's key
 paths (harness/setpath.py), validates the result against a model and raises a

@@ -1,6 +1,6 @@
 """Sensitivity study outputs: the trials table, the paper's sensitivity figure, importances, slices.
 
-Input is an Optuna study plus its trials table (studies.sensitivity.trials_frame);
+Input is an Optuna study plus its trials table (harness.study.tables.trials_frame);
 files are written atomically (temp file + rename) because several study
 workers may finish at the same time and each writes the full picture.
 """

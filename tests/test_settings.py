@@ -16,8 +16,8 @@ from harness.config import ConfigError, RunConfig, file_settings
 from harness.fields import Range, field_docs
 from harness.grid import EnvOverrides, GridError, GridSpec, parse_grid
 from harness.schema import Strict, describe, model_of
+from harness.study import config as S
 from harness.teachers.factory import TeacherConfig
-from studies import sensitivity as S
 from tests.conftest import ROOT, TINY
 
 #: A value away from the default for every run setting a file may give. A new RunConfig field fails the

@@ -17,12 +17,14 @@ import yaml
 from mlflow.tracking import MlflowClient
 from optuna.trial import TrialState
 
+from harness.executors import LocalExecutor
 from harness.loop import EpisodeRecord
 from harness.provenance import GIT_COMMIT, current_commit
+from harness.study import config as S
+from harness.study import storage as D
+from harness.study.engine import run_study
 from harness.tracking import MlflowTracker
 from ppmp.cli import main as ppmp
-from studies import distributed as D
-from studies import sensitivity as S
 from tests.conftest import ROOT, TINY, run_cli
 
 #: PPMP's N_Q x N_P, scaled to the tiny budgets below (100 steps = 5 episodes of 20).
@@ -139,6 +141,49 @@ def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplica
     assert {r.info.run_id for r in runs["trial"]} == {t.user_attrs["mlflow_run_id"] for t in trials}
 
 
+#: Put on PYTHONPATH as sitecustomize.py, it makes every Python process of a command (spawned workers
+#: included) note its pid, and each SQLite database it connects to, in PPMP_TEST_AUDIT_DIR.
+AUDIT_HOOK = """
+import os, sys
+_DIR = os.environ["PPMP_TEST_AUDIT_DIR"]
+
+def _hook(event, args):
+    if event == "sqlite3.connect":
+        with open(os.path.join(_DIR, f"{os.getpid()}.connect"), "a") as fh:
+            fh.write(f"{args[0]}\\n")
+
+sys.addaudithook(_hook)
+open(os.path.join(_DIR, f"{os.getpid()}.started"), "w").close()
+"""
+
+
+def test_a_study_process_alone_writes_the_stores_its_workers_only_train(tmp_path):
+    """`ppmp study -j 2`: the seeds train in two worker processes, and no process but the study's own
+    ever connects to the MLflow store or the Optuna storage (a Python audit hook in every process)."""
+    config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]}, study={"seeds": 2})
+    (tmp_path / "hook").mkdir()
+    (tmp_path / "hook" / "sitecustomize.py").write_text(AUDIT_HOOK)
+    audit = tmp_path / "audit"
+    audit.mkdir()
+    env = {**os.environ, "PPMP_TEST_AUDIT_DIR": str(audit),
+           "PYTHONPATH": os.pathsep.join([str(tmp_path / "hook"), str(ROOT)])}
+    proc = subprocess.Popen([sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "2",
+                             *store_args(tmp_path)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+
+    started = {int(p.stem) for p in audit.glob("*.started")}
+    connected = {int(p.stem): p.read_text() for p in audit.glob("*.connect")}
+    assert proc.pid in started and proc.pid in connected  # the hook ran in the study process
+    runs = mlflow_runs(tmp_path)
+    assert len(runs["trial"]) == 2 and len(runs["seed"]) == 4
+    workers = {int(r.data.tags["grid_worker"].rsplit(":", 1)[1]) for r in runs["seed"]}
+    assert len(workers) == 2 and workers <= started - {proc.pid}  # the seeds trained in two other processes
+    writers = {pid for pid, dbs in connected.items() if "mlflow.db" in dbs or "optuna.db" in dbs}
+    assert writers == {proc.pid}, {pid: connected[pid] for pid in writers}
+
+
 def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
     """A recorded trial whose running mean is 0 (Pendulum returns are negative): the next one is pruned.
 
@@ -154,7 +199,7 @@ def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
         params={"lr_actor": 1e-4}, distributions={"lr_actor": optuna.distributions.FloatDistribution(1e-4, 1e-3)},
         value=0.0, intermediate_values={0: 0.0, 1: 0.0, 2: 0.0}))
     tracker = MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity")
-    report = D.run_worker(config, url, tracker)
+    report = run_study(config, url, tracker, LocalExecutor(1))
 
     assert report.trials == [(1, "PRUNED", None)]  # the other grid point, pruned after its first seed
     pruned = load(tmp_path).trials[1]
@@ -171,7 +216,7 @@ def test_a_failed_grid_point_is_run_again_and_not_counted(tmp_path):
     study = D.open_study(config, D.open_storage(url), url, D.StudyLock(url, config.name))
     study.add_trial(optuna.trial.create_trial(
         state=TrialState.FAIL, params={"n_q": 60}, distributions={"n_q": optuna.distributions.IntDistribution(30, 60)}))
-    D.run_worker(config, url, MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"))
+    run_study(config, url, MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"), LocalExecutor(1))
     trials = load(tmp_path).get_trials()
     assert [t.state for t in trials] == [TrialState.FAIL, TrialState.COMPLETE, TrialState.COMPLETE]
     assert sorted(t.params["n_q"] for t in trials[1:]) == [30, 60]
@@ -207,7 +252,9 @@ def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_p
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
     assert sorted(t.params["n_q"] for t in complete) == [30, 60]
     runs = mlflow_runs(tmp_path)
-    assert all(r.info.status != "RUNNING" for rs in runs.values() for r in rs if r.data.tags["ppmp.kind"] != "study")
+    left = [(r.info.run_name, r.data.tags["ppmp.kind"]) for rs in runs.values() for r in rs
+            if r.data.tags["ppmp.kind"] != "study" and r.info.status == "RUNNING"]
+    assert not left
 
 
 @pytest.mark.parametrize("space, study, message", [
@@ -272,8 +319,8 @@ def test_random_trials_are_seeded_by_trial_number(tmp_path):
     for name in ("a", "b"):
         config = S.load_config(write_config(tmp_path / f"{name}.yaml", space=space, run={"budget_steps": 20},
                                             study={"name": name, "sampler": "random", "trials": 2, "seeds": 1}))
-        D.run_worker(config, f"sqlite:///{tmp_path / 'optuna.db'}",
-                     MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"))
+        run_study(config, f"sqlite:///{tmp_path / 'optuna.db'}",
+                  MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"), LocalExecutor(1))
         drawn.append([t.params for t in load(tmp_path, name).trials])
     assert drawn[0] == drawn[1]
     assert drawn[0][0] != drawn[0][1]

@@ -18,10 +18,10 @@ from agents.ppmp import PPMPConfig
 from agents.registry import coerce_field, resolve_config
 from harness.config import RunConfig
 from harness.grid import parse_grid
+from harness.study import config as S
+from harness.study import storage as D
 from harness.teachers.factory import TeacherConfig
 from ppmp.cli import main as ppmp
-from studies import distributed as D
-from studies import sensitivity as S
 from tests.conftest import ROOT, TINY
 
 

@@ -5,17 +5,16 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
-import time
 from pathlib import Path
 
 from ppmp.cli.commands import COMMANDS
-from ppmp.cli.common import CliError, add_store_options, one_torch_thread, port_number, positive_int, progress_bar
+from ppmp.cli.common import CliError, add_store_options, port_number, positive_int, progress_bar
 
 DEFAULT_OUT = Path("reports/figures/sensitivity")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from studies.study_options import SAMPLERS  # startup time: not studies.sensitivity (Optuna, torch)
+    from harness.study.options import SAMPLERS  # startup time: not harness.study.config (Optuna, torch)
 
     p = sub.add_parser("study", help=COMMANDS["study"].help,
                        description="Run (or join) an Optuna study whose trials train an agent over several "
@@ -37,8 +36,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--budget-steps", type=positive_int, default=None,
                    help="env steps the objective averages over (default: the config's; the paper: 15000)")
     p.add_argument("-j", "--jobs", type=positive_int, default=None,
-                   help="worker processes started here (default: the CPU count, at most the trial cap; more can "
-                        "join from anywhere with the same --storage)")
+                   help="workers training this process's trials (default: the CPU count, at most the trial cap; "
+                        "ray: the cluster's CPUs); more processes can join from anywhere with the same --storage")
+    p.add_argument("--executor", choices=["local", "ray"], default="local",
+                   help="where the seeds train, as for ppmp grid: local worker processes, or Ray tasks "
+                        "(pip install '.[ray]'); this process alone writes the store")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster to use, e.g. ray://head:10001 or auto (default: start a local Ray)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT,
                    help=f"folder for trials.csv and the figures (default: {DEFAULT_OUT})")
     p.add_argument("--report-only", action="store_true", help="run no trial; write the outputs of the stored study")
@@ -52,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def config_file(args: argparse.Namespace) -> Path:
     """FILE, or the deprecated --config FILE (with a note on stderr), or the default study."""
-    from studies.study_options import DEFAULT_CONFIG  # as register()'s import of studies.study_options
+    from harness.study.options import DEFAULT_CONFIG  # as register()'s import of harness.study.options
 
     if args.config is not None:
         if args.file is not None:
@@ -71,9 +75,11 @@ def worker_count(jobs: int | None, trial_cap: int) -> int:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from studies import distributed as D  # startup time: not for --help (Optuna, torch)
-    from studies import sensitivity as S
+    from harness.study import config as S  # startup time: not for --help (Optuna, torch)
+    from harness.study import storage as D
 
+    if args.ray_address and args.executor != "ray":
+        raise CliError("--ray-address needs --executor ray")
     args.file, args.config = config_file(args), None  # the note once, and _finish names the file again
     config = S.load_config(args.file, args.set, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
                            seeds=args.seeds, budget_steps=args.budget_steps)
@@ -88,20 +94,19 @@ def handle(args: argparse.Namespace) -> int:
         tracker = MlflowTracker(args.tracking_uri, args.experiment)
         return _finish(args, config, study, storage_url, tracker, errors=[])
 
-    one_torch_thread()
+    from harness.executors import make_executor  # with the command's other imports (above)
+    from harness.study.engine import run_study
+
     lock = D.StudyLock(storage_url, config.name)
     with lock():  # processes started together must not both create the stores' tables
         tracker = MlflowTracker(args.tracking_uri, args.experiment)
         storage = D.open_storage(storage_url)
-    study = D.open_study(config, storage, storage_url, lock)
-    D.study_run_id(study, tracker, storage_url, lock)
-    errors: list[str] = []
-    jobs = worker_count(args.jobs, config.trial_cap)
-    if jobs == 1:
-        _run_here(config, storage_url, tracker, study)
-    else:
-        errors = _run_spawned(jobs, config, storage_url, tracker, study)
-    return _finish(args, config, study, storage_url, tracker, errors)
+    study = D.open_study(config, storage, storage_url, lock)  # a different configuration: refused here
+    jobs = worker_count(args.jobs, config.trial_cap) if args.executor == "local" else args.jobs
+    executor = make_executor(args.executor, jobs, args.ray_address)
+    with progress_bar() as bar:
+        report = run_study(config, storage_url, tracker, executor, _Bars(bar, study, config, executor.workers))
+    return _finish(args, config, study, storage_url, tracker, report.errors)
 
 
 def _dashboard(args: argparse.Namespace, study, storage_url: str) -> int:
@@ -109,15 +114,15 @@ def _dashboard(args: argparse.Namespace, study, storage_url: str) -> int:
     import signal  # with the dashboard's own imports, for SIGTERM
 
     from harness.dashboard import DashboardConfig, make_dashboard, serve  # startup time: only for --dashboard
+    from harness.study.storage import redact
     from harness.ui import UiError
-    from studies.distributed import redact
 
     config = DashboardConfig(args.host, args.port)
     try:
         server = make_dashboard(storage_url, config)
     except UiError as exc:
         raise CliError(str(exc)) from None
-    from studies.distributed import open_storage  # as handle's imports of studies.distributed
+    from harness.study.storage import open_storage  # as handle's imports of harness.study.storage
 
     study_id = open_storage(storage_url).get_study_id_from_name(study.study_name)
 
@@ -148,85 +153,48 @@ def _done(study) -> int:
 
 
 class _Bars:
-    """Rich progress for an in-process worker: the study's trials, and the episodes of the current seed."""
+    """Rich progress: the study's trials, and a row per trial this process has open (its seed's episodes)."""
 
-    def __init__(self, bar, study, config) -> None:
+    def __init__(self, bar, study, config, workers: int) -> None:
         self.bar, self.study, self.config = bar, study, config
-        self.trials = bar.add_task("trials", total=config.trial_cap, completed=_done(study), status="")
-        self.seed = bar.add_task("waiting", total=config.episodes, status="")
-        self.number, self.label = -1, ""
+        self.trials = bar.add_task(f"trials ({workers} worker{'s' * (workers != 1)})", total=config.trial_cap,
+                                   completed=_done(study), status="")
+        self.rows: dict[int, tuple[int, str]] = {}
+        """trial number -> its row and its params' label."""
 
     def trial_started(self, number, params) -> None:
-        self.number = number
-        self.label = " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items())
-        self._seed_row(0)
+        label = " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items())
+        self.rows[number] = (self.bar.add_task("", total=self.config.episodes, status=label), label)
+        self._seed_row(number, 0)
 
-    def _seed_row(self, index: int) -> None:
-        self.bar.reset(self.seed, total=self.config.episodes,
-                       description=f"trial {self.number} seed {index + 1}/{len(self.config.seeds)}")
-        self.bar.update(self.seed, status=self.label)
+    def _seed_row(self, number: int, index: int) -> None:
+        row, label = self.rows[number]
+        self.bar.reset(row, total=self.config.episodes,
+                       description=f"trial {number} seed {index + 1}/{len(self.config.seeds)}")
+        self.bar.update(row, status=label)
 
-    def episode(self, record) -> None:
-        self.bar.update(self.seed, advance=1, status=f"{self.label}  return {record.train_return:8.1f}")
+    def episode(self, number, seed_index, train_return) -> None:
+        row, label = self.rows[number]
+        self.bar.update(row, advance=1, status=f"{label}  return {train_return:8.1f}")
 
     def seed_finished(self, number, index, value) -> None:
         if index + 1 < len(self.config.seeds):
-            self._seed_row(index + 1)
+            self._seed_row(number, index + 1)
 
     def trial_finished(self, number, state, value) -> None:
+        row, _ = self.rows.pop(number)
+        self.bar.remove_task(row)
         shown = "" if value is None else f" {value:.1f}"
         self.bar.update(self.trials, completed=_done(self.study), status=f"last: #{number} {state}{shown}")
 
 
-def _run_here(config, storage_url, tracker, study) -> None:
-    from studies.distributed import run_worker  # startup time, as handle's imports
-
-    with progress_bar() as bar:
-        run_worker(config, storage_url, tracker, _Bars(bar, study, config))
-
-
-def _run_spawned(jobs: int, config, storage_url, tracker, study) -> list[str]:
-    """``jobs`` worker processes on the shared storage; the bar follows the study's trial count."""
-    import multiprocessing as mp  # with this function's other imports: only for -j N
-
-    from optuna.trial import TrialState  # startup time: Optuna, not for --help
-
-    from studies.distributed import worker_process  # startup time, as handle's imports
-
-    ctx = mp.get_context("spawn")  # no forked torch/sqlite state in the workers
-    errors = ctx.Queue()
-    procs = [ctx.Process(target=worker_process, name=f"study-worker-{i}",
-                         args=(config, storage_url, tracker.uri, tracker.experiment, errors)) for i in range(jobs)]
-    for proc in procs:
-        proc.start()
-    try:
-        with progress_bar() as bar:
-            task = bar.add_task(f"trials ({jobs} workers)", total=config.trial_cap, completed=_done(study),
-                                status="")
-            while any(proc.is_alive() for proc in procs):
-                time.sleep(2.0)
-                running = len(study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)))
-                bar.update(task, completed=_done(study), status=f"running {running}")
-            bar.update(task, completed=_done(study), status="")
-    except KeyboardInterrupt:
-        for proc in procs:  # they got the same SIGINT: let them mark their trials and runs first
-            proc.join(timeout=30)
-        raise
-    for proc in procs:
-        proc.join()
-    messages = []
-    while not errors.empty():
-        messages.append(errors.get())
-    return messages
-
-
 def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int:
+    from harness.study import storage as D  # as handle's imports
+    from harness.study.tables import seed_frame, trials_frame  # pandas: for the outputs only
     from reports.sensitivity import write_outputs  # startup time: matplotlib, pandas, not for --help
-    from studies import distributed as D
-    from studies import sensitivity as S
 
-    trials = S.trials_frame(study, config)
-    seeds = S.seed_frame(trials, config)
+    trials = trials_frame(study, config)
+    seeds = seed_frame(trials, config)
     outputs = write_outputs(study, trials, seeds, config.param_names, args.out, agent=config.agent,
                             env=config.env_id, budget_steps=config.budget_steps,
                             log_params=config.log_params, discrete=config.discrete_params)
@@ -257,5 +225,6 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
     print(f"MLflow: experiment {tracker.experiment!r} in {tracker.uri} (ppmp ui --tracking-uri {tracker.uri})",
           file=err)
     if errors:
-        raise CliError(f"{len(errors)} worker(s) failed: {errors[0]}", status=1)
+        raise CliError(f"{len(errors)} trial(s) failed, no new trial claimed after the first: {errors[0]} "
+                       "(its traceback.txt is on the trial's MLflow run)", status=1)
     return 0

@@ -8,6 +8,10 @@ start one" runs under a study lock: a file lock beside a SQLite file (one
 machine), an advisory lock on PostgreSQL. A worker beats a heartbeat while it
 trains; a killed worker's trial goes stale, is failed, and its slot (or grid
 point) is run again, with its MLflow runs marked FAILED.
+
+Here a "worker" is a study process (``ppmp study``, the driver of its own
+grid executor; harness/study/engine.py): it claims the trials, beats their
+heartbeats and writes their runs. Its executor's processes only train.
 """
 
 from __future__ import annotations
@@ -21,7 +25,6 @@ import os
 import threading
 import warnings
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -30,9 +33,8 @@ import optuna
 from optuna.trial import TrialState
 
 from harness import names as N
-from harness.threads import one_torch_thread
+from harness.study.config import StudyConfig, StudyConfigError
 from harness.tracking import MlflowRun, MlflowTracker, with_retry
-from studies.sensitivity import NoProgress, StudyConfig, StudyConfigError, StudyProgress, run_trial
 
 log = logging.getLogger(__name__)
 
@@ -224,27 +226,6 @@ def claim_trial(study, storage, config: StudyConfig, lock: StudyLock, on_stale=N
     return trial
 
 
-@contextlib.contextmanager
-def heartbeat(storage, trial_id: int) -> Iterator[None]:
-    """Mark a running trial alive while this worker trains it."""
-    stop = threading.Event()
-
-    def beat() -> None:
-        while not stop.wait(HEARTBEAT_SECONDS):
-            try:
-                storage.record_heartbeat(trial_id)
-            except Exception as exc:  # a busy database must not kill the training
-                log.warning("heartbeat of trial %d failed: %s", trial_id, exc)
-
-    thread = threading.Thread(target=beat, name=f"heartbeat-{trial_id}", daemon=True)
-    thread.start()
-    try:
-        yield
-    finally:
-        stop.set()
-        thread.join()
-
-
 def study_run_id(study, tracker: MlflowTracker, storage_url: str, lock: StudyLock) -> str:
     """The MLflow run for the whole study: made by the first process, found by the others."""
     key = f"mlflow_run_id:{tracker.uri}#{tracker.experiment}"
@@ -270,60 +251,20 @@ def dashboard_command(storage_url: str) -> str:
     return f"optuna-dashboard {redact(storage_url)}"
 
 
-@dataclass
-class WorkerReport:
-    """What one worker process did."""
+def close_abandoned_runs(tracker: MlflowTracker, study_name: str, trial_number: int) -> None:
+    """Mark the MLflow runs of a dead process's trial FAILED: the trial's run and its seeds' runs.
 
-    trials: list[tuple[int, str, float | None]] = field(default_factory=list)
-    """(trial number, final state, value) of each trial this worker ran."""
-
-
-def run_worker(config: StudyConfig, storage_url: str, tracker: MlflowTracker,
-               progress: StudyProgress | None = None) -> WorkerReport:
-    """Claim and run trials until the study's cap (or grid) is covered; safe to run in many processes."""
-    progress = progress or NoProgress()
-    lock = StudyLock(storage_url, config.name)
-    with lock():  # processes started together must not both create the storage's tables
-        storage = open_storage(storage_url)
-    study = open_study(config, storage, storage_url, lock)
-    parent = study_run_id(study, tracker, storage_url, lock)
-    report = WorkerReport()
-
-    def on_stale(t) -> None:
-        log.warning("trial %d was abandoned by its worker (no heartbeat); failed, its slot runs again", t.number)
-        close_abandoned_runs(tracker, t.user_attrs.get("mlflow_run_id"))
-
-    while (trial := claim_trial(study, storage, config, lock, on_stale)) is not None:
-        state, value = TrialState.COMPLETE, None
-        try:
-            with heartbeat(storage, trial._trial_id):
-                value = run_trial(trial, config, tracker, parent, progress)
-        except optuna.TrialPruned:
-            state = TrialState.PRUNED
-        except BaseException:
-            with contextlib.suppress(Exception):
-                study.tell(trial, state=TrialState.FAIL)
-            progress.trial_finished(trial.number, "FAIL", None)
-            raise
-        study.tell(trial, value if state == TrialState.COMPLETE else None, state=state)
-        report.trials.append((trial.number, state.name, value))
-        progress.trial_finished(trial.number, state.name, value)
-    finish_study_run(study, tracker, parent)
-    return report
-
-
-def close_abandoned_runs(tracker: MlflowTracker, trial_run_id: str | None) -> None:
-    """Mark the MLflow runs of a dead worker's trial (the trial run and its seed runs) FAILED."""
-    if not trial_run_id:
-        return
+    Found by their tags (``optuna.study``, ``optuna.trial``), not by the run id the trial notes: a
+    process killed between making the trial's run and noting its id leaves the run all the same.
+    """
+    quote = "'" if "'" not in study_name else '"'
+    where = (f"tags.`{N.OPTUNA_STUDY}` = {quote}{study_name}{quote} and tags.`{N.OPTUNA_TRIAL}` = '{trial_number}' "
+             "and attributes.status = 'RUNNING'")
     try:
-        children = with_retry(lambda: tracker.client.search_runs(
-            [tracker.experiment_id], f"tags.{N.PARENT_RUN_ID} = '{trial_run_id}'"), "find seed runs")
-        for run_id in [r.info.run_id for r in children if r.info.status == "RUNNING"] + [trial_run_id]:
-            run = with_retry(partial(tracker.client.get_run, run_id), "get run")
-            if run.info.status == "RUNNING":
-                with_retry(partial(tracker.client.set_tag, run_id, N.OPTUNA_STATE, "FAIL"), "tag run")
-                with_retry(partial(tracker.client.set_terminated, run_id, "FAILED"), "end run")
+        runs = with_retry(lambda: tracker.client.search_runs([tracker.experiment_id], where), "find trial runs")
+        for run in runs:
+            with_retry(partial(tracker.client.set_tag, run.info.run_id, N.OPTUNA_STATE, "FAIL"), "tag run")
+            with_retry(partial(tracker.client.set_terminated, run.info.run_id, "FAILED"), "end run")
     except Exception as exc:  # the study must go on even if the tracking store disagrees
         log.warning("could not close the MLflow runs of an abandoned trial: %s", exc)
 
@@ -350,17 +291,3 @@ def load_study(config: StudyConfig, storage_url: str):
         return optuna.load_study(study_name=config.name, storage=open_storage(storage_url))
     except KeyError:
         raise StudyConfigError(f"no study {config.name!r} in {redact(storage_url)}") from None
-
-
-def worker_process(config: StudyConfig, storage_url: str, tracking_uri: str, experiment: str,
-                   errors) -> None:
-    """Entry point of a spawned worker (``ppmp study -j N``): run trials, report a failure in one line."""
-    one_torch_thread()
-    try:
-        run_worker(config, storage_url, MlflowTracker(tracking_uri, experiment, check=False))
-    except KeyboardInterrupt:
-        errors.put("interrupted")
-        raise SystemExit(130) from None
-    except Exception as exc:
-        errors.put(f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
-        raise SystemExit(1) from None

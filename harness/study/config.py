@@ -7,9 +7,9 @@ several seeds. After each seed the running mean is reported, so a pruner can
 stop a hopeless trial before its remaining seeds.
 
 Several processes share one study through one Optuna storage URL (see
-studies/distributed.py). Every trial is an MLflow run (params = the trial's params, metrics = per-seed
-returns and ``objective``); each seed's training run is nested under it, and
-the trials under one run for the study.
+harness/study/storage.py); each runs its trials' seeds as grid cells (harness/study/engine.py). Every
+trial is an MLflow run (params = the trial's params, metrics = per-seed returns and ``objective``);
+each seed's training run is nested under it, and the trials under one run for the study.
 
 A study file (``StudyFile``: sections study, run, search_space) is read through
 harness/schema.py, as grid files are; each ``search_space`` entry becomes an
@@ -19,16 +19,12 @@ one-line errors at ``search_space.FIELD``.
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import dataclasses
 import itertools
 import json
 import logging
 import math
-import os
-import socket
-import traceback
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -36,26 +32,21 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Protocol
 
 import numpy as np
-import optuna
 from optuna.distributions import BaseDistribution, CategoricalDistribution, FloatDistribution, IntDistribution
 from pydantic import AfterValidator, BeforeValidator, Field
 
 from agents import make_agent
 from agents.registry import coerce_field, config_fields, get_entry
-from harness import names as N
 from harness.config import ConfigError, RunConfig, implicit_values
 from harness.envs import check_env_id, env_spec, make_env
 from harness.fields import field_range
-from harness.loop import EpisodeRecord, run_name, run_tags, train
 from harness.schema import Number, Strict, TeacherSpec, load_file, settings_model, settings_of, settings_problem
 from harness.setpath import Assignment
+from harness.study.options import DEFAULT_CONFIG, Pruner, Sampler
 from harness.teachers.factory import TeacherConfig
 from harness.teachers.models import ModelError
-from harness.tracking import MlflowRun, MlflowTracker
-from studies.study_options import DEFAULT_CONFIG, Pruner, Sampler
 
 log = logging.getLogger(__name__)
-
 
 
 class StudyConfigError(ConfigError):
@@ -518,124 +509,25 @@ def _resolve(spec: StudyFile) -> StudyConfig:
 
 # -- the objective ------------------------------------------------------------------------------
 
-def budget_return(records: Sequence[EpisodeRecord], budget_steps: int) -> float:
+
+class EpisodeLike(Protocol):
+    """What the objective reads of a training episode (an EpisodeRecord, or one replayed from a worker's events)."""
+
+    @property
+    def train_return(self) -> float: ...
+    @property
+    def steps(self) -> int:
+        """Steps of the episode."""
+        ...
+    @property
+    def env_steps(self) -> int:
+        """Training env steps of the run at the episode's end."""
+        ...
+
+
+def budget_return(records: Sequence[EpisodeLike], budget_steps: int) -> float:
     """Mean training return of the episodes that start within the first ``budget_steps`` env steps."""
     inside = [r.train_return for r in records if r.env_steps - r.steps < budget_steps]
     if not inside:
         raise ValueError("no episode started within the budget")
     return float(np.mean(inside))
-
-
-class StudyProgress(Protocol):
-    """What a worker tells its caller (the CLI draws progress bars from it)."""
-
-    def trial_started(self, number: int, params: dict[str, Any]) -> None: ...
-    def episode(self, record: EpisodeRecord) -> None: ...
-    def seed_finished(self, number: int, seed_index: int, value: float) -> None: ...
-    def trial_finished(self, number: int, state: str, value: float | None) -> None: ...
-
-
-class NoProgress:
-    def trial_started(self, number: int, params: dict[str, Any]) -> None: ...
-    def episode(self, record: EpisodeRecord) -> None: ...
-    def seed_finished(self, number: int, seed_index: int, value: float) -> None: ...
-    def trial_finished(self, number: int, state: str, value: float | None) -> None: ...
-
-
-def run_trial(trial, config: StudyConfig, tracker: MlflowTracker, study_run_id: str | None,
-              progress: StudyProgress) -> float:
-    """Train every seed of one trial, reporting the running mean after each; the objective value.
-
-    Raises optuna.TrialPruned when the pruner stops the trial between seeds.
-    """
-    params = {name: suggest(trial, name, dist) for name, dist in config.space.items()}
-    progress.trial_started(trial.number, params)
-    study_tags = {N.OPTUNA_STUDY: trial.study.study_name, N.OPTUNA_TRIAL: str(trial.number)}
-    label = " ".join(f"{k}={_short(v)}" for k, v in params.items())
-    trun = tracker.start_run(f"trial {trial.number} {label}", {**study_tags, N.KIND: N.KIND_TRIAL,
-                             N.AGENT: config.agent, N.ENV: config.env_id, N.SAMPLER: config.sampler},
-                             parent_run_id=study_run_id)
-    trial.set_user_attr("mlflow_run_id", trun.run_id)
-    trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
-    trun.log_params({**params, "env": config.env_id, "agent": config.agent,
-                     "budget_steps": config.budget_steps, "seeds": ",".join(map(str, config.seeds))})
-    returns: list[float] = []
-    try:
-        for i, seed in enumerate(config.seeds):
-            run_cfg = config.run_config(seed, params)
-            resolved = run_cfg.resolve()
-            with tracker.run(run_name(resolved), {**run_tags(resolved), **study_tags, N.KIND: N.KIND_SEED},
-                             parent_run_id=trun.run_id) as mrun:
-                result = train(resolved, mrun, on_episode=progress.episode)
-                value = budget_return(result.records, config.budget_steps)
-                mrun.log_metrics({N.BUDGET_RETURN: value}, step=0)
-            returns.append(value)
-            running = float(np.mean(returns))
-            trial.set_user_attr("seed_returns", returns)
-            trial.report(running, i)
-            trun.log_metrics({f"{N.SEED_RETURN}{seed}": value}, step=0)
-            trun.log_metrics({N.OBJECTIVE_RUNNING: running}, step=i)
-            progress.seed_finished(trial.number, i, value)
-            if i + 1 < len(config.seeds) and trial.should_prune():
-                trun.set_tags({N.OPTUNA_STATE: "PRUNED"})
-                trun.end("FINISHED")
-                raise optuna.TrialPruned(f"running mean {running:.1f} after {i + 1} seed(s)")
-        objective = float(np.mean(returns))
-        trun.log_metrics({N.OBJECTIVE: objective}, step=len(returns))
-        trun.set_tags({N.OPTUNA_STATE: "COMPLETE"})
-        trun.end("FINISHED")
-        return objective
-    except optuna.TrialPruned:
-        raise
-    except KeyboardInterrupt:
-        _end_quietly(trun, "KILLED")
-        raise
-    except BaseException:
-        with contextlib.suppress(Exception):
-            trun.log_text(traceback.format_exc(), "traceback.txt")
-        _end_quietly(trun, "FAILED")
-        raise
-
-
-def _end_quietly(run: MlflowRun, status: str) -> None:
-    with contextlib.suppress(Exception):
-        run.set_tags({N.OPTUNA_STATE: "FAIL"})
-        run.end(status)
-
-
-def _short(v: Any) -> str:
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-
-# -- tables -------------------------------------------------------------------------------------
-
-def trials_frame(study, config: StudyConfig):
-    """One row per trial: number, state, value, params, per-seed returns, MLflow run id, duration."""
-    import pandas as pd  # only for the tables at the study's end: workers train without pandas
-
-    rows = []
-    for t in study.get_trials(deepcopy=False):
-        returns = t.user_attrs.get("seed_returns", [])
-        row: dict[str, Any] = {"number": t.number, "state": t.state.name, "value": t.value}
-        row.update({name: t.params.get(name) for name in config.param_names})
-        row.update({f"seed_{s}": (returns[i] if i < len(returns) else None) for i, s in enumerate(config.seeds)})
-        row["seeds_run"] = len(returns)
-        row["mlflow_run_id"] = t.user_attrs.get("mlflow_run_id")
-        row["worker"] = t.user_attrs.get("worker")
-        row["duration_s"] = t.duration.total_seconds() if t.duration else None
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def seed_frame(trials, config: StudyConfig):
-    """Long format: one row per trial x seed that ran (complete and pruned trials)."""
-    import pandas as pd  # only for the tables at the study's end: workers train without pandas
-
-    rows = []
-    for _, r in trials[trials["state"].isin(["COMPLETE", "PRUNED"])].iterrows():
-        for s in config.seeds:
-            value = r[f"seed_{s}"]
-            if value is not None and not pd.isna(value):
-                rows.append({"number": r["number"], "state": r["state"], "seed": s, "return": float(value),
-                             **{name: r[name] for name in config.param_names}})
-    return pd.DataFrame(rows, columns=["number", "state", "seed", "return", *config.param_names])

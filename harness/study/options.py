@@ -1,4 +1,4 @@
-"""The sensitivity study's named choices, apart from its engine (studies/sensitivity.py): ``ppmp study --help``
+"""The study's named choices, apart from its engine (harness/study/config.py): ``ppmp study --help``
 lists them without loading Optuna and torch (startup time: 0.2 s instead of 2.8 s)."""
 
 from __future__ import annotations
@@ -12,4 +12,4 @@ SAMPLERS: tuple[str, ...] = get_args(Sampler)
 #: The pruners a study file may name.
 Pruner = Literal["median", "none"]
 #: The study ``ppmp study`` runs without a file: the paper's N_P x N_Q grid.
-DEFAULT_CONFIG = Path(__file__).with_name("sensitivity.yaml")
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "studies" / "sensitivity.yaml"
