@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 from harness.fields import Range, out_of_range
 from harness.presets import Preset, get_preset
-from harness.teachers.config import TeacherConfig
+from harness.teachers.config import ResolvedTeacher, TeacherConfig
 from harness.teachers.kinds import HUMAN_KIND, default_kind
 
 if TYPE_CHECKING:
@@ -138,8 +138,7 @@ class RunConfig:
             agent_config = resolve_config(self.agent, overrides)
             if self.teacher is not None:  # as given: resolving a kind-none teacher zeroes its error rate
                 self.teacher.validate(self.env_id)
-            teacher = self._teacher(cls, preset)
-            teacher.validate(self.env_id)
+            teacher = self._teacher(cls, preset).resolve(self.env_id, cls.assumes_resolution)
             teacher_from = teacher_source(teacher.kind)
             if here:
                 check(self.compute(), self.agent, cls.devices, cls.precisions)
@@ -150,7 +149,7 @@ class RunConfig:
         data = {
             "env": self.env_id,
             "agent": {"name": self.agent, **dataclasses.asdict(agent_config)},
-            "teacher": dataclasses.asdict(teacher),
+            "teacher": teacher.settings(),
             "seed": self.seed,
             "episodes": self.episodes,
             "eval": {"every": self.eval_every, "episodes": self.eval_episodes},
@@ -175,15 +174,17 @@ class RunConfig:
         from agents.registry import get_entry  # startup time (above)
 
         cls = get_entry(self.agent).cls
-        return self._teacher(cls, get_preset(self.preset) if self.preset is not None else None)
+        teacher = self._teacher(cls, get_preset(self.preset) if self.preset is not None else None)
+        return teacher.resolved(self.env_id, cls.assumes_resolution)
 
     def _teacher(self, cls: type[Agent], preset: Preset | None) -> TeacherConfig:
+        """The teacher as given (or the default rule's), with the preset's fields where it leaves them None."""
         teacher = self.teacher or TeacherConfig(kind=default_kind(cls.takes_feedback))
         if preset is not None and teacher.kind not in ("none", HUMAN_KIND):
             fields = preset.teacher_fields(self.env_id, cls.config_cls)
             unset = {k: v for k, v in fields.items() if getattr(teacher, k) is None}
             teacher = dataclasses.replace(teacher, **unset)
-        return teacher.resolved(self.env_id, cls.assumes_resolution)
+        return teacher
 
     def resolved(self) -> dict[str, Any]:
         """The fully resolved configuration (every default filled in) as plain data."""
@@ -203,8 +204,8 @@ class ResolvedRun:
     agent_config: Any
     """The agent's config dataclass: the paper's defaults, the registered agent's (AgentEntry.defaults), the
     preset's, then ``agent_overrides``."""
-    teacher: TeacherConfig
-    """The teacher with every None filled in for the env and agent."""
+    teacher: ResolvedTeacher
+    """The teacher with every None filled in for the env and agent, checked (``TeacherConfig.resolve``)."""
     key: str
     """``cell_key``: the stable hash of the resolved settings that makes a grid resumable."""
     data: dict[str, Any] = field(repr=False)

@@ -192,7 +192,7 @@ class Run:
         self.agent = make_agent(config.agent, self.env.observation_space, self.env.action_space,
                                 rng=self.streams.agent, compute=config.compute(), config=resolved.agent_config)
         if teacher is None:
-            teacher = make_teacher(resolved.teacher, config.env_id, self.env.action_space, self.streams.teacher)
+            teacher = make_teacher(resolved.teacher, self.env.action_space, self.streams.teacher)
         self.teacher = teacher
         attach = getattr(teacher, "attach", None)
         if callable(attach):

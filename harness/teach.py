@@ -120,8 +120,7 @@ def demo_teacher(config: RunConfig):
     env = make_env(config.env_id)
     try:
         oracle = TeacherConfig(kind="oracle", amount=1.0, end=1e9, span=1.0)
-        return make_teacher(oracle.resolved(config.env_id), config.env_id, env.action_space,
-                            np.random.default_rng(config.seed))
+        return make_teacher(oracle.resolve(config.env_id), env.action_space, np.random.default_rng(config.seed))
     finally:
         env.close()
 

@@ -52,7 +52,7 @@ def profile_steps(agent_name: str, env_id: str, warmup: int, steps: int, seed: i
     agent = make_agent(agent_name, env.observation_space, env.action_space, seed=seed,
                        **BENCH_OVERRIDES.get(agent_name, {}))
     rng = np.random.default_rng(seed)
-    teacher = make_teacher(TeacherConfig().resolved(env_id), env_id, env.action_space, np.random.default_rng(seed + 1))
+    teacher = make_teacher(TeacherConfig().resolve(env_id), env.action_space, np.random.default_rng(seed + 1))
     totals: dict[str, int] = defaultdict(int)
     learner = getattr(agent, "learner", None)
     if learner is not None:  # the update's parts, timed where the learner calls them

@@ -168,8 +168,8 @@ def test_standby_rule_buffers_counts_buffer_minus_corrections():
 # -- zero-h feedback events --------------------------------------------------------------------------
 
 def _oracle(zero: bool, seed: int = 0):
-    cfg = TeacherConfig(zero_feedback=zero, amount=1.0).resolved("Pendulum-v1")
-    return make_teacher(cfg, "Pendulum-v1", gym.make("Pendulum-v1").action_space, np.random.default_rng(seed))
+    cfg = TeacherConfig(zero_feedback=zero, amount=1.0).resolve("Pendulum-v1")
+    return make_teacher(cfg, gym.make("Pendulum-v1").action_space, np.random.default_rng(seed))
 
 
 def test_zero_feedback_returns_h_zero_within_d_and_draws_alike():

@@ -485,7 +485,7 @@ def test_the_human_kind_is_a_config_not_a_synthetic_teacher():
     with pytest.raises(ValueError, match="interactive"):
         train(cfg)
     with pytest.raises(ValueError, match="interactive"):
-        make_teacher(cfg.resolved_teacher(), PENDULUM, gym.make(PENDULUM).action_space, np.random.default_rng())
+        make_teacher(cfg.resolved_teacher(), gym.make(PENDULUM).action_space, np.random.default_rng())
 
 
 # -- the window --------------------------------------------------------------------------------------

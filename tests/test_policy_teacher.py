@@ -39,8 +39,8 @@ def trained(tmp_path_factory):
 def test_the_policy_teacher_is_the_oracle_with_the_checkpoints_greedy_policy_as_expert(trained):
     _, _, path = trained
     env = gym.make("Pendulum-v1")
-    config = TeacherConfig(kind="policy", policy=path, error_rate=0.2).resolved("Pendulum-v1")
-    teacher = make_teacher(config, "Pendulum-v1", env.action_space, np.random.default_rng(7))
+    config = TeacherConfig(kind="policy", policy=path, error_rate=0.2).resolve("Pendulum-v1")
+    teacher = make_teacher(config, env.action_space, np.random.default_rng(7))
     agent = rebuild_agent(read_checkpoint(Path(path)), env.observation_space, env.action_space)
     span = env.action_space.high - env.action_space.low
     twin = OracleTeacher(agent.act_greedy, config.resolution * span, RateSchedule(config.amount, config.end,

@@ -27,9 +27,8 @@ ALWAYS = dict(amount=1.0, end=1e9, span=1.0)
 
 
 def teacher(model=None, seed=0, env_id=PENDULUM, space=SPACE, **kw):
-    cfg = TeacherConfig(model=model, **{**ALWAYS, **kw}).resolved(env_id)
-    cfg.validate(env_id)
-    return make_teacher(cfg, env_id, space, np.random.default_rng(np.random.SeedSequence(seed)))
+    cfg = TeacherConfig(model=model, **{**ALWAYS, **kw}).resolve(env_id)
+    return make_teacher(cfg, space, np.random.default_rng(np.random.SeedSequence(seed)))
 
 
 def pendulum_obs(rng: np.random.Generator, n: int) -> np.ndarray:

@@ -98,9 +98,9 @@ def test_realised_feedback_probability_follows_schedule():
 def test_teachers_with_one_seed_make_the_same_coin_flips_whatever_the_actions():
     """Common random numbers: the teacher's draws do not depend on the agent's actions."""
     space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
-    cfg = TeacherConfig(error_rate=0.3).resolved("Pendulum-v1")
-    a = make_teacher(cfg, "Pendulum-v1", space, np.random.default_rng(11))
-    b = make_teacher(cfg, "Pendulum-v1", space, np.random.default_rng(11))
+    cfg = TeacherConfig(error_rate=0.3).resolve("Pendulum-v1")
+    a = make_teacher(cfg, space, np.random.default_rng(11))
+    b = make_teacher(cfg, space, np.random.default_rng(11))
     obs = np.array([1.0, 0.0, 0.0], np.float32)
     rng = np.random.default_rng(0)
     for k in range(500):
@@ -113,7 +113,7 @@ def test_resolution_is_an_eighth_of_the_action_range_and_zero_for_agents_without
     assert TeacherConfig().resolved("Pendulum-v1").resolution == 0.125
     assert TeacherConfig().resolved("Pendulum-v1", assumes_resolution=False).resolution == 0.0
     space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
-    t = make_teacher(TeacherConfig().resolved("Pendulum-v1"), "Pendulum-v1", space, np.random.default_rng(0))
+    t = make_teacher(TeacherConfig().resolve("Pendulum-v1"), space, np.random.default_rng(0))
     assert t.d[0] == pytest.approx(0.5)
 
 

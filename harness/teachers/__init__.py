@@ -14,6 +14,7 @@ _WHERE = {
     "FeedbackContext": "harness.teachers.base", "NoTeacher": "harness.teachers.base",
     "Teacher": "harness.teachers.base",
     "TEACHER_KINDS": "harness.teachers.kinds", "TeacherConfig": "harness.teachers.config",
+    "ResolvedTeacher": "harness.teachers.config",
     "make_teacher": "harness.teachers.factory",
     "OracleTeacher": "harness.teachers.oracle", "oracle_feedback": "harness.teachers.oracle",
     "RateSchedule": "harness.teachers.schedule", "default_schedule": "harness.teachers.schedule",

@@ -7,7 +7,7 @@ models and teacher models are imported where a config is resolved or checked.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -48,8 +48,20 @@ class TeacherConfig:
     whose greedy policy is the expert, judged with the same d, schedule, error model, teacher models and random
     stream as the analytic oracle. The file's sha256 joins the cell key; it must be readable where cells run."""
 
+    def resolve(self, env_id: str, assumes_resolution: bool = True) -> ResolvedTeacher:
+        """Every None filled in for ``env_id`` and checked (TeacherConfigError or ModelError, with the field's
+        path, otherwise): what ``make_teacher`` builds, without checking it again."""
+        filled = self.resolved(env_id, assumes_resolution)
+        filled.validate(env_id)
+        return ResolvedTeacher(**filled.settings(), env_id=env_id)
+
+    def settings(self) -> dict[str, Any]:
+        """TeacherConfig's fields and their values (what a cell key hashes)."""
+        return {f.name: getattr(self, f.name) for f in fields(TeacherConfig)}
+
     def resolved(self, env_id: str, assumes_resolution: bool = True) -> TeacherConfig:
-        """Every None filled in for ``env_id``; a valid model spec with every field (bad ones stay for validate)."""
+        """Every None filled in for ``env_id``, unchecked (``resolve`` checks); a valid model spec with every
+        field (bad ones stay for validate)."""
         from harness.teachers.models import ModelError, resolve_models  # startup time: see the module docstring
         from harness.teachers.schedule import default_schedule
 
@@ -128,3 +140,12 @@ class TeacherConfig:
         if "bias" in models and models["bias"]["dim"] >= action_dim(env_id):
             raise ModelError("teacher.model.bias.dim", f"expected an action dimension of {env_id} "
                              f"(0..{action_dim(env_id) - 1}), got {models['bias']['dim']}")
+
+
+@dataclass(frozen=True)
+class ResolvedTeacher(TeacherConfig):
+    """A TeacherConfig resolved once for one env (``TeacherConfig.resolve``): every None filled in, every value
+    checked, ``model`` every teacher model with every field. ``make_teacher`` takes only this."""
+
+    env_id: str = ""
+    """The env it was resolved and checked for."""
