@@ -114,7 +114,7 @@ def bench_agent(agent: str, env_id: str, steps: int = 2000, warmup: int = 800, u
 
     config = RunConfig(env_id, agent, seed=0, episodes=episodes, eval_every=0, max_episode_steps=episode_steps,
                        agent_overrides=BENCH_OVERRIDES.get(agent, {}), checkpoint=False)
-    result = train(config, on_episode=on_episode)
+    result = train(config.resolve(), on_episode=on_episode)
     start = next(i for i, (s, _) in enumerate(marks) if s >= warmup)
     (s0, t0), (s1, t1) = marks[start], marks[-1]
     loop_rate = (s1 - s0) / (t1 - t0)

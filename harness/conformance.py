@@ -130,12 +130,12 @@ def check_bounds(name: str) -> str | None:
 def _solo_curve(name: str, seed: int) -> tuple[float, ...]:
     """The training returns of the agent alone with ``seed`` (kept: determinism and lockstep both compare with
     it, and the determinism check trains seed 0 once more, uncached, to see that a seed means one curve)."""
-    return tuple(train(_run(name, seed)).train_returns)
+    return tuple(train(_run(name, seed).resolve()).train_returns)
 
 
 def check_determinism(name: str) -> str | None:
     a, c = list(_solo_curve(name, 0)), list(_solo_curve(name, 1))
-    b = train(_run(name, 0)).train_returns
+    b = train(_run(name, 0).resolve()).train_returns
     if a != b:
         first = next(i for i, (x, y) in enumerate(zip(a, b, strict=True), 1) if x != y)
         return (f"two runs with seed 0 differ from episode {first}; draw every random number from the rng the "
@@ -158,7 +158,7 @@ def check_greedy(name: str) -> str | None:
 
 
 def check_checkpoint(name: str) -> str | None:
-    run = train(_run(name))
+    run = train(_run(name).resolve())
     agent = run.agent
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "checkpoint.pt"
@@ -197,7 +197,7 @@ def check_executor(name: str) -> str | None:
 def check_lockstep(name: str) -> str | None:
     """Two seeds trained in lockstep (``train_seeds``, ``ppmp grid --vectorize-seeds``) each give their own curve:
     batched for DDPG-like and PPMP-like updates (float rounding apart), one by one for any other."""
-    together = [r.train_returns for r in train_seeds([_run(name, seed) for seed in (0, 1)])]
+    together = [r.train_returns for r in train_seeds([_run(name, seed).resolve() for seed in (0, 1)])]
     for seed, curve in enumerate(together):
         alone = list(_solo_curve(name, seed))
         if not np.allclose(curve, alone, rtol=1e-4, atol=1e-3):

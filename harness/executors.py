@@ -161,10 +161,11 @@ def _run_cells(cells: Sequence[Cell], emit: EventSink, alive: Callable[[], bool]
 
     error = None
     try:
+        # Resolved here, on the worker's machine: its device and precision are checked where they compute.
         if len(cells) == 1:
-            train(cells[0].config, EventTracker(keys[0], emit), on_episode=partial(on_episode, 0))
+            train(cells[0].config.resolve(), EventTracker(keys[0], emit), on_episode=partial(on_episode, 0))
         else:
-            train_seeds([cell.config for cell in cells], [EventTracker(k, emit) for k in keys],
+            train_seeds([cell.config.resolve() for cell in cells], [EventTracker(k, emit) for k in keys],
                         on_episode=on_episode)
     except Exception:
         error = traceback.format_exc()

@@ -25,7 +25,7 @@ import yaml
 from agents import Agent, Transition, make_agent
 from harness import names as N
 from harness.checkpoint import save_checkpoint
-from harness.config import ResolvedRun, RunConfig, flatten
+from harness.config import ResolvedRun, flatten
 from harness.envs import make_env
 from harness.teachers.base import EndSession, FeedbackContext, Teacher
 from harness.teachers.factory import make_teacher
@@ -105,10 +105,12 @@ class RunResult:
         return [(r.episode, r.eval_return) for r in self.records if r.eval_return is not None]
 
 
-def run_tags(config: RunConfig | ResolvedRun, teacher_name: str | None = None) -> dict[str, str]:
-    """The tags every run carries (the schema of harness/tracking.py, docs/guide/cli.md, "What a run records")."""
-    # Tags describe the settings, not this machine: a driver without the cells' GPU still names them.
-    run = config if isinstance(config, ResolvedRun) else config.resolve(here=False)
+def run_tags(run: ResolvedRun, teacher_name: str | None = None) -> dict[str, str]:
+    """The tags every run carries (the schema of harness/tracking.py, docs/guide/cli.md, "What a run records").
+
+    Tags describe the settings, not this machine: resolve with ``here=False`` where a driver without the
+    cells' GPU names them.
+    """
     teacher = run.teacher
     tags = {
         N.AGENT: run.config.agent,
@@ -124,11 +126,10 @@ def run_tags(config: RunConfig | ResolvedRun, teacher_name: str | None = None) -
     return tags
 
 
-def run_name(config: RunConfig | ResolvedRun) -> str:
+def run_name(run: ResolvedRun) -> str:
     """Readable in the MLflow UI, what tells runs apart first (the UI cuts long names):
     ``ppmp err=0.1 seed=3 Pendulum-v1`` (then the teacher model, if any)."""
-    settings = config.config if isinstance(config, ResolvedRun) else config
-    teacher = config.teacher if isinstance(config, ResolvedRun) else config.resolved_teacher()
+    settings, teacher = run.config, run.teacher
     name = f"{settings.agent} err={teacher.error_rate:g} seed={settings.seed} {settings.env_id}"
     return name if teacher.model is None else f"{name} {model_label(teacher.model)}"
 
@@ -167,6 +168,13 @@ def records_csv(records: list[EpisodeRecord]) -> str:
     return buf.getvalue()
 
 
+def _check_resolved(what: str, *runs: object) -> None:
+    """One resolution per run, by the caller (on the machine that trains it): the loop resolves nothing."""
+    for run in runs:
+        if not isinstance(run, ResolvedRun):
+            raise TypeError(f"{what} takes a ResolvedRun; call RunConfig.resolve() first, got {type(run).__name__}")
+
+
 class Run:
     """One run's state and its steps, so one seed (``train``) or many in lockstep (``train_seeds``)
     drive the very same code.
@@ -176,12 +184,16 @@ class Run:
     ``render_mode`` (e.g. "rgb_array") makes the training env renderable for
     such a teacher; rendering reads the env's state and does not change the
     dynamics (tests check the returns are identical).
+
+    ``run`` is a ResolvedRun (``RunConfig.resolve()``): resolved once, by the caller, on the machine
+    that trains it.
     """
 
-    def __init__(self, config: RunConfig | ResolvedRun, tracker: Tracker | None = None,
+    def __init__(self, run: ResolvedRun, tracker: Tracker | None = None,
                  on_episode: Callable[[EpisodeRecord], None] | None = None,
                  teacher: Teacher | None = None, render_mode: str | None = None) -> None:
-        self.resolved = resolved = config if isinstance(config, ResolvedRun) else config.resolve()
+        _check_resolved("Run()", run)
+        self.resolved = resolved = run
         config = resolved.config
         self.config, self.tracker, self.on_episode = config, tracker, on_episode
         self.start = time.perf_counter()
@@ -301,28 +313,31 @@ class Run:
         return RunResult(self.records, self.agent, time.perf_counter() - self.start, self.ended_by)
 
 
-def train(config: RunConfig | ResolvedRun, tracker: Tracker | None = None,
+def train(run: ResolvedRun, tracker: Tracker | None = None,
           on_episode: Callable[[EpisodeRecord], None] | None = None,
           teacher: Teacher | None = None, render_mode: str | None = None) -> RunResult:
-    """Run one configuration to the end, logging per episode to ``tracker``.
+    """Run one resolved configuration (``RunConfig.resolve()``) to the end, logging per episode to ``tracker``.
 
     If the teacher's ``feedback`` raises EndSession the run ends there,
     keeping every finished episode (``RunResult.ended_by`` says why).
     """
-    run = Run(config, tracker, on_episode, teacher, render_mode)
+    _check_resolved("train()", run)
+    state = Run(run, tracker, on_episode, teacher, render_mode)
     try:
-        while not run.finished:
-            run.step()
+        while not state.finished:
+            state.step()
     except EndSession as stop:
-        run.stop(stop.reason)
+        state.stop(stop.reason)
     finally:
-        run.close()
-    return run.result()
+        state.close()
+    return state.result()
 
 
-def train_seeds(configs: Sequence[RunConfig | ResolvedRun], trackers: Sequence[Tracker | None] | None = None,
+def train_seeds(runs: Sequence[ResolvedRun], trackers: Sequence[Tracker | None] | None = None,
                 on_episode: Callable[[int, EpisodeRecord], None] | None = None) -> list[RunResult]:
     """Train several seeds of one cell in one process, in lockstep, their updates batched.
+
+    ``runs`` are ResolvedRuns (``RunConfig.resolve()``) that differ only in their seed.
 
     Each seed keeps its own env, teacher, buffers and RNG streams and is
     logged to its own tracker exactly as ``train`` would log it; only the
@@ -332,36 +347,36 @@ def train_seeds(configs: Sequence[RunConfig | ResolvedRun], trackers: Sequence[T
     """
     from agents.vectorized import BatchedActorCritic, batchable  # at call time: tests patch batchable
 
-    trackers = list(trackers) if trackers is not None else [None] * len(configs)
-    if len(trackers) != len(configs):
-        raise ValueError(f"{len(configs)} configs but {len(trackers)} trackers")
-    resolved = [c if isinstance(c, ResolvedRun) else c.resolve() for c in configs]
-    if len({json.dumps({**r.as_dict(), "seed": 0}, sort_keys=True, default=str) for r in resolved}) > 1:
+    _check_resolved("train_seeds()", *runs)
+    trackers = list(trackers) if trackers is not None else [None] * len(runs)
+    if len(trackers) != len(runs):
+        raise ValueError(f"{len(runs)} configs but {len(trackers)} trackers")
+    if len({json.dumps({**r.as_dict(), "seed": 0}, sort_keys=True, default=str) for r in runs}) > 1:
         raise ValueError("train_seeds needs configs that differ only in their seed")
-    runs: list[Run] = []
+    states: list[Run] = []
     try:
-        for i, (config, tracker) in enumerate(zip(resolved, trackers, strict=True)):
+        for i, (resolved, tracker) in enumerate(zip(runs, trackers, strict=True)):
             callback = None if on_episode is None else functools.partial(on_episode, i)
-            runs.append(Run(config, tracker, callback))
+            states.append(Run(resolved, tracker, callback))
         # Seeds of one cell are agents of one kind: all batchable, or none.
-        actor_critics = [r.agent for r in runs if batchable(r.agent)]
-        batch = BatchedActorCritic(actor_critics) if len(runs) > 1 and len(actor_critics) == len(runs) else None
-        while not all(r.finished for r in runs):
-            active = [not r.finished for r in runs]
-            done = [False] * len(runs)
-            for i, r in enumerate(runs):
+        actor_critics = [r.agent for r in states if batchable(r.agent)]
+        batch = BatchedActorCritic(actor_critics) if len(states) > 1 and len(actor_critics) == len(states) else None
+        while not all(r.finished for r in states):
+            active = [not r.finished for r in states]
+            done = [False] * len(states)
+            for i, r in enumerate(states):
                 if active[i]:
                     if not r.in_episode:
                         r.begin_episode()
                     done[i] = r.act()
             losses = batch.update(active) if batch is not None else \
-                [r.agent.update() if on else {} for r, on in zip(runs, active, strict=True)]
-            for i, r in enumerate(runs):
+                [r.agent.update() if on else {} for r, on in zip(states, active, strict=True)]
+            for i, r in enumerate(states):
                 if active[i]:
                     r.learn(losses[i])
                     if done[i]:
                         r.end_episode()
     finally:
-        for r in runs:
+        for r in states:
             r.close()
-    return [r.result() for r in runs]
+    return [r.result() for r in states]

@@ -179,13 +179,13 @@ def _run_phase(config: RunConfig, participant: str, phase: Phase, teacher, track
                        run_id=run_id)
 
     if tracker is None:
-        result = train(config, None, on_episode=each, teacher=teacher, render_mode="rgb_array")
+        result = train(config.resolve(), None, on_episode=each, teacher=teacher, render_mode="rgb_array")
         return PhaseOutcome(phase, result, session(result, None))
     tags = {N.PARTICIPANT: participant, N.PHASE: phase.kind, N.PROTOCOL: protocol,
             N.RUN_INDEX: str(phase.index)}
     mrun = tracker.start_run(f"human {participant} {config.agent} {config.env_id} seed={config.seed}", tags)
     try:
-        result = train(config, mrun, on_episode=each, teacher=teacher, render_mode="rgb_array")
+        result = train(config.resolve(), mrun, on_episode=each, teacher=teacher, render_mode="rgb_array")
     except BaseException as exc:
         # Keep what the participant gave so far, then mark the run as it ended.
         try:
@@ -240,11 +240,11 @@ def replay_session(session: Session, tracker: MlflowTracker | None,
     config = session.run_config()
     teacher = teacher or replay_teacher(session)
     if tracker is None:
-        return train(config, None, on_episode=on_episode, teacher=teacher, render_mode=render_mode), None
+        return train(config.resolve(), None, on_episode=on_episode, teacher=teacher, render_mode=render_mode), None
     tags = {N.PARTICIPANT: session.participant, N.PHASE: session.phase, N.REPLAY_OF: session.run_id or ""}
     with tracker.run(f"replay {session.participant} {config.agent} {config.env_id} seed={config.seed}",
                      tags) as mrun:
-        result = train(config, mrun, on_episode=on_episode, teacher=teacher, render_mode=render_mode)
+        result = train(config.resolve(), mrun, on_episode=on_episode, teacher=teacher, render_mode=render_mode)
         mrun.set_tags({"replay_identical": str(result.train_returns == session.returns).lower()})
     return result, mrun.run_id
 

@@ -5,7 +5,8 @@ imports this package. The names load on first use (PEP 562), so ``ppmp --help`` 
 
 ```python
 from ppmp import RunConfig, TeacherConfig, train
-result = train(RunConfig(agent="ppmp", env_id="Pendulum-v1", episodes=2, teacher=TeacherConfig(error_rate=0.2)))
+run = RunConfig(agent="ppmp", env_id="Pendulum-v1", episodes=2, teacher=TeacherConfig(error_rate=0.2)).resolve()
+result = train(run)  # the loop takes a ResolvedRun: settings checked and filled in once
 ```
 """
 

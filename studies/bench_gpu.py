@@ -50,7 +50,7 @@ def measure(agent: str, env_id: str, seeds: int, steps: int, warmup: int, device
     if compile_losses:
         _compile_batched()
     t0 = time.perf_counter()
-    train_seeds(configs, on_episode=on_episode)
+    train_seeds([c.resolve() for c in configs], on_episode=on_episode)
     start = next(i for i, (s, _) in enumerate(marks) if s >= warmup)
     (s0, m0), (s1, m1) = marks[start], marks[-1]
     return {"agent": agent, "env": env_id, "seeds": seeds, "device": device, "precision": precision,

@@ -30,7 +30,7 @@ def _one(args: tuple[str, str, int, int, int]) -> dict:
     from harness.loop import train
 
     result = train(RunConfig(env_id, agent, seed=seed, episodes=episodes, eval_every=eval_every,
-                             eval_episodes=3, checkpoint=False))
+                             eval_episodes=3, checkpoint=False).resolve())
     steps = sum(r.steps for r in result.records)
     fed = sum(r.feedback_count for r in result.records)
     return {"agent": agent, "seed": seed, "train": result.train_returns, "eval": result.eval_returns,

@@ -30,7 +30,7 @@ def _one(args: tuple[str, str, int, int, int]) -> float:
 
     configs = [RunConfig(env_id, agent, seed=offset + s, episodes=3, eval_every=0, checkpoint=False,
                          max_episode_steps=episode_steps) for s in range(seeds)]
-    train_seeds(configs, on_episode=on_episode)
+    train_seeds([c.resolve() for c in configs], on_episode=on_episode)
     # lockstep on fixed-length episodes: all seeds end episode e together
     return seeds * 2 * episode_steps / (max(marks[3]) - max(marks[1]))
 

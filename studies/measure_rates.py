@@ -37,7 +37,7 @@ def timed_run(job: tuple[str, str, int]) -> tuple[str, str, int, float]:
     one_torch_thread()
     episodes = max(2, -(-steps // EPISODE_STEPS[env_id]))
     result = train(RunConfig(env_id, agent, seed=0, episodes=episodes, eval_every=0, checkpoint=False,
-                             agent_overrides=BENCH_OVERRIDES.get(agent, {})))
+                             agent_overrides=BENCH_OVERRIDES.get(agent, {})).resolve())
     last = result.records[-1]  # wall_seconds counts from the run's start: building the env and agent too
     return agent, env_id, last.env_steps, last.wall_seconds
 

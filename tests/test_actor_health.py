@@ -95,7 +95,7 @@ def test_a_run_logs_the_deployed_return_beside_the_greedy_one():
     config = RunConfig(env_id="MountainCarContinuous-v0", agent="ppmp", seed=0, episodes=4, eval_every=2,
                        eval_episodes=1, max_episode_steps=40,
                        agent_overrides={**TINY, "n_p": 40, "n_q": 100})
-    result = train(config)
+    result = train(config.resolve())
     metrics = [r.metrics() for r in result.records]
     for m in metrics:  # the four diagnostics, every episode
         assert {N.ACTOR_SATURATED, N.ACTOR_PRE_TANH_MAX, N.ACTOR_SHARE, N.SELECTOR_COLLAPSED} <= set(m)
@@ -105,7 +105,7 @@ def test_a_run_logs_the_deployed_return_beside_the_greedy_one():
     # the predictor acted in some steps, so the actor's share fell below 1
     assert min(m[N.ACTOR_SHARE] for m in metrics) < 1.0
     ddpg = train(RunConfig(env_id="MountainCarContinuous-v0", agent="ddpg", seed=0, episodes=2, eval_every=1,
-                           eval_episodes=1, max_episode_steps=20, agent_overrides=dict(TINY)))
+                           eval_episodes=1, max_episode_steps=20, agent_overrides=dict(TINY)).resolve())
     assert all(r.deployed_return == r.eval_return for r in ddpg.records)
 
 

@@ -152,7 +152,7 @@ def test_smoke_every_agent_on_every_env_logs_every_metric(agent, env_id):
     if agent == "ppmp":
         over.update(n_p=10, n_q=30)  # reach all three stages within the budget
     result = train(RunConfig(env_id, agent, seed=0, episodes=2, eval_every=1, eval_episodes=1,
-                             max_episode_steps=40, agent_overrides=over, checkpoint=False), tracker)
+                             max_episode_steps=40, agent_overrides=over, checkpoint=False).resolve(), tracker)
     assert len(result.records) == 2
     for key in ["train/return", "eval/return", "feedback/rate", "feedback/count", "feedback/cumulative",
                 "feedback/errors", "env/steps"]:
@@ -173,7 +173,7 @@ def test_determinism_for_every_agent(agent):
             over.update(n_p=20, n_q=60)
         cfg = RunConfig("Pendulum-v1", agent, seed=seed, episodes=3, eval_every=3, eval_episodes=1,
                         max_episode_steps=40, agent_overrides=over, checkpoint=False)
-        r = train(cfg)
+        r = train(cfg.resolve())
         return r.train_returns + [v for _, v in r.eval_returns]
 
     assert go(5) == go(5)

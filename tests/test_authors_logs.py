@@ -222,8 +222,9 @@ def ablation(tmp_path_factory) -> dict:
             cfg = RunConfig(env_id="Pendulum-v1", agent="pmp", seed=seed, episodes=3, eval_every=1, eval_episodes=1,
                             max_episode_steps=20, checkpoint=False, teacher=TeacherConfig(kind="oracle"),
                             agent_overrides={**TINY8, **overrides})
-            with MlflowTracker(uri, "abl").run(run_name(cfg)) as run:
-                train(cfg, run)
+            resolved = cfg.resolve()
+            with MlflowTracker(uri, "abl").run(run_name(resolved)) as run:
+                train(resolved, run)
             client.set_tag(run.run_id, "variant", variant)
             tagged[run.run_id] = variant
     return {"uri": uri, "defaults": defaults, "tagged": tagged}

@@ -79,7 +79,7 @@ def test_the_dry_runs_rates_come_from_the_measurement_script_and_estimate_a_real
     seconds = 0.0
     for agent in ("ppmp", "ddpg"):
         result = train(RunConfig("Pendulum-v1", agent, episodes=2, eval_every=0, checkpoint=False,
-                                 agent_overrides=BENCH_OVERRIDES.get(agent, {})))
+                                 agent_overrides=BENCH_OVERRIDES.get(agent, {})).resolve())
         steps[agent] = result.records[-1].env_steps
         seconds += result.records[-1].wall_seconds
     estimate = estimated_seconds(steps, workers=1)

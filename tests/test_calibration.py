@@ -165,7 +165,7 @@ def test_a_recorded_session_gives_the_same_statistics_as_the_teacher_that_record
     inner = LapsesTeacher(DelayTeacher(oracle(np.random.default_rng(10), 0.6), DelayConfig(4, 4),
                                        np.random.default_rng(11)), LapsesConfig(0.85, 0.7), np.random.default_rng(12))
     live = TracingTeacher(inner, EXPERTS[PENDULUM], D, 1)
-    original = train(cfg, teacher=live)
+    original = train(cfg.resolve(), teacher=live)
     ep, given, h, _ = live.trace.arrays()
     steps = [k for e in range(1, 4) for k in range(int((ep == e).sum()))]
     events = [FeedbackEvent(int(ep[i]), steps[i], tuple(h[i]), steps[i] / 20.0) for i in np.flatnonzero(given)]

@@ -13,7 +13,8 @@ from torch import nn
 from agents.base import Transition
 from agents.dcoach import AUTHORS_DCOACH, DCOACHConfig, corrected_target, is_correction, replay_batch_size
 from agents.registry import make_agent, resolve_config
-from harness.loop import RunConfig, train
+from harness.config import RunConfig
+from harness.loop import train
 from harness.tracking import MemoryTracker
 from tests.conftest import run_main
 
@@ -223,7 +224,7 @@ def test_dcoach_authors_learns_through_the_loop_deterministically():
         tracker = MemoryTracker()
         cfg = RunConfig("Pendulum-v1", "dcoach-authors", seed=seed, episodes=3, eval_every=3, eval_episodes=1,
                         max_episode_steps=60, agent_overrides={"hidden": [8, 8], "min_fill": 5}, checkpoint=False)
-        return train(cfg, tracker).train_returns, tracker
+        return train(cfg.resolve(), tracker).train_returns, tracker
 
     first, tracker = go(2)
     assert first == go(2)[0] and first != go(3)[0]

@@ -188,8 +188,8 @@ def test_zero_feedback_returns_h_zero_within_d_and_draws_alike():
 def test_zero_feedback_events_counted_apart_from_corrections_and_enter_bc():
     base = dict(env_id="Pendulum-v1", agent="ppmp", seed=0, episodes=2, eval_every=0, max_episode_steps=30,
                 checkpoint=False, agent_overrides=dict(TINY))
-    plain = train(RunConfig(**base, teacher=TeacherConfig(amount=1.0)))
-    zero = train(RunConfig(**base, teacher=TeacherConfig(amount=1.0, zero_feedback=True)))
+    plain = train(RunConfig(**base, teacher=TeacherConfig(amount=1.0)).resolve())
+    zero = train(RunConfig(**base, teacher=TeacherConfig(amount=1.0, zero_feedback=True)).resolve())
     for rec in plain.records:
         assert rec.feedback_events == rec.feedback_count
     assert all(r.feedback_events == r.steps for r in zero.records)  # amount 1: an event every step

@@ -220,7 +220,7 @@ def test_pause_stops_the_env_and_space_resumes(window):
 
     watcher = threading.Thread(target=watch)
     watcher.start()
-    result = train(config(episodes=1, steps=12), teacher=t, render_mode="rgb_array")
+    result = train(config(episodes=1, steps=12).resolve(), teacher=t, render_mode="rgb_array")
     watcher.join()
     assert seen["steps"] == [5] * 6  # paused before step 5: the env did not step
     assert all(np.array_equal(s, seen["states"][0]) for s in seen["states"])
@@ -280,13 +280,13 @@ def varied_script():
 def test_a_replayed_session_gives_the_identical_return_sequence(window, env_id, script):
     cfg = config(env=env_id, episodes=3, steps=25)
     t = teacher_for(window, env_id, script)
-    original = train(cfg, teacher=t, on_episode=t.on_episode, render_mode="rgb_array")
+    original = train(cfg.resolve(), teacher=t, on_episode=t.on_episode, render_mode="rgb_array")
     session = Session(participant="P03", config=config_to_dict(cfg), act_dim=t.controls.keymap.act_dim,
                       events=t.events, returns=original.train_returns)
     again = Session.from_json(session.to_json())  # through the file format
     replayed, _ = replay_session(again, None)  # no window, no rendering
     assert replayed.train_returns == original.train_returns
-    unfed = train(cfg, teacher=replay_teacher(Session("x", session.config, session.act_dim)))
+    unfed = train(cfg.resolve(), teacher=replay_teacher(Session("x", session.config, session.act_dim)))
     assert unfed.train_returns != original.train_returns  # the feedback mattered: the test can fail
 
 
@@ -295,7 +295,7 @@ def test_a_session_ended_early_replays_to_the_same_point(window):
     script = varied_script()
     script[(3, 7)] = [ESC]
     t = teacher_for(window, PENDULUM, script)
-    original = train(cfg, teacher=t, render_mode="rgb_array")
+    original = train(cfg.resolve(), teacher=t, render_mode="rgb_array")
     assert len(original.records) == 2
     session = Session("P04", config_to_dict(cfg), 1, t.events, original.train_returns, ended_by="esc")
     replayed, _ = replay_session(session, None)
@@ -483,7 +483,7 @@ def test_the_human_kind_is_a_config_not_a_synthetic_teacher():
     cfg.validate()
     assert cfg.resolved()["teacher"]["kind"] == "human" and cfg.resolved()["teacher"]["error_rate"] == 0.0
     with pytest.raises(ValueError, match="interactive"):
-        train(cfg)
+        train(cfg.resolve())
     with pytest.raises(ValueError, match="interactive"):
         make_teacher(cfg.resolved_teacher(), PENDULUM, gym.make(PENDULUM).action_space, np.random.default_rng())
 

@@ -8,7 +8,7 @@ import torch
 
 from agents import make_agent
 from harness.config import RunConfig, flatten
-from harness.loop import Streams, train
+from harness.loop import Run, Streams, train, train_seeds
 from harness.tracking import MemoryTracker
 from tests.conftest import TINY
 
@@ -19,9 +19,9 @@ def tiny(agent="ddpg", env="Pendulum-v1", seed=0, episodes=3, **kw):
 
 
 def test_same_seed_same_curve_different_seed_different_curve():
-    a = train(tiny(seed=1)).train_returns
-    b = train(tiny(seed=1)).train_returns
-    c = train(tiny(seed=2)).train_returns
+    a = train(tiny(seed=1).resolve()).train_returns
+    b = train(tiny(seed=1).resolve()).train_returns
+    c = train(tiny(seed=2).resolve()).train_returns
     assert a == b
     assert a != c
 
@@ -34,7 +34,7 @@ def test_streams_are_independent_per_consumer():
 
 def test_eval_cadence_and_per_episode_metrics():
     tracker = MemoryTracker()
-    result = train(tiny(episodes=4, eval_every=2), tracker)
+    result = train(tiny(episodes=4, eval_every=2).resolve(), tracker)
     assert [e for e, _ in result.eval_returns] == [2, 4]
     assert [s for s, _ in tracker.metrics["train/return"]] == [1, 2, 3, 4]
     assert [s for s, _ in tracker.metrics["eval/return"]] == [2, 4]
@@ -46,7 +46,7 @@ def test_eval_cadence_and_per_episode_metrics():
 
 def test_time_limit_truncation_is_not_stored_as_terminal():
     """Pendulum never terminates: every stored transition must keep bootstrapping."""
-    result = train(tiny(episodes=2, max_episode_steps=30))
+    result = train(tiny(episodes=2, max_episode_steps=30).resolve())
     buf = result.agent.buffer
     assert len(buf) == 60
     assert buf.done[: len(buf)].sum() == 0
@@ -72,7 +72,7 @@ def test_real_terminal_state_is_stored_as_terminal():
 
 
 def test_updates_begin_once_a_batch_is_stored_and_losses_are_logged():
-    result = train(tiny(episodes=3, max_episode_steps=100))
+    result = train(tiny(episodes=3, max_episode_steps=100).resolve())
     losses = [r.extra["loss/critic"] for r in result.records]
     assert all(np.isfinite(losses))
     assert result.agent.updates == 300 - 8 + 1  # one update per step from the 8th transition on
@@ -81,7 +81,7 @@ def test_updates_begin_once_a_batch_is_stored_and_losses_are_logged():
 def test_agent_draws_nothing_from_the_global_torch_rng():
     torch.manual_seed(123)
     before = torch.random.get_rng_state()
-    train(tiny(episodes=1, max_episode_steps=20))
+    train(tiny(episodes=1, max_episode_steps=20).resolve())
     assert torch.equal(before, torch.random.get_rng_state())
 
 
@@ -113,13 +113,20 @@ def test_one_train_call_resolves_the_config_once(monkeypatch):
     monkeypatch.setattr(agents.registry, "resolve_config", counting)  # harness.config imports it in resolve()
     config = tiny(seed=4)
     tracker = MemoryTracker()
-    result = train(config, tracker)
+    result = train(config.resolve(), tracker)
     assert calls == [config.agent]
     resolved = config.resolve()
     assert tracker.tags["cell_key"] == resolved.key == config.cell_key()
     assert tracker.params == flatten(resolved.as_dict())
-    again = train(resolved)  # a ResolvedRun trains as its RunConfig does
+    again = train(resolved)  # resolved again, the same run
     assert again.train_returns == result.train_returns
+
+
+def test_the_loop_takes_a_resolved_run_only():
+    """A RunConfig is resolved by its caller, once: the loop does not resolve it again."""
+    for call in (lambda: train(tiny()), lambda: Run(tiny()), lambda: train_seeds([tiny()])):
+        with pytest.raises(TypeError, match=r"takes a ResolvedRun; call RunConfig.resolve\(\) first, got RunConfig"):
+            call()
 
 
 def test_resolved_run_cannot_be_changed_through_its_data():

@@ -156,13 +156,13 @@ def test_env_kwargs_reach_gymnasium_make_and_the_cell_key_only_when_set(tmp_path
     before = RunConfig("Pendulum-v1", "ppmp", seed=3, episodes=30, max_episode_steps=50,
                        teacher=TeacherConfig(kind="oracle", error_rate=0.2))
     assert before.cell_key() == "01b755d72cba3fe9"  # computed by the code before env_kwargs
-    run = Run(heavy.cells[0].config)
+    run = Run(heavy.cells[0].run)
     try:
         assert run.env.unwrapped.g == run.eval_env.unwrapped.g == 25.0
     finally:
         run.close()
     # gravity changes the dynamics: the same seed and actions give other returns
-    returns = [train(c.config).train_returns for c in (plain.cells[0], heavy.cells[0])]
+    returns = [train(c.run).train_returns for c in (plain.cells[0], heavy.cells[0])]
     assert returns[0] != returns[1]
 
 
@@ -180,7 +180,7 @@ def test_max_episode_steps_lengthens_episodes_as_well_as_shortening_them():
     for limit in (20, 350, None):
         config = RunConfig("Pendulum-v1", "ddpg", episodes=2, eval_every=1, eval_episodes=1,
                            max_episode_steps=limit, agent_overrides=dict(TINY))
-        lengths[limit] = [r.steps for r in train(config).records]
+        lengths[limit] = [r.steps for r in train(config.resolve()).records]
     assert lengths == {20: [20, 20], 350: [350, 350], None: [200, 200]}  # None: Pendulum's own 200
 
 

@@ -136,7 +136,7 @@ def store(tmp_path_factory):
     config = RunConfig(PENDULUM, "ppmp", seed=3, episodes=2, eval_every=0, max_episode_steps=STEPS,
                        agent_overrides=tiny("ppmp"))
     with tracker.run("ppmp tiny") as run:
-        result = train(config, run)
+        result = train(config.resolve(), run)
     return {"uri": uri, "root": root, "run_id": run.run_id, "agent": result.agent, "tracker": tracker,
             "config": config}
 
@@ -198,7 +198,7 @@ def test_play_log_attaches_the_mp4_to_the_run(store, capsys, tmp_path):
 def _crafted_run(store, name: str, agent_name: str, env_id: str, checkpoint: dict | bytes | None) -> str:
     """A run with the tags of ``agent_name`` on ``env_id`` whose checkpoint.pt is ``checkpoint`` (or none)."""
     tracker = store["tracker"]
-    run = tracker.start_run(name, run_tags(RunConfig(env_id, agent_name)))
+    run = tracker.start_run(name, run_tags(RunConfig(env_id, agent_name).resolve(here=False)))
     if checkpoint is not None:
         path = store["root"] / name / "checkpoint.pt"
         path.parent.mkdir()

@@ -346,12 +346,12 @@ def test_human_figure_appears_when_sessions_exist(grid, tmp_path, capsys):
         person = OracleTeacher(pendulum_expert, 0.5, RateSchedule(0.5, 50, 40), 0.0, "vector",
                                Streams.from_seed(1).teacher, act_dim=1, name="human")
         with human.run(f"session {participant}", tags={"participant": participant, "phase": "recorded"}) as run:
-            train(cfg, run, teacher=person)
+            train(cfg.resolve(), run, teacher=person)
     # A replay of a session is not another session.
     replay = OracleTeacher(pendulum_expert, 0.5, RateSchedule(0.5, 50, 40), 0.0, "vector",
                            Streams.from_seed(1).teacher, act_dim=1, name="human")
     with human.run("replay p1", tags={"participant": "p1", "replay_of": run.run_id}) as run:
-        train(cfg, run, teacher=replay)
+        train(cfg.resolve(), run, teacher=replay)
     sessions = load_human(uri)
     assert sessions["participant"].value_counts().to_dict() == {"p1": 3, "p2": 3}  # 3 episodes each
 

@@ -96,13 +96,13 @@ def test_config_without_model_keeps_its_cell_key():
 def test_model_is_a_tag_and_params():
     config = RunConfig(env_id=PENDULUM, agent="ppmp", teacher=TeacherConfig(model={"lapses": {"on": 0.9},
                                                                                    "delay": [4, 12]}))
-    tags = run_tags(config)
+    tags = run_tags(config.resolve(here=False))
     assert tags["teacher"] == "oracle" and tags["teacher.model"] == "delay+lapses"
     from harness.config import flatten
     params = flatten(config.resolved())
     assert params["teacher.model.delay.k_min"] == 4 and params["teacher.model.delay.k_max"] == 12
     assert params["teacher.model.lapses.off"] == 0.8
-    assert run_tags(RunConfig(env_id=PENDULUM, agent="ppmp"))["teacher.model"] == "none"
+    assert run_tags(RunConfig(env_id=PENDULUM, agent="ppmp").resolve(here=False))["teacher.model"] == "none"
 
 
 @pytest.mark.parametrize("model, message", [
@@ -271,7 +271,7 @@ def test_quit_in_the_loop_reads_the_finished_episodes_returns():
     config = RunConfig(env_id=PENDULUM, agent="ppmp", episodes=3, agent_overrides=dict(TINY), max_episode_steps=30,
                        eval_every=0, teacher=TeacherConfig(model={"quit": -1e9}, **ALWAYS))
     tracker = MemoryTracker()
-    train(config, tracker)
+    train(config.resolve(), tracker)
     counts = tracker.history("feedback/count")
     assert counts[0] > 0 and counts[1:] == [0, 0]  # satisfied by the first episode's return, silent after
 
@@ -291,7 +291,7 @@ def _draw_trace(agent: str, model: dict, steps: int = 120):
     config = RunConfig(env_id=PENDULUM, agent=agent, seed=11, episodes=10, agent_overrides=tiny,
                        max_episode_steps=40, eval_every=0, checkpoint=False,
                        teacher=TeacherConfig(model=model, amount=1.0, end=1e9, span=1.0))
-    run = Run(config)
+    run = Run(config.resolve())
     trace, seen = [], []
     for _ in range(steps):
         run.step()

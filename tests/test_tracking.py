@@ -21,8 +21,9 @@ def test_run_reads_back_with_every_tag_and_metric_once_per_episode(store):
     cfg = RunConfig("Pendulum-v1", "ddpg", seed=3, episodes=4, eval_every=1, max_episode_steps=40,
                     teacher=TeacherConfig(kind="oracle", error_rate=0.1), agent_overrides=dict(TINY))
     tracker = MlflowTracker(store, "unit")
-    with tracker.run(run_name(cfg)) as run:
-        train(cfg, run)
+    resolved = cfg.resolve()
+    with tracker.run(run_name(resolved)) as run:
+        train(resolved, run)
     mlflow.set_tracking_uri(store)
     runs = mlflow.search_runs(experiment_names=["unit"], output_format="list")
     assert len(runs) == 1

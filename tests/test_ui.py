@@ -212,9 +212,10 @@ def test_rest_api_finds_the_grid_runs_with_names_tags_and_nesting(ui: RunningUi,
         run = by_id[run_id]
         tags = {t["key"]: t["value"] for t in run["data"]["tags"]}
         metrics = {m["key"] for m in run["data"]["metrics"]}
-        assert run["info"]["run_name"] == run_name(config) == tags["mlflow.runName"]
+        resolved = config.resolve(here=False)
+        assert run["info"]["run_name"] == run_name(resolved) == tags["mlflow.runName"]
         assert tags["mlflow.parentRunId"] == grid.parent_id
-        assert {k: tags[k] for k in run_tags(config)} == run_tags(config)
+        assert {k: tags[k] for k in run_tags(resolved)} == run_tags(resolved)
         assert {"train/return", "eval/return", "feedback/rate", "feedback/cumulative"} <= metrics
         assert run["info"]["status"] == "FINISHED"
         names.add(run["info"]["run_name"])
@@ -274,7 +275,7 @@ def test_browser_shows_the_grid_runs_nested_under_the_parent(ui, grid, browser, 
     _arrange_runs_table(browser, ui, grid)
     browser.goto(ui.config.url(grid.experiment_id))
     browser.wait_for_text(grid.parent_name, EXPERIMENT)
-    child_names = [run_name(c) for c in grid.children.values()]
+    child_names = [run_name(c.resolve(here=False)) for c in grid.children.values()]
     try:
         text = browser.wait_for_text(*child_names, timeout=10)
     except BrowserError:  # the saved view did not expand the parent: click its expander
@@ -317,9 +318,10 @@ def test_browser_charts_group_metrics_by_prefix(ui, grid, browser):
 def test_browser_shows_a_cells_run_page(ui, grid, browser, screenshots):
     run_id, config = next(iter(grid.children.items()))
     browser.goto(ui.config.url(grid.experiment_id, run_id))
-    text = browser.wait_for_text(run_name(config), "train/return", "eval/return", "feedback/rate",
+    resolved = config.resolve(here=False)
+    text = browser.wait_for_text(run_name(resolved), "train/return", "eval/return", "feedback/rate",
                                  "Parent run", grid.parent_name)
-    assert re.search(r"error_rate\s*:\s*" + re.escape(run_tags(config)["error_rate"]), text)
+    assert re.search(r"error_rate\s*:\s*" + re.escape(run_tags(resolved)["error_rate"]), text)
     browser.click_all(CLOSE_ASSISTANT)
     time.sleep(1.0)
     _looks_like_a_page(browser.screenshot(screenshots / "ui-run.png"))
@@ -330,7 +332,8 @@ def test_browser_shows_the_parents_description_and_children(ui, grid, browser, s
     # the Markdown note renders as text, one paragraph each: backticks gone
     shown = [para.replace("`", "") for para in grid.description.split("\n\n")]
     assert len(shown) == 4  # what the grid ran, how it started, what was left to do, how it ended
-    browser.wait_for_text(grid.parent_name, *shown, "Child runs", *(run_name(c) for c in grid.children.values()))
+    browser.wait_for_text(grid.parent_name, *shown, "Child runs",
+                          *(run_name(c.resolve(here=False)) for c in grid.children.values()))
     browser.click_all(CLOSE_ASSISTANT)
     time.sleep(1.0)
     _looks_like_a_page(browser.screenshot(screenshots / "ui-parent.png"))

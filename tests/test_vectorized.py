@@ -92,10 +92,10 @@ def cells(agent: str, env_id: str = "Pendulum-v1", seeds=(0, 1, 2), episodes: in
 def test_seeds_in_lockstep_log_what_each_seed_logs_alone(agent):
     configs = cells(agent)
     vec_trackers = [MemoryTracker() for _ in configs]
-    together = train_seeds(configs, vec_trackers)
+    together = train_seeds([c.resolve() for c in configs], vec_trackers)
     for config, result, vt in zip(configs, together, vec_trackers, strict=True):
         at = MemoryTracker()
-        alone = train(config, at)
+        alone = train(config.resolve(), at)
         np.testing.assert_allclose(result.train_returns, alone.train_returns, **CLOSE)
         assert vt.tags == at.tags and vt.params == at.params  # indistinguishable in schema
         assert set(vt.metrics) == set(at.metrics) and set(vt.artifacts) == set(at.artifacts)
@@ -103,8 +103,8 @@ def test_seeds_in_lockstep_log_what_each_seed_logs_alone(agent):
 
 
 def test_lockstep_is_deterministic_and_seeds_differ():
-    a = [r.train_returns for r in train_seeds(cells("ppmp"))]
-    b = [r.train_returns for r in train_seeds(cells("ppmp"))]
+    a = [r.train_returns for r in train_seeds([c.resolve() for c in cells("ppmp")])]
+    b = [r.train_returns for r in train_seeds([c.resolve() for c in cells("ppmp")])]
     assert a == b
     assert a[0] != a[1]
 
@@ -112,17 +112,17 @@ def test_lockstep_is_deterministic_and_seeds_differ():
 def test_seeds_whose_episodes_end_at_different_times():
     """LunarLander episodes end when the lander crashes: seeds drift apart and finish apart."""
     configs = cells("pmp", "LunarLanderContinuous-v3", episodes=4, steps=120)
-    together = train_seeds(configs)
+    together = train_seeds([c.resolve() for c in configs])
     lengths = [[r.steps for r in res.records] for res in together]
     assert len({sum(x) for x in lengths}) > 1  # the seeds really did run out of step
     for config, result in zip(configs, together, strict=True):
-        np.testing.assert_allclose(result.train_returns, train(config).train_returns, **CLOSE)
+        np.testing.assert_allclose(result.train_returns, train(config.resolve()).train_returns, **CLOSE)
 
 
 def test_train_seeds_refuses_cells_that_differ_in_more_than_the_seed():
     a, b = cells("ppmp", seeds=(0, 1))
     with pytest.raises(ValueError, match="differ only in their seed"):
-        train_seeds([a, RunConfig(b.env_id, "pmp", seed=1)])
+        train_seeds([a.resolve(), RunConfig(b.env_id, "pmp", seed=1).resolve()])
 
 
 @pytest.mark.slow
@@ -140,8 +140,8 @@ def test_vectorised_learning_curves_are_statistically_those_of_single_runs():
     def iqm(x, axis=-1):
         return trim_mean(x, 0.25, axis=axis)
 
-    vec = np.array([final(r) for r in train_seeds(configs)])
-    one = np.array([final(train(c)) for c in configs])
+    vec = np.array([final(r) for r in train_seeds([c.resolve() for c in configs])])
+    one = np.array([final(train(c.resolve())) for c in configs])
     for sample, other in ((one, vec), (vec, one)):
         ci = bootstrap((sample,), iqm, n_resamples=2000, random_state=0).confidence_interval
         assert ci.low - 1e-6 <= iqm(other) <= ci.high + 1e-6

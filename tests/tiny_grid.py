@@ -228,8 +228,9 @@ def rerun_cell(uri: str, experiment: str, cell: Cell, budget: Budget = Budget())
                        agent_overrides={k: v for k, v in budget.agent_overrides.items() if k in fields},
                        eval_every=budget.eval_every, eval_episodes=budget.eval_episodes,
                        max_episode_steps=budget.max_episode_steps, checkpoint=budget.checkpoint)
-    with MlflowTracker(uri, experiment).run(run_name(config)) as run:
-        train(config, run)
+    resolved = config.resolve()
+    with MlflowTracker(uri, experiment).run(run_name(resolved)) as run:
+        train(resolved, run)
     return run.run_id
 
 
