@@ -41,7 +41,7 @@ class Checkpoint:
     agent: str
     """The registered agent name."""
     config: dict[str, Any]
-    """The run's resolved config (``RunConfig.resolved()``): env, agent fields, teacher, budget."""
+    """The run's resolved config (``RunConfig.resolved_settings()``): env, agent fields, teacher, budget."""
     state: dict[str, Any]
     """``agent.state_dict(include_optimizers=False)``: networks and counters."""
     source: str = CHECKPOINT

@@ -169,13 +169,13 @@ class RunConfig:
         """Raise ConfigError with a one-line reason for any bad value (``resolve`` without its result)."""
         self.resolve()
 
-    def resolved_teacher(self) -> TeacherConfig:
+    def filled_teacher(self) -> TeacherConfig:
         """The teacher with every default filled in (unchecked: ``resolve`` checks it)."""
         from agents.registry import get_entry  # startup time (above)
 
         cls = get_entry(self.agent).cls
         teacher = self._teacher(cls, get_preset(self.preset) if self.preset is not None else None)
-        return teacher.resolved(self.env_id, cls.assumes_resolution)
+        return teacher.filled(self.env_id, cls.assumes_resolution)
 
     def _teacher(self, cls: type[Agent], preset: Preset | None) -> TeacherConfig:
         """The teacher as given (or the default rule's), with the preset's fields where it leaves them None."""
@@ -186,7 +186,7 @@ class RunConfig:
             teacher = dataclasses.replace(teacher, **unset)
         return teacher
 
-    def resolved(self) -> dict[str, Any]:
+    def resolved_settings(self) -> dict[str, Any]:
         """The fully resolved configuration (every default filled in) as plain data."""
         return self.resolve(here=False).as_dict()
 

@@ -41,7 +41,7 @@ from harness.schema import (
 )
 from harness.teachers.config import TeacherConfig
 from harness.teachers.kinds import default_kind
-from harness.teachers.models import ModelError, resolve_models
+from harness.teachers.models import ModelError, parse_models
 
 # The agents' registry (torch), the envs (gymnasium) and the loop (both) are imported in the functions that use
 # them, not here: a local grid worker imports this module (Cell, via harness/executors.py) before
@@ -504,7 +504,7 @@ def _teacher_models(spec: GridSpec) -> list[dict[str, Any] | None]:
             model = None
         else:
             try:
-                model = resolve_models(entry)
+                model = parse_models(entry)
             except ModelError as exc:
                 raise _PathError(f"teachers[{i}].{exc.path}", exc.message) from None
         if model in out:

@@ -31,7 +31,7 @@ from harness.loop import EpisodeRecord, RunResult, train
 from harness.teachers.factory import HUMAN_KIND, TeacherConfig, make_teacher
 from harness.teachers.human import HumanTeacher
 from harness.teachers.keymap import KeyMap, keymap_for
-from harness.teachers.replay import ReplayTeacher
+from harness.teachers.playback import ReplayTeacher
 from harness.teachers.session import Session, config_to_dict
 from harness.tracking import MlflowTracker
 

@@ -25,8 +25,8 @@ from matplotlib.ticker import MaxNLocator
 from reports import authors as A
 from reports import metrics as M
 from reports.aggregate import describe_condition
-from reports.reference import cached_expert_returns
 from reports.style import agent_color, agent_label, percent, sort_agents
+from reports.teacher_returns import cached_expert_returns
 
 PANEL_W, PANEL_H = 4.4, 2.9
 BAND_ALPHA = 0.2

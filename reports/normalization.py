@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.teachers.experts import EXPERTS
-from reports.reference import Policy, expert_returns, policy_returns
+from reports.teacher_returns import Policy, expert_returns, policy_returns
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +88,7 @@ class Reference:
 
 
 def random_returns(env_id: str, episodes: int, max_episode_steps: int | None = None) -> np.ndarray:
-    from harness.envs import make_env  # gymnasium: only to measure, as reports/reference.py's rollouts
+    from harness.envs import make_env  # gymnasium: only to measure, as reports/teacher_returns.py's rollouts
 
     env = make_env(env_id)
     low, high = env.action_space.low.astype(np.float64), env.action_space.high.astype(np.float64)

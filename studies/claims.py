@@ -48,8 +48,8 @@ import pandas as pd
 from reports import metrics as M
 from reports.normalization import read_table
 from reports.record import TABLE, Record, read_record
-from reports.reference import cached_expert_returns
 from reports.style import agent_label
+from reports.teacher_returns import cached_expert_returns
 
 HOLDS, PART, NOT_HOLD, NOT_MEASURED = "holds", "holds in part", "does not hold", "not measured"
 INCONCLUSIVE = "inconclusive"

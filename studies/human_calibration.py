@@ -54,7 +54,7 @@ import pandas as pd
 from harness.teachers.base import FeedbackContext
 from harness.teachers.calibration import fit_fatigue, fit_quit
 from harness.teachers.feedback_stats import EpisodeLog, quit_episode
-from harness.teachers.models import apply_models, resolve_models
+from harness.teachers.models import apply_models, parse_models
 from harness.teachers.oracle import OracleTeacher
 from harness.teachers.schedule import RateSchedule
 from reports.data import load_frame
@@ -228,7 +228,7 @@ def teacher_on_returns(log: EpisodeLog, fields: dict, seed: int, steps: int = 20
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     schedule = RateSchedule(fields["amount"], fields["end"], fields["span"])
     oracle = OracleTeacher(lambda obs: np.array([10.0]), np.array([0.5]), schedule, 0.0, "vector", rng, act_dim=1)
-    teacher = apply_models(oracle, resolve_models(fields.get("model")), rng, np.array([4.0]))
+    teacher = apply_models(oracle, parse_models(fields.get("model")), rng, np.array([4.0]))
     shares = []
     for e in range(1, len(log.returns) + 1):
         past = tuple(float(r) for r in log.returns[: e - 1])

@@ -136,7 +136,7 @@ def test_bn_affine_puts_a_learnable_scale_and_shift_where_the_authors_had_batch_
 
 def test_the_authors_preset_sets_bn_affine():
     assert get_preset("authors").agent["bn_affine"] is True
-    resolved = RunConfig(env_id="Pendulum-v1", agent="ddpg", preset="authors").resolved()
+    resolved = RunConfig(env_id="Pendulum-v1", agent="ddpg", preset="authors").resolved_settings()
     assert resolved["agent"]["bn_affine"] is True
 
 

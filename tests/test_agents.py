@@ -181,9 +181,9 @@ def test_determinism_for_every_agent(agent):
 
 
 def test_dcoach_runs_with_d_zero_and_ppmp_with_paper_d():
-    assert RunConfig("Pendulum-v1", "dcoach").resolved_teacher().resolution == 0.0
-    assert RunConfig("Pendulum-v1", "ppmp").resolved_teacher().resolution == 0.125
-    assert RunConfig("Pendulum-v1", "ddpg").resolved_teacher().kind == "none"
+    assert RunConfig("Pendulum-v1", "dcoach").filled_teacher().resolution == 0.0
+    assert RunConfig("Pendulum-v1", "ppmp").filled_teacher().resolution == 0.125
+    assert RunConfig("Pendulum-v1", "ddpg").filled_teacher().kind == "none"
 
 
 def test_checkpoint_roundtrip_restores_the_policy():

@@ -203,16 +203,16 @@ def test_zero_feedback_events_counted_apart_from_corrections_and_enter_bc():
 def test_authors_preset_sets_every_switch_and_explicit_settings_win():
     cfg = RunConfig(env_id="MountainCarContinuous-v0", agent="ppmp", preset="authors",
                     agent_overrides={"ou_reset": True})
-    r = cfg.resolved()
+    r = cfg.resolved_settings()
     assert (r["agent"]["init"], r["agent"]["predictor_noise"], r["agent"]["store_unclipped"],
             r["agent"]["standby_rule"], r["agent"]["timeout_terminal"]) == ("authors", "uniform", True, "buffers", True)
     assert r["agent"]["ou_reset"] is True  # explicit wins
     assert r["teacher"]["zero_feedback"] is True and r["teacher"]["amount"] == 0.17
     lillicrap = RunConfig(env_id="Pendulum-v1", agent="pmp", preset="authors", agent_overrides={"init": "lillicrap"})
-    assert lillicrap.resolved()["agent"]["init"] == "lillicrap"
+    assert lillicrap.resolved_settings()["agent"]["init"] == "lillicrap"
     explicit = RunConfig(env_id="Pendulum-v1", agent="pmp", preset="authors", teacher=TeacherConfig(amount=0.5))
-    assert explicit.resolved()["teacher"]["amount"] == 0.5
-    ddpg = RunConfig(env_id="Pendulum-v1", agent="ddpg", preset="authors").resolved()
+    assert explicit.resolved_settings()["teacher"]["amount"] == 0.5
+    ddpg = RunConfig(env_id="Pendulum-v1", agent="ddpg", preset="authors").resolved_settings()
     assert ddpg["agent"]["init"] == "authors" and "predictor_noise" not in ddpg["agent"]
     assert ddpg["teacher"]["kind"] == "none" and ddpg["teacher"]["zero_feedback"] is False
 
@@ -228,7 +228,7 @@ def test_new_fields_at_their_implicit_value_keep_the_old_cell_key():
     """A config as it was before the new fields (init lillicrap) hashes as its resolved config did then."""
     cfg = RunConfig(env_id="Pendulum-v1", agent="ppmp", seed=4, teacher=TeacherConfig(error_rate=0.1),
                     agent_overrides={"init": "lillicrap"})
-    old = cfg.resolved()
+    old = cfg.resolved_settings()
     for section, cls in (("agent", type(make_agent("ppmp", OBS, ACT, seed=0, **TINY).config)),
                          ("teacher", TeacherConfig)):
         for name in implicit_values(cls):
@@ -271,11 +271,11 @@ def test_grid_variants_expand_with_their_own_agents_seeds_and_tags(tmp_path):
         {"default": 6, "init=lillicrap": 9, "noise=uniform": 2, "bc=authors": 4, "authors": 6}
     noise = by_variant["noise=uniform"][0]
     assert noise.tags()["variant"] == "noise=uniform"
-    assert noise.config.resolved()["agent"]["predictor_noise"] == "uniform"
-    bc = by_variant["bc=authors"][0].config.resolved()
+    assert noise.config.resolved_settings()["agent"]["predictor_noise"] == "uniform"
+    bc = by_variant["bc=authors"][0].config.resolved_settings()
     assert bc["teacher"]["zero_feedback"] is True and bc["agent"]["store_unclipped"] is True
     authors = [c for c in by_variant["authors"] if c.config.agent == "ppmp"][0]
-    assert authors.tags()["preset"] == "authors" and authors.config.resolved()["teacher"]["amount"] == 0.27
+    assert authors.tags()["preset"] == "authors" and authors.config.resolved_settings()["teacher"]["amount"] == 0.27
     assert len({c.key for c in grid.cells}) == len(grid.cells)
 
 
@@ -299,7 +299,7 @@ def test_grid_variant_errors_are_one_line(tmp_path, change, message):
 
 def test_grid_preset_key_and_unknown_preset(tmp_path):
     grid = parse_grid(GRID.split("variants:")[0] + "preset: authors\n", tmp_path / "g.yaml")
-    assert all(c.config.resolved()["agent"]["init"] == "authors" for c in grid.cells)
+    assert all(c.config.resolved_settings()["agent"]["init"] == "authors" for c in grid.cells)
     with pytest.raises(GridError, match="g.yaml: preset: unknown preset 'x'"):
         parse_grid(GRID.split("variants:")[0] + "preset: x\n", tmp_path / "g.yaml")
 

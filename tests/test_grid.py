@@ -344,8 +344,8 @@ overrides: {pmp: {hidden: [16, 16], lr_actor: 1e-3, batch_size: 8}, Pendulum-v1:
 
 def test_expansion_collapses_agents_without_feedback_and_applies_overrides_where_they_belong():
     grid = parse_grid(BASE + "partial: {envs: [LunarLanderContinuous-v3], agents: [pmp]}\n", Path("g.yaml"))
-    teachers = [(c.config.agent, c.config.env_id, c.config.resolved_teacher().kind,
-                 c.config.resolved_teacher().error_rate) for c in grid.cells]
+    teachers = [(c.config.agent, c.config.env_id, c.config.filled_teacher().kind,
+                 c.config.filled_teacher().error_rate) for c in grid.cells]
     # pmp: 2 envs x 2 error rates x 2 seeds; ddpg: 2 envs x 2 seeds, no teacher; partial: 1 x 1 x 2 seeds
     assert len(grid.cells) == 8 + 4 + 2
     assert sum(t == ("ddpg", "Pendulum-v1", "none", 0.0) for t in teachers) == 2

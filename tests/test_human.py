@@ -481,11 +481,12 @@ def test_a_bad_session_file_is_one_line(tmp_path, capsys, monkeypatch):
 def test_the_human_kind_is_a_config_not_a_synthetic_teacher():
     cfg = config()
     cfg.validate()
-    assert cfg.resolved()["teacher"]["kind"] == "human" and cfg.resolved()["teacher"]["error_rate"] == 0.0
+    teacher = cfg.resolved_settings()["teacher"]
+    assert teacher["kind"] == "human" and teacher["error_rate"] == 0.0
     with pytest.raises(ValueError, match="interactive"):
         train(cfg.resolve())
     with pytest.raises(ValueError, match="interactive"):
-        make_teacher(cfg.resolved_teacher(), gym.make(PENDULUM).action_space, np.random.default_rng())
+        make_teacher(cfg.filled_teacher(), gym.make(PENDULUM).action_space, np.random.default_rng())
 
 
 # -- the window --------------------------------------------------------------------------------------

@@ -60,13 +60,13 @@ def test_the_human_like_preset_is_the_shipped_fit(shipped):
 
 
 def test_human_like_runs_carry_the_fitted_models_and_other_envs_are_refused():
-    teacher = RunConfig(env_id="Pendulum-v1", agent="ppmp", preset="human-like").resolved_teacher()
+    teacher = RunConfig(env_id="Pendulum-v1", agent="ppmp", preset="human-like").filled_teacher()
     assert set(teacher.model) == {"fatigue", "quit"} and teacher.amount == pytest.approx(0.58)
     # explicit teacher settings win over the preset
     from harness.teachers.factory import TeacherConfig
 
     mine = RunConfig(env_id="Pendulum-v1", agent="ppmp", preset="human-like",
-                     teacher=TeacherConfig(model={"delay": 4})).resolved_teacher()
+                     teacher=TeacherConfig(model={"delay": 4})).filled_teacher()
     assert set(mine.model) == {"delay"}
     with pytest.raises(ConfigError, match="preset human-like is defined for Pendulum-v1 only"):
         RunConfig(env_id="MountainCarContinuous-v0", agent="ppmp", preset="human-like").validate()

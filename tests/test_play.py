@@ -70,7 +70,7 @@ def test_a_checkpoint_loaded_into_a_fresh_agent_acts_exactly_as_the_one_that_sav
     assert not np.allclose(acts, np.stack([init.act_greedy(s) for s in states]))  # it learned something
 
     path = tmp_path / "checkpoint.pt"
-    config = RunConfig(PENDULUM, name, agent_overrides=tiny(name)).resolved()
+    config = RunConfig(PENDULUM, name, agent_overrides=tiny(name)).resolved_settings()
     torch.save({"agent": name, "config": config, "state": agent.state_dict(include_optimizers=False)}, path)
     ckpt = read_checkpoint(path)  # weights_only=True
     other = rebuild_agent(ckpt, OBS, ACT, seed=99)
@@ -96,7 +96,7 @@ def test_a_checkpoint_that_would_run_code_is_refused_and_runs_nothing(tmp_path):
 
 def test_a_field_missing_from_an_older_checkpoint_takes_the_default(tmp_path):
     agent = trained_agent("ddpg", steps=40)
-    config = RunConfig(PENDULUM, "ddpg", agent_overrides=tiny("ddpg")).resolved()
+    config = RunConfig(PENDULUM, "ddpg", agent_overrides=tiny("ddpg")).resolved_settings()
     del config["agent"]["tau"]
     path = tmp_path / "checkpoint.pt"
     torch.save({"agent": "ddpg", "config": config, "state": agent.state_dict(include_optimizers=False)}, path)
@@ -215,7 +215,7 @@ def _checkpoint(agent: str, env_id: str, state_env: str | None = None, extra: di
     """What harness.loop saves for ``agent`` on ``env_id``; the weights may come from ``state_env``'s shapes."""
     env = make_env(state_env or env_id)
     a = make_agent(agent, env.observation_space, env.action_space, seed=0, **tiny(agent))
-    config = RunConfig(env_id, agent, agent_overrides=tiny(agent)).resolved()
+    config = RunConfig(env_id, agent, agent_overrides=tiny(agent)).resolved_settings()
     config["agent"].update(extra or {})
     return {"agent": agent, "config": config, "state": a.state_dict(include_optimizers=False)}
 

@@ -55,7 +55,8 @@ def test_a_module_class_name_is_an_agent_whose_source_is_part_of_the_cell():
     run = RunConfig(env_id="Pendulum-v1", agent="tests.custom_agent:TinyDDPG", episodes=1, eval_every=0,
                     max_episode_steps=20).resolve()
     assert run.agent_config.hidden == (16, 16) and run.as_dict()["agent_source"] == "tests.custom_agent:TinyDDPG"
-    assert "agent_source" not in RunConfig(env_id="Pendulum-v1", agent="ddpg").resolved()  # built-in keys unchanged
+    built_in = RunConfig(env_id="Pendulum-v1", agent="ddpg").resolved_settings()
+    assert "agent_source" not in built_in  # built-in keys unchanged
     assert len(train(run).records) == 1
     with pytest.raises(ConfigError, match="cannot import 'no_such_pkg'"):
         RunConfig(env_id="Pendulum-v1", agent="no_such_pkg:Agent").resolve()

@@ -13,9 +13,9 @@ from harness.config import ConfigError, RunConfig
 from harness.loop import Run, run_tags, train
 from harness.teachers import FeedbackContext, TeacherConfig, make_teacher
 from harness.teachers.experts import EXPERTS
-from harness.teachers.models import MODEL_ORDER, DelayTeacher, LapsesTeacher, fatigue_factor, model_rng, resolve_models
+from harness.teachers.models import MODEL_ORDER, DelayTeacher, LapsesTeacher, fatigue_factor, model_rng, parse_models
 from harness.teachers.oracle import oracle_feedback
-from harness.teachers.replay import ReplayTeacher
+from harness.teachers.playback import ReplayTeacher
 from harness.teachers.session import FeedbackEvent
 from harness.tracking import MemoryTracker
 from tests.conftest import TINY
@@ -75,7 +75,7 @@ def test_config_without_model_keeps_its_cell_key():
     config = RunConfig(env_id=PENDULUM, agent="ppmp", seed=3, episodes=5)
     assert implicit_values(TeacherConfig)["model"] is None
     # the hash of the resolved config as it was before the field existed (and without the other implicit ones)
-    resolved = config.resolved()
+    resolved = config.resolved_settings()
     assert resolved["teacher"].pop("model") is None
     for section, cls in (("teacher", TeacherConfig), ("agent", type(resolve_config("ppmp", {})))):
         for name, value in implicit_values(cls).items():
@@ -98,7 +98,7 @@ def test_model_is_a_tag_and_params():
     tags = run_tags(config.resolve(here=False))
     assert tags["teacher"] == "oracle" and tags["teacher.model"] == "delay+lapses"
     from harness.config import flatten
-    params = flatten(config.resolved())
+    params = flatten(config.resolved_settings())
     assert params["teacher.model.delay.k_min"] == 4 and params["teacher.model.delay.k_max"] == 12
     assert params["teacher.model.lapses.off"] == 0.8
     assert run_tags(RunConfig(env_id=PENDULUM, agent="ppmp").resolve(here=False))["teacher.model"] == "none"
@@ -182,7 +182,7 @@ def test_delay_distribution_and_the_pair_it_judges():
 def test_delay_over_a_replayed_session_gives_what_was_pressed_k_steps_earlier():
     events = [FeedbackEvent(1, s, (1.0 if s % 3 else -1.0,), s / 20) for s in range(0, 12_000)]
     from harness.teachers.models import apply_models
-    replay = apply_models(ReplayTeacher(events), resolve_models({"delay": 5}),
+    replay = apply_models(ReplayTeacher(events), parse_models({"delay": 5}),
                           np.random.default_rng(np.random.SeedSequence(0)))
     hs = [replay.feedback(np.zeros(3), np.zeros(1), FeedbackContext(1, s)) for s in range(12_000)]
     assert all(h is None for h in hs[:5])
@@ -337,7 +337,7 @@ def test_grid_teachers_axis_crosses_feedback_agents_only(tmp_path):
     assert len(ppmp) == 3 * 2 * 2 and len(cells) - len(ppmp) == 2  # DDPG: once per seed, no teacher
     assert [c.tags()["teacher.model"] for c in ppmp[::4]] == ["none", "delay", "lapses"]
     # YAML's on/off are keys here, not booleans
-    assert ppmp[-1].config.resolved()["teacher"]["model"] == {"lapses": {"on": 0.9, "off": 0.8}}
+    assert ppmp[-1].config.resolved_settings()["teacher"]["model"] == {"lapses": {"on": 0.9, "off": 0.8}}
     assert len({c.key for c in cells}) == len(cells)
 
 

@@ -110,8 +110,8 @@ def test_teachers_with_one_seed_make_the_same_coin_flips_whatever_the_actions():
 
 
 def test_resolution_is_an_eighth_of_the_action_range_and_zero_for_agents_without_d():
-    assert TeacherConfig().resolved("Pendulum-v1").resolution == 0.125
-    assert TeacherConfig().resolved("Pendulum-v1", assumes_resolution=False).resolution == 0.0
+    assert TeacherConfig().filled("Pendulum-v1").resolution == 0.125
+    assert TeacherConfig().filled("Pendulum-v1", assumes_resolution=False).resolution == 0.0
     space = gym.spaces.Box(-2.0, 2.0, (1,), np.float32)
     t = make_teacher(TeacherConfig().resolve("Pendulum-v1"), space, np.random.default_rng(0))
     assert t.d[0] == pytest.approx(0.5)

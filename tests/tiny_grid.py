@@ -187,7 +187,7 @@ def build_grid(uri: str, experiment: str, cells: Sequence[Cell], budget: Budget 
         path.write_text(yaml.safe_dump(spec, sort_keys=False))
         grid = load_grid(path)
         for cell in grid.cells:
-            t = cell.config.resolved_teacher()
+            t = cell.config.filled_teacher()
             key_of[_identity(cell.config.agent, cell.config.env_id, cell.config.seed, t.kind, t.error_rate)] = cell.key
         mine = {w for w in wanted if w[1] == spec["envs"][0]}
         made = {k for k in key_of if k[1] == spec["envs"][0]}

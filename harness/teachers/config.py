@@ -51,7 +51,7 @@ class TeacherConfig:
     def resolve(self, env_id: str, assumes_resolution: bool = True) -> ResolvedTeacher:
         """Every None filled in for ``env_id`` and checked (TeacherConfigError or ModelError, with the field's
         path, otherwise): what ``make_teacher`` builds, without checking it again."""
-        filled = self.resolved(env_id, assumes_resolution)
+        filled = self.filled(env_id, assumes_resolution)
         filled.validate(env_id)
         return ResolvedTeacher(**filled.settings(), env_id=env_id)
 
@@ -59,14 +59,14 @@ class TeacherConfig:
         """TeacherConfig's fields and their values (what a cell key hashes)."""
         return {f.name: getattr(self, f.name) for f in fields(TeacherConfig)}
 
-    def resolved(self, env_id: str, assumes_resolution: bool = True) -> TeacherConfig:
+    def filled(self, env_id: str, assumes_resolution: bool = True) -> TeacherConfig:
         """Every None filled in for ``env_id``, unchecked (``resolve`` checks); a valid model spec with every
         field (bad ones stay for validate)."""
-        from harness.teachers.models import ModelError, resolve_models  # startup time: see the module docstring
+        from harness.teachers.models import ModelError, parse_models  # startup time: see the module docstring
         from harness.teachers.schedule import default_schedule
 
         try:
-            model = resolve_models(self.model)
+            model = parse_models(self.model)
         except ModelError:
             model = self.model
         if self.kind in ("none", HUMAN_KIND):
@@ -124,10 +124,10 @@ class TeacherConfig:
     def validate_model(self, env_id: str) -> None:
         """The model spec, checked; a ModelError (a ValueError) with a ``teacher.model.`` path otherwise."""
         from harness.envs import action_dim  # startup time: see the module docstring
-        from harness.teachers.models import ModelError, resolve_models
+        from harness.teachers.models import ModelError, parse_models
 
         try:
-            models = resolve_models(self.model)
+            models = parse_models(self.model)
         except ModelError as exc:
             raise ModelError(f"teacher.model.{exc.path}", exc.message) from None
         if not models:

@@ -220,7 +220,7 @@ def parse_model(name: str, value: Any) -> Any:
     return cfg
 
 
-def resolve_models(spec: Mapping[str, Any] | None) -> dict[str, dict[str, Any]] | None:
+def parse_models(spec: Mapping[str, Any] | None) -> dict[str, dict[str, Any]] | None:
     """A model spec as written -> every model with every field, in MODEL_ORDER (None: no model)."""
     if spec is None:
         return None
@@ -410,7 +410,7 @@ class QuitTeacher(_Wrapper):
 
 def apply_models(teacher: Teacher, models: Mapping[str, Mapping[str, Any]] | None, rng: np.random.Generator,
                  action_span: np.ndarray | None = None) -> Teacher:
-    """Wrap ``teacher`` in the resolved ``models`` (see ``resolve_models``), innermost first.
+    """Wrap ``teacher`` in the resolved ``models`` (see ``parse_models``), innermost first.
 
     ``rng`` is the teacher stream (model streams are spawned from it, nothing
     is drawn); ``action_span`` (high - low) turns the coarse model's fraction
