@@ -184,6 +184,23 @@ def test_a_study_process_alone_writes_the_stores_its_workers_only_train(tmp_path
     assert writers == {proc.pid}, {pid: connected[pid] for pid in writers}
 
 
+def test_a_study_on_ray_gives_the_same_objectives_as_on_local_workers(tmp_path):
+    """The study's seeds go to whichever executor runs grids: on Ray each trial's value is the local one."""
+    pytest.importorskip("ray", reason="Ray is an optional extra: pip install '.[ray]'")
+    values = {}
+    for executor in ("local", "ray"):
+        config = write_config(tmp_path / f"{executor}.yaml", space={"n_q": [30, 60]},
+                              study={"name": executor, "seeds": 1})
+        proc = run_cli("study", str(config), "--executor", executor, "-j", "2", *store_args(tmp_path))
+        assert proc.returncode == 0, proc.stderr
+        trials = load(tmp_path, executor).get_trials()
+        assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
+        values[executor] = {t.params["n_q"]: t.value for t in trials}
+    assert values["ray"] == values["local"] and len(values["local"]) == 2
+    seeds = [r for r in mlflow_runs(tmp_path)["seed"] if r.data.tags["optuna.study"] == "ray"]
+    assert len(seeds) == 2 and all(r.info.status == "FINISHED" for r in seeds)
+
+
 def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
     """A recorded trial whose running mean is 0 (Pendulum returns are negative): the next one is pruned.
 
