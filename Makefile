@@ -23,7 +23,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 
-# Two pytest workers, one test file each at a time (module fixtures stay in one process): 677 tests in 7 min on 2 cores.
+# Two pytest workers, one test file each at a time (module fixtures stay in one process): 680 tests in 8 min on 2 cores.
 TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile

@@ -18,7 +18,7 @@ from mlflow.tracking import MlflowClient
 from optuna.trial import TrialState
 
 from harness.executors import LocalExecutor
-from harness.loop import EpisodeRecord
+from harness.loop import EpisodeRecord, train
 from harness.provenance import GIT_COMMIT, current_commit
 from harness.study import config as S
 from harness.study import storage as D
@@ -184,20 +184,20 @@ def test_a_study_process_alone_writes_the_stores_its_workers_only_train(tmp_path
     assert writers == {proc.pid}, {pid: connected[pid] for pid in writers}
 
 
-def test_a_study_on_ray_gives_the_same_objectives_as_on_local_workers(tmp_path):
-    """The study's seeds go to whichever executor runs grids: on Ray each trial's value is the local one."""
+def test_a_study_on_ray_gives_each_trial_the_objective_of_its_seed_trained_here(tmp_path):
+    """The study's seeds go to whichever executor runs grids: on Ray, each trial's value (read from the events
+    its seed's run records) is the objective of the same run trained in this process."""
     pytest.importorskip("ray", reason="Ray is an optional extra: pip install '.[ray]'")
-    values = {}
-    for executor in ("local", "ray"):
-        config = write_config(tmp_path / f"{executor}.yaml", space={"n_q": [30, 60]},
-                              study={"name": executor, "seeds": 1})
-        proc = run_cli("study", str(config), "--executor", executor, "-j", "2", *store_args(tmp_path))
-        assert proc.returncode == 0, proc.stderr
-        trials = load(tmp_path, executor).get_trials()
-        assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
-        values[executor] = {t.params["n_q"]: t.value for t in trials}
-    assert values["ray"] == values["local"] and len(values["local"]) == 2
-    seeds = [r for r in mlflow_runs(tmp_path)["seed"] if r.data.tags["optuna.study"] == "ray"]
+    path = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]}, study={"seeds": 1})
+    proc = run_cli("study", str(path), "--executor", "ray", "-j", "2", *store_args(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    trials = load(tmp_path).get_trials()
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
+    config = S.load_config(path)
+    here = {q: S.budget_return(train(config.run_config(0, {"n_q": q}).resolve()).records, config.budget_steps)
+            for q in (30, 60)}
+    assert {t.params["n_q"]: t.value for t in trials} == here
+    seeds = mlflow_runs(tmp_path)["seed"]
     assert len(seeds) == 2 and all(r.info.status == "FINISHED" for r in seeds)
 
 
