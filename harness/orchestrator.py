@@ -209,6 +209,11 @@ class CellWriter:
         self.cells[cell.key] = cell
         self.parents[cell.key] = parent_run_id
 
+    def forget(self, key: str) -> None:
+        """Drop an ``expect``-ed cell whose run has ended (a study's seeds come and go)."""
+        del self.cells[key]
+        del self.parents[key]
+
     def _open(self, cell: Cell, worker: str) -> MlflowRun:
         run = self.tracker.start_run(cell.name, {**cell.tags(), **self.extra_tags, N.GRID_WORKER: worker},
                                      self.parents.get(cell.key, self.parent_run_id))

@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
-import optuna
 from optuna.trial import TrialState
 
 from harness import names as N
@@ -35,12 +34,12 @@ from harness.study.config import StudyConfig, budget_return, suggest
 from harness.study.seeds import SeedCell
 from harness.study.storage import (
     HEARTBEAT_SECONDS,
+    SharedStudy,
     StudyLock,
     claim_trial,
     close_abandoned_runs,
     finish_study_run,
-    open_storage,
-    open_study,
+    join_study,
     study_run_id,
 )
 from harness.tracking import MlflowRun, MlflowTracker
@@ -97,8 +96,9 @@ class _OpenTrial:
     """The key of the seed cell a worker has, or None."""
 
 
-def _short(v: Any) -> str:
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
+def params_label(params: dict[str, Any]) -> str:
+    """A trial's params as one short line (``n_q=4000 c_s=0.3``): the trial run's name, the progress rows."""
+    return " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items())
 
 
 class TrialScheduler:
@@ -153,8 +153,7 @@ class TrialScheduler:
         config = self.config
         params = {name: suggest(trial, name, dist) for name, dist in config.space.items()}
         self.progress.trial_started(trial.number, params)
-        label = " ".join(f"{k}={_short(v)}" for k, v in params.items())
-        run = self.tracker.start_run(f"trial {trial.number} {label}", {
+        run = self.tracker.start_run(f"trial {trial.number} {params_label(params)}", {
             **self._study_tags(trial), N.KIND: N.KIND_TRIAL, N.AGENT: config.agent, N.ENV: config.env_id,
             N.SAMPLER: config.sampler}, parent_run_id=self.parent_run_id)
         trial.set_user_attr("mlflow_run_id", run.run_id)
@@ -198,8 +197,7 @@ class TrialScheduler:
             self.writer.runs[event.key].log_metrics({N.BUDGET_RETURN: value}, step=0)
         self.writer.handle(event)
         del self.by_key[event.key]
-        self.writer.cells.pop(event.key)
-        self.writer.parents.pop(event.key)
+        self.writer.forget(event.key)
         t.in_flight = None
         if value is None:
             self._failed(t, event.error or "")
@@ -274,17 +272,15 @@ class TrialScheduler:
 
 
 def run_study(config: StudyConfig, storage_url: str, tracker: MlflowTracker, executor: Executor,
-              progress: StudyProgress | None = None,
-              stop_requested: Callable[[], bool] = lambda: False) -> StudyReport:
+              progress: StudyProgress | None = None, stop_requested: Callable[[], bool] = lambda: False,
+              shared: SharedStudy | None = None) -> StudyReport:
     """Claim and run trials on ``executor`` until the study's cap (or grid) is covered or a seed fails;
     safe to run in many processes on one storage. KeyboardInterrupt (or ``stop_requested``) ends the
-    open trials FAIL and their runs KILLED, and is raised again."""
+    open trials FAIL and their runs KILLED, and is raised again. ``shared``: the study already joined
+    (``join_study``), as the CLI does to show it before the first trial."""
     progress = progress or NoProgress()
-    lock = StudyLock(storage_url, config.name)
-    with lock():  # processes started together must not both create the storage's tables
-        storage = open_storage(storage_url)
-    study = open_study(config, storage, storage_url, lock)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    shared = shared or join_study(config, storage_url)
+    study, storage, lock = shared.study, shared.storage, shared.lock
     parent = study_run_id(study, tracker, storage_url, lock)
     scheduler = TrialScheduler(config, study, storage, lock, tracker, parent, max(1, executor.workers or 1),
                                progress, stop_requested)

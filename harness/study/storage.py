@@ -25,6 +25,7 @@ import os
 import threading
 import warnings
 from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -168,6 +169,23 @@ def make_pruner(config: StudyConfig):
     if config.pruner == "none":
         return optuna.pruners.NopPruner()
     return optuna.pruners.MedianPruner(n_startup_trials=config.pruner_startup_trials, n_warmup_steps=0)
+
+
+@dataclass(frozen=True)
+class SharedStudy:
+    """A study opened on its shared storage, with the lock every process sharing it takes."""
+
+    storage: Any
+    study: Any
+    lock: StudyLock
+
+
+def join_study(config: StudyConfig, storage_url: str) -> SharedStudy:
+    """Open the storage (its tables made once, under the lock) and create or join the study (``open_study``)."""
+    lock = StudyLock(storage_url, config.name)
+    with lock():  # processes started together must not both create the storage's tables
+        storage = open_storage(storage_url)
+    return SharedStudy(storage, open_study(config, storage, storage_url, lock), lock)
 
 
 def open_study(config: StudyConfig, storage, storage_url: str, lock: StudyLock):

@@ -7,6 +7,7 @@ models and teacher models are imported where a config is resolved or checked.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -56,8 +57,9 @@ class TeacherConfig:
         return ResolvedTeacher(**filled.settings(), env_id=env_id)
 
     def settings(self) -> dict[str, Any]:
-        """TeacherConfig's fields and their values (what a cell key hashes)."""
-        return {f.name: getattr(self, f.name) for f in fields(TeacherConfig)}
+        """TeacherConfig's fields and their values, copied (what a cell key hashes; a ResolvedTeacher's
+        ``env_id`` is not one of them)."""
+        return {f.name: copy.deepcopy(getattr(self, f.name)) for f in fields(TeacherConfig)}
 
     def filled(self, env_id: str, assumes_resolution: bool = True) -> TeacherConfig:
         """Every None filled in for ``env_id``, unchecked (``resolve`` checks); a valid model spec with every

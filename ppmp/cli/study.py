@@ -97,15 +97,15 @@ def handle(args: argparse.Namespace) -> int:
     from harness.executors import make_executor  # with the command's other imports (above)
     from harness.study.engine import run_study
 
-    lock = D.StudyLock(storage_url, config.name)
-    with lock():  # processes started together must not both create the stores' tables
+    shared = D.join_study(config, storage_url)  # a different configuration: refused here
+    with shared.lock():  # processes started together must not both create the MLflow store's tables
         tracker = MlflowTracker(args.tracking_uri, args.experiment)
-        storage = D.open_storage(storage_url)
-    study = D.open_study(config, storage, storage_url, lock)  # a different configuration: refused here
+    study = shared.study
     jobs = worker_count(args.jobs, config.trial_cap) if args.executor == "local" else args.jobs
     executor = make_executor(args.executor, jobs, args.ray_address)
     with progress_bar() as bar:
-        report = run_study(config, storage_url, tracker, executor, _Bars(bar, study, config, executor.workers))
+        report = run_study(config, storage_url, tracker, executor, _Bars(bar, study, config, executor.workers),
+                           shared=shared)
     return _finish(args, config, study, storage_url, tracker, report.errors)
 
 
@@ -163,7 +163,9 @@ class _Bars:
         """trial number -> its row and its params' label."""
 
     def trial_started(self, number, params) -> None:
-        label = " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items())
+        from harness.study.engine import params_label  # loaded already: handle() runs the study with it
+
+        label = params_label(params)
         self.rows[number] = (self.bar.add_task("", total=self.config.episodes, status=label), label)
         self._seed_row(number, 0)
 
@@ -213,9 +215,10 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
           file=err)
     complete = trials[trials["state"] == "COMPLETE"]
     if len(complete):
+        from harness.study.engine import params_label  # as handle's imports of the study engine
+
         best = complete.loc[complete["value"].idxmax()]
-        label = " ".join(f"{p}={best[p]:.4g}" if isinstance(best[p], float) else f"{p}={best[p]}"
-                         for p in config.param_names)
+        label = params_label({p: best[p] for p in config.param_names})
         print(f"best objective {best['value']:.1f} at {label} (trial {int(best['number'])})", file=err)
     for out in outputs:
         print(f"  {out.name}: {out.path}" if out.path else f"  {out.name}: {out.note}", file=err)
