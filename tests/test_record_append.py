@@ -105,6 +105,11 @@ def test_record_verify_reruns_cells_bit_for_bit_and_names_the_first_episode_that
     assert bad.returncode == 1
     line = next(ln for ln in bad.stdout.splitlines() if victim in ln)
     assert "differs from episode 2 (train_return: recorded" in line
+    # the first episode alone, before the altered one: a prefix of the cell, bit-identical
+    prefix = run_main("record", "verify", str(record), "--cells", "2", "--episodes", "1")
+    assert prefix.returncode == 0, prefix.stdout
+    line = next(ln for ln in prefix.stdout.splitlines() if victim in ln)
+    assert line.endswith(": bit-identical (the first 1 of 3)"), line
     # a record from before verify existed keeps no settings: one line, exit 2
     (record / "configs.json.gz").unlink()
     old = run_main("record", "verify", str(record))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -20,11 +21,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                                           "episode they differ",
                            description="Rerun N cells of the record, drawn at random (--seed), from the settings "
                                        "the record keeps (configs.json.gz), and compare every per-episode "
-                                       "number with the recorded one. Exit 0 when every cell is bit-identical, "
-                                       "1 when one differs, 2 on bad input.")
+                                       "number with the recorded one (of the first --episodes only, a "
+                                       "prefix: nothing in a run depends on its episode budget). Exit 0 when "
+                                       "every cell is bit-identical, 1 when one differs, 2 on bad input.")
     v.add_argument("record", type=Path, metavar="DIR", help="the record's folder")
     v.add_argument("--cells", type=positive_int, default=3, help="cells to rerun (default 3)")
     v.add_argument("--seed", type=int, default=0, help="seed of the draw of cells (default 0)")
+    v.add_argument("--episodes", type=positive_int, default=None, metavar="N",
+                   help="rerun each cell's first N episodes only (default: all; a 500-episode LunarLander cell "
+                        "takes half an hour)")
     v.set_defaults(handler=handle)
 
 
@@ -63,11 +68,17 @@ def handle(args: argparse.Namespace) -> int:
                   f"{first['cell_key']} (this version reads them differently)")
             differ += 1
             continue
-        print(f"{i}/{len(picked)} {label}: rerunning {len(recorded)} episodes ...", file=sys.stderr, flush=True)
+        whole = len(recorded)
+        if args.episodes is not None and args.episodes < whole:
+            # the loop stops at its episode count and nothing before depends on it: the run's prefix
+            run = dataclasses.replace(run.config, episodes=args.episodes).resolve()
+            recorded = recorded.iloc[:args.episodes]
+        of = "" if len(recorded) == whole else f" (the first {len(recorded)} of {whole})"
+        print(f"{i}/{len(picked)} {label}: rerunning {len(recorded)} episodes{of} ...", file=sys.stderr, flush=True)
         result = train(run)
         verdict = _compare(recorded, [r.metrics() for r in result.records], columns)
         differ += verdict != "bit-identical"
-        print(f"{i}/{len(picked)} {label} (run {run_id}): {verdict}", flush=True)
+        print(f"{i}/{len(picked)} {label} (run {run_id}): {verdict}{of}", flush=True)
     print(f"{len(picked) - differ} of {len(picked)} cells bit-identical at this commit", file=sys.stderr)
     return 1 if differ else 0
 
