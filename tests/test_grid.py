@@ -468,9 +468,10 @@ def test_eta_scales_the_remaining_budget_by_what_finished_cells_used():
     t.sample(0.0, 0)
     assert t.eta(1000) is None  # no rate yet
     t.sample(10.0, 500)  # 50 steps/s
+    assert t.upper_bound and t.eta(2000) == pytest.approx(2000 / 50)  # before a cell ends: every step counted
     t.finished(steps=500, budget=1000)  # episodes ended early: half the budget used
     assert t.rate() == pytest.approx(50.0)
-    assert t.eta(2000) == pytest.approx(2000 * 0.5 / 50)
+    assert not t.upper_bound and t.eta(2000) == pytest.approx(2000 * 0.5 / 50)
 
 
 def test_a_live_grid_blocks_a_second_one_and_what_dead_grids_left_running_is_killed(store):

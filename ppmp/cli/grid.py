@@ -241,6 +241,11 @@ class Throughput:
         self.used += steps
         self.budget_done += budget
 
+    @property
+    def upper_bound(self) -> bool:
+        """True until a cell has finished: the ETA then assumes every episode runs to its step limit."""
+        return self.budget_done == 0
+
     def eta(self, remaining_budget: int) -> float | None:
         rate = self.rate()
         if rate <= 0:
@@ -328,7 +333,7 @@ class GridProgress:
         self.throughput.sample(now, total)
         remaining = self.queued_budget + sum(max(self.budget[k] - s, 0) for k, (s, _) in self.running.items())
         eta = self.throughput.eta(remaining)
-        eta_text = "-" if eta is None else _clock(eta)
+        eta_text = "-" if eta is None else ("at most " if self.throughput.upper_bound else "") + _clock(eta)
         status = (f"running {len(self.running)} · failed {self.failed} · "
                   f"{self.throughput.rate():,.0f} env steps/s · ETA {eta_text}")
         self.overall.update(self.task, status=status)
