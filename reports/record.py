@@ -284,11 +284,11 @@ def read_record(path: Path) -> Record:
     table = path / TABLE if path.is_dir() else path
     if not table.is_file():
         what = f"{path} has no {TABLE}" if path.is_dir() else f"{path} does not exist"
-        raise ReportDataError(f"--from {path}: {what}; expected a results record folder "
+        raise ReportDataError(f"{what}; expected a results record folder "
                               f"(docs/results/<profile>/) or its {TABLE}")
     frame = _read_episodes(table, _record_header(table))
     if frame.empty:
-        raise ReportDataError(f"--from {table}: the record has no episodes")
+        raise ReportDataError(f"{table}: the record has no episodes")
     return Record(table.parent, frame.reset_index(drop=True), _read_provenance(table.parent / PROVENANCE))
 
 
@@ -297,12 +297,12 @@ def _record_header(table: Path) -> pd.Index:
     try:
         head = pd.read_csv(table, nrows=0)
     except (OSError, ValueError, UnicodeDecodeError, EOFError) as exc:
-        raise ReportDataError(f"--from {table}: not a results record ({type(exc).__name__}: "
+        raise ReportDataError(f"{table}: not a results record ({type(exc).__name__}: "
                               f"{str(exc).splitlines()[0] if str(exc) else 'unreadable'}); expected the "
                               f"{TABLE} that `ppmp report --record` writes") from None
     missing = [c for c in RECORD_COLUMNS if c not in head.columns and c not in LATER_COLUMNS]
     if missing:
-        raise ReportDataError(f"--from {table}: not a results record: missing columns {', '.join(missing)}; "
+        raise ReportDataError(f"{table}: not a results record: missing columns {', '.join(missing)}; "
                               f"expected the {TABLE} that `ppmp report --record` writes")
     return head.columns
 
@@ -323,7 +323,7 @@ def _read_episodes(table: Path, columns: pd.Index) -> pd.DataFrame:
         for col in INT_COLUMNS:
             frame[col] = frame[col].astype(np.int64)
     except (ValueError, TypeError) as exc:
-        raise ReportDataError(f"--from {table}: a value is not what a results record holds "
+        raise ReportDataError(f"{table}: a value is not what a results record holds "
                               f"({str(exc).splitlines()[0]})") from None
     for col in COUNT_COLUMNS:
         if frame[col].notna().all():
@@ -336,7 +336,7 @@ def _read_provenance(prov_file: Path) -> dict[str, Any]:
     try:
         return json.loads(prov_file.read_text()) if prov_file.is_file() else {}
     except json.JSONDecodeError as exc:
-        raise ReportDataError(f"--from {prov_file}: not JSON ({exc.msg} at line {exc.lineno})") from None
+        raise ReportDataError(f"{prov_file}: not JSON ({exc.msg} at line {exc.lineno})") from None
 
 
 #: A run's cell as far as overlaying is concerned: two sources with the same one are told apart.

@@ -249,7 +249,10 @@ def _load(cfg: ReportConfig, progress: Progress | None) -> tuple[RunFrame, str]:
     sources: list[tuple[str, RunFrame]] = []
     said: list[str] = []
     for path in cfg.records:
-        rec = R.read_record(path)
+        try:
+            rec = R.read_record(path)
+        except ReportDataError as exc:  # the record's own message, with the flag that named it
+            raise ReportDataError(f"--from {path}: {exc}") from None
         sources.append((rec.name, rec.run_frame()))
         commits = [c for c in rec.provenance.get("git_commits") or {} if c not in (NOT_A_CHECKOUT, UNRECORDED)]
         made = f", made at commit {commits[0][:12]}" if len(commits) == 1 else ""
