@@ -30,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--episodes", type=positive_int, default=None, metavar="N",
                    help="rerun each cell's first N episodes only (default: all; a 500-episode LunarLander cell "
                         "takes half an hour)")
-    v.set_defaults(handler=handle)
+    v.set_defaults(handler=handle, command="record verify")  # errors name the action: "ppmp record verify: error: ..."
 
 
 def handle(args: argparse.Namespace) -> int:
