@@ -134,7 +134,7 @@ def run_kind(tags: Mapping[str, str]) -> str:
     return tags.get(KIND) or tags.get(OLD_KIND) or ""
 
 
-# -- params (the flattened resolved config, harness/config.py RunConfig.resolved) -----------------
+# -- params (the flattened resolved config, harness/config.py RunConfig.resolved_settings) -----------------
 
 PARAM_AGENT = "agent."
 """Prefix of the agent config fields (agent.name, agent.lr_actor, ...)."""
