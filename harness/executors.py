@@ -234,12 +234,19 @@ class Executor(abc.ABC):
         exhausted, or when no task is running and it has none to give (nothing could make one)."""
 
 
+#: Times a cell whose worker died before starting it goes back to the source; the next such death fails it. A worker
+#: that dies before any cell starts (an import that kills the process, a node that cannot start one) would otherwise
+#: be handed the same cell for ever.
+REQUEUES = 1
+
+
 class _Ledger:
     """Which cells of which tasks have started and finished: what to report when a worker dies."""
 
     def __init__(self) -> None:
         self.started: dict[str, float] = {}
         self.done: set[str] = set()
+        self.requeued: dict[str, int] = {}
 
     def see(self, event: Event) -> None:
         if isinstance(event, Started):
@@ -247,19 +254,28 @@ class _Ledger:
         elif isinstance(event, Done):
             self.done.add(event.key)
 
-    def salvage(self, task: Task, why: str, on_event: EventSink) -> Task | None:
-        """Fail the cell that was running, return the cells that never started (to run elsewhere)."""
+    def salvage(self, task: Task, death: str, on_event: EventSink) -> Task | None:
+        """Fail the cell that was running, return the cells that never started (to run elsewhere), and fail
+        those whose workers died before starting them more than ``REQUEUES`` times. ``death``: what happened."""
         left = []
         for cell in task.cells:
             if cell.key in self.done:
                 continue
             if cell.key in self.started:
-                done = Done(cell.key, why, time.perf_counter() - self.started[cell.key])
-                self.see(done)
-                on_event(done)
+                self._fail(cell.key, f"{death} while running this cell",
+                           time.perf_counter() - self.started[cell.key], on_event)
+            elif (deaths := self.requeued.get(cell.key, 0)) >= REQUEUES:
+                self._fail(cell.key, f"{death} before this cell started, {deaths + 1} workers in a row (it is "
+                                     "not handed out again)", 0.0, on_event)
             else:
+                self.requeued[cell.key] = deaths + 1
                 left.append(cell)
         return Task(tuple(left), task.imports, task.vectorized) if left else None
+
+    def _fail(self, key: str, why: str, seconds: float, on_event: EventSink) -> None:
+        done = Done(key, why, seconds)
+        self.see(done)
+        on_event(done)
 
 
 # -- local processes --------------------------------------------------------------------------------
@@ -361,9 +377,9 @@ class _Pool:
             return
         code = slot.process.exitcode
         signame = f", killed by {signal.Signals(-code).name}" if code and code < 0 else ""
-        why = f"worker process {slot.process.pid} died (exit code {code}{signame}) while running this cell"
-        log.info("%s", why)
-        rest = self.ledger.salvage(slot.task, why, self.on_event)
+        death = f"worker process {slot.process.pid} died (exit code {code}{signame})"
+        log.info("%s", death)
+        rest = self.ledger.salvage(slot.task, death, self.on_event)
         if rest is not None:
             self.source.requeue(rest)
 
@@ -550,8 +566,8 @@ class RayExecutor(Executor):
         try:
             self.ray.get(ref)
         except Exception as exc:  # the worker died (a cell's own exception is an event)
-            why = f"Ray worker failed while running this cell: {str(exc).splitlines()[0]}"
-            return ledger.salvage(task, why, on_event)
+            death = f"Ray worker failed ({str(exc).splitlines()[0]})"
+            return ledger.salvage(task, death, on_event)
         return None
 
 

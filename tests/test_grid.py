@@ -292,6 +292,27 @@ def test_a_cell_that_raises_or_whose_worker_dies_fails_alone(tmp_path):
     assert proc.stderr.count("failed: ddpg") == 2
 
 
+DIES_IN_WORKERS = """import multiprocessing, os
+if multiprocessing.parent_process() is not None:  # a grid's worker, not the grid process that checks the imports
+    os._exit(3)
+"""
+
+
+def test_a_cell_whose_workers_die_before_starting_it_fails_after_one_retry_not_never(tmp_path):
+    (tmp_path / "dies_in_workers.py").write_text(DIES_IN_WORKERS)
+    grid = dict(TINY_GRID, agents=["ddpg"], seeds=[0], error_rates=[0.0], imports=["dies_in_workers"],
+                overrides={"ddpg": dict(TINY)})
+    path = write_grid(tmp_path / "dying.yaml", **grid)
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    proc = run_cli("grid", str(path), "-j", "1", "--tracking-uri", store, cwd=tmp_path, timeout=120,
+                   env={"PYTHONPATH": f"{tmp_path}{os.pathsep}{ROOT}"})
+    assert proc.returncode == 1, proc.stderr
+    assert "1 cells, 0 already done, 0 finished, 1 failed" in proc.stderr, proc.stderr
+    (run,) = children(runs_of(store, "dying"))
+    tb = Path(MlflowClient(store).download_artifacts(run.info.run_id, "traceback.txt")).read_text()
+    assert "died (exit code 3) before this cell started, 2 workers in a row (it is not handed out again)" in tb
+
+
 # -- provenance on resume ---------------------------------------------------------------------------
 
 
