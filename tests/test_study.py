@@ -239,6 +239,35 @@ def test_a_failed_grid_point_is_run_again_and_not_counted(tmp_path):
     assert sorted(t.params["n_q"] for t in trials[1:]) == [30, 60]
 
 
+def test_a_polite_kill_ends_the_open_trial_fail_and_its_runs_killed_at_once(tmp_path):
+    """SIGTERM (as Ctrl-C) stops the study at its next safe point: nothing is left RUNNING for the stale check."""
+    config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]},
+                          study={"seeds": 1}, run={"budget_steps": 3000, "max_episode_steps": 100})
+    cmd = [sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "1", *store_args(tmp_path)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # until its first seed trains: the seed's run exists
+            time.sleep(0.2)
+            if (tmp_path / "mlflow.db").exists():
+                try:
+                    if mlflow_runs(tmp_path)["seed"]:
+                        break
+                except Exception:  # the store (or the experiment) may not exist yet
+                    pass
+        else:
+            pytest.fail("the study never started a seed")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and "ppmp study: interrupted" in err, err
+    (trial,) = load(tmp_path).get_trials()
+    assert trial.state == TrialState.FAIL
+    runs = mlflow_runs(tmp_path)
+    assert [r.info.status for r in runs["trial"] + runs["seed"]] == ["KILLED", "KILLED"]
+
+
 @pytest.mark.slow  # two worker processes and a grace period: about a minute on a busy machine
 def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_path):
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]},

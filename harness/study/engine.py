@@ -134,7 +134,12 @@ class TrialScheduler:
             if trial is None:
                 self.claiming = False
                 return None
-            return self._seed_task(self._open_trial(trial))
+            try:
+                opened = self._open_trial(trial)
+            except BaseException:  # not in self.open yet, so abort() would not see it
+                self._fail_unopened(trial)
+                raise
+            return self._seed_task(opened)
         return None
 
     def requeue(self, task: Task) -> None:
@@ -162,6 +167,14 @@ class TrialScheduler:
                         "budget_steps": config.budget_steps, "seeds": ",".join(map(str, config.seeds))})
         opened = self.open[trial.number] = _OpenTrial(trial, params, run)
         return opened
+
+    def _fail_unopened(self, trial: Any) -> None:
+        """A trial claimed but not opened (an interrupt or a store error in ``_open_trial``): FAIL, its run closed."""
+        try:
+            self.study.tell(trial, state=TrialState.FAIL)
+        except Exception as exc:
+            log.warning("could not fail trial %d: %s", trial.number, exc)
+        close_abandoned_runs(self.tracker, self.study.study_name, trial.number)
 
     def _study_tags(self, trial: Any) -> dict[str, str]:
         return {N.OPTUNA_STUDY: self.study.study_name, N.OPTUNA_TRIAL: str(trial.number)}

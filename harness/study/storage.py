@@ -238,7 +238,11 @@ def claim_trial(study, storage, config: StudyConfig, lock: StudyLock, on_stale=N
                     return None
                 study.enqueue_trial(point)
         trial = study.ask()
-        storage.record_heartbeat(trial._trial_id)  # from now on a dead worker's trial goes stale
+        try:
+            storage.record_heartbeat(trial._trial_id)  # from now on a dead process's trial goes stale
+        except BaseException:  # a RUNNING trial without a heartbeat never goes stale: it would hold its slot for good
+            study.tell(trial, state=TrialState.FAIL)
+            raise
     if config.sampler != "grid":
         study.sampler = make_sampler(config, trial.number)
     return trial

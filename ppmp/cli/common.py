@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from typing import NoReturn
 
@@ -93,3 +94,21 @@ def _stderr_console():
     from rich.console import Console  # startup time: as progress_bar()
 
     return Console(stderr=True)
+
+
+class StopFlag:
+    """Ctrl-C or a polite `kill` asks a grid or a study to stop at its next safe point (never inside a store
+    write): open cells and trials end KILLED and their parent runs say so. A second Ctrl-C interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __call__(self) -> bool:
+        return self.requested

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import time
 from collections import deque
@@ -13,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from harness import names as N
 from ppmp.cli.commands import COMMANDS
-from ppmp.cli.common import CliError, add_store_options, check_compute, positive_int
+from ppmp.cli.common import CliError, StopFlag, add_store_options, check_compute, positive_int
 from ppmp.cli.flags import add_compute_options
 
 if TYPE_CHECKING:
@@ -86,7 +85,7 @@ def handle(args: argparse.Namespace) -> int:
     from harness.executors import make_executor  # startup time, as handle's other imports; not for --dry-run
 
     executor = make_executor(args.executor, args.jobs, args.ray_address)
-    stop = _StopFlag()
+    stop = StopFlag()
     to_record = None if args.record is None else RecordWriter(args.record, uri, experiment)
     try:
         with GridProgress() as progress:
@@ -160,24 +159,6 @@ def _print_other_code(n: int, rerun: bool, file) -> None:
     if n:
         print(f"{n} finished cells were made by another commit: "
               + ("rerun (--rerun-other-code)" if rerun else "skipped; --rerun-other-code reruns them"), file=file)
-
-
-class _StopFlag:
-    """Ctrl-C or a polite `kill` asks the grid to stop at its next safe point (never inside a store
-    write): open cells end KILLED and the parent run says so. A second Ctrl-C interrupts at once."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._handle)
-
-    def _handle(self, signum, frame) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-
-    def __call__(self) -> bool:
-        return self.requested
 
 
 def _print_plan(rows, experiment: str, uri: str, workers: int) -> None:

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ppmp.cli.commands import COMMANDS
-from ppmp.cli.common import CliError, add_store_options, port_number, positive_int, progress_bar
+from ppmp.cli.common import CliError, StopFlag, add_store_options, port_number, positive_int, progress_bar
 
 DEFAULT_OUT = Path("reports/figures/sensitivity")
 
@@ -105,7 +105,7 @@ def handle(args: argparse.Namespace) -> int:
     executor = make_executor(args.executor, jobs, args.ray_address)
     with progress_bar() as bar:
         report = run_study(config, storage_url, tracker, executor, _Bars(bar, study, config, executor.workers),
-                           shared=shared)
+                           stop_requested=StopFlag(), shared=shared)
     return _finish(args, config, study, storage_url, tracker, report.errors)
 
 
