@@ -78,9 +78,10 @@ def test_budget_return_averages_the_episodes_that_start_within_the_budget():
 
 def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(tmp_path):
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 80], "n_p": [10, 40]})
-    proc = run_cli("study", str(config), "-j", "1", *store_args(tmp_path))
+    proc = run_cli("study", str(config), "-j", "1", "--set", "study.pruner=none", *store_args(tmp_path))
     assert proc.returncode == 0, proc.stderr
-    assert f"--storage sqlite:///{tmp_path / 'optuna.db'} --dashboard" in proc.stderr
+    # the dashboard hint repeats what chose the study: the file, its --set values, the storage
+    assert f"{config} --set study.pruner=none --storage sqlite:///{tmp_path / 'optuna.db'} --dashboard" in proc.stderr
 
     study = load(tmp_path)
     trials = study.get_trials()

@@ -302,5 +302,5 @@ def run_study(config: StudyConfig, storage_url: str, tracker: MlflowTracker, exe
     except BaseException as exc:
         scheduler.abort("KILLED" if isinstance(exc, KeyboardInterrupt) else "FAILED")
         raise
-    finish_study_run(study, tracker, parent)
+    finish_study_run(study, tracker, parent, lock)
     return scheduler.report

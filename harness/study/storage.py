@@ -43,7 +43,7 @@ DEFAULT_STORAGE_FILE = "optuna.db"
 #: Study user attribute holding the configuration a study was created with.
 CONFIG_ATTR = "ppmp_config"
 HEARTBEAT_SECONDS = int(os.environ.get("PPMP_STUDY_HEARTBEAT_S", "60"))
-"""A worker marks its running trial alive this often; one silent for 3x this long is failed (a dead worker's)."""
+"""A study process marks its open trials alive this often; one silent for 3x this long is failed (a dead process's)."""
 
 
 def default_storage_url(project_dir: Path | None = None) -> str:
@@ -291,8 +291,14 @@ def close_abandoned_runs(tracker: MlflowTracker, study_name: str, trial_number: 
         log.warning("could not close the MLflow runs of an abandoned trial: %s", exc)
 
 
-def finish_study_run(study, tracker: MlflowTracker, run_id: str) -> None:
-    """Log the study's state on its run; end it FINISHED once no trial is running or waiting."""
+def finish_study_run(study, tracker: MlflowTracker, run_id: str, lock: StudyLock) -> None:
+    """Log the study's state on its run; end it FINISHED once no trial is running or waiting (under the lock:
+    a process claiming a trial meanwhile must not find its study run ended)."""
+    with lock():
+        _finish_study_run(study, tracker, run_id)
+
+
+def _finish_study_run(study, tracker: MlflowTracker, run_id: str) -> None:
     trials = study.get_trials(deepcopy=False)
     counts = {s.name.lower(): sum(t.state == s for t in trials) for s in TrialState}
     run = MlflowRun(tracker.client, run_id)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import shlex
 import sys
 from pathlib import Path
 
@@ -222,7 +223,8 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
         print(f"best objective {best['value']:.1f} at {label} (trial {int(best['number'])})", file=err)
     for out in outputs:
         print(f"  {out.name}: {out.path}" if out.path else f"  {out.name}: {out.note}", file=err)
-    again = f"ppmp study {args.file}" + (f" --study-name {args.study_name}" if args.study_name else "") \
+    again = f"ppmp study {args.file}" + "".join(f" --set {shlex.quote(s)}" for s in args.set) \
+        + (f" --study-name {args.study_name}" if args.study_name else "") \
         + (f" --storage {D.redact(storage_url)}" if args.storage else "")
     print(f"open the study in optuna-dashboard: {again} --dashboard  (or: make dashboard)", file=err)
     print(f"MLflow: experiment {tracker.experiment!r} in {tracker.uri} (ppmp ui --tracking-uri {tracker.uri})",
