@@ -130,6 +130,7 @@ class TrialScheduler:
             if t.in_flight is None:
                 return self._seed_task(t)
         if self.claiming and len(self.open) < self.slots:
+            self._beat()  # after a stall (a suspended process), the claim's stale check must not fail our own trials
             trial = claim_trial(self.study, self.storage, self.config, self.lock, self._on_stale)
             if trial is None:
                 self.claiming = False
@@ -269,12 +270,16 @@ class TrialScheduler:
         if self.stop_requested():
             raise KeyboardInterrupt
         if time.monotonic() - self.last_beat >= HEARTBEAT_SECONDS:
-            for t in self.open.values():
-                try:
-                    self.storage.record_heartbeat(t.trial._trial_id)
-                except Exception as exc:  # a busy database must not stop the study
-                    log.warning("heartbeat of trial %d failed: %s", t.trial.number, exc)
-            self.last_beat = time.monotonic()
+            self._beat()
+
+    def _beat(self) -> None:
+        """Mark the open trials alive (their Optuna heartbeats)."""
+        for t in self.open.values():
+            try:
+                self.storage.record_heartbeat(t.trial._trial_id)
+            except Exception as exc:  # a busy database must not stop the study
+                log.warning("heartbeat of trial %d failed: %s", t.trial.number, exc)
+        self.last_beat = time.monotonic()
 
     def abort(self, status: str) -> None:
         """End what an interrupt or an error left open: the seeds' runs and the trials (``status``)."""
