@@ -79,7 +79,8 @@ class Measure:
     """The first episode at the threshold (the run's length when never)."""
 
 
-#: The paper's measure: the training return (5-episode trailing mean), exploration and corrections in it.
+#: The paper's measure: the training return, exploration and corrections in it; per episode for the mean over
+#: the run and the final return, its 5-episode trailing mean for the episode a threshold is first reached.
 TRAIN = Measure("training return", "train_auc", "final_train_return", "train_reached", "train_episodes_to_threshold")
 #: The greedy actor alone: no noise, no feedback, no predictor (reports.metrics).
 EVAL = Measure("greedy eval: the actor alone", "eval_auc", "final_eval_return", "reached", "episodes_to_threshold")
