@@ -57,6 +57,8 @@ class BenchResult:
     """The update limit with ``precision=bf16`` (None where this CPU has no bf16 matrix units)."""
     bf16_speedup: float | None = None
     """bf16 limit / fp32 limit."""
+    loop_share_of_floor: float | None = None
+    """loop / floor, end to end: (loop / limit) x (limit / floor)."""
 
 
 def floor_shapes(agent: ActorCriticAgent) -> tuple[int, int, int, int, int, int] | None:
@@ -134,7 +136,8 @@ def bench_agent(agent: str, env_id: str, steps: int = 2000, warmup: int = 800, u
     floor = float(np.median(floors)) if floors else None
     b16 = float(np.median(bf16s)) if bf16s else None
     return BenchResult(agent, env_id, loop_rate, limit, loop_rate / limit, s1 - s0, floor,
-                       None if floor is None else limit / floor, b16, None if b16 is None else b16 / limit)
+                       None if floor is None else limit / floor, b16, None if b16 is None else b16 / limit,
+                       None if floor is None else loop_rate / floor)
 
 
 def update_limit(update: Callable[[], object], n: int) -> float:

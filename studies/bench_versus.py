@@ -66,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
                 row[f"{fig}/{side}"] = statistics.median(vals) if vals else None
         rows.append(row)
     print("| agent | env | loop before | loop after | speed-up | limit before | limit after | floor after "
-          "| loop / limit after | limit / floor after |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| loop / limit after | limit / floor after | loop / floor after |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for row in rows:
         lb, la = row["loop_steps_per_s/before"], row["loop_steps_per_s/after"]
         ub, ua, fa = row["update_limit_per_s/before"], row["update_limit_per_s/after"], row["floor_per_s/after"]
@@ -75,7 +75,8 @@ def main(argv: list[str] | None = None) -> int:
         def f(v: float | None, spec: str = ".1f") -> str:
             return "-" if v is None else format(v, spec)
         print(f"| {row['agent']} | {row['env']} | {f(lb)} | {f(la)} | {f(la / lb, '.2f')}x | {f(ub)} | {f(ua)} "
-              f"| {f(fa)} | {f(la / ua if ua else None, '.2f')} | {f(ua / fa if ua and fa else None, '.2f')} |")
+              f"| {f(fa)} | {f(la / ua if ua else None, '.2f')} | {f(ua / fa if ua and fa else None, '.2f')} "
+              f"| {f(la / fa if fa else None, '.2f')} |")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"trees": {k: str(v) for k, v in trees.items()}, "rounds": args.rounds,

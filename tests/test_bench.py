@@ -27,19 +27,20 @@ def test_bench_json_shape(tmp_path):
     assert [(r["agent"], r["env"]) for r in rows] == [("ddpg", "Pendulum-v1"), ("dcoach", "Pendulum-v1")]
     for r in rows:
         assert set(r) == {"agent", "env", "loop_steps_per_s", "update_limit_per_s", "ratio", "steps", "floor_per_s",
-                          "share_of_floor", "bf16_update_per_s", "bf16_speedup"}
+                          "share_of_floor", "bf16_update_per_s", "bf16_speedup", "loop_share_of_floor"}
         assert r["loop_steps_per_s"] > 0 and r["steps"] >= 60
     ddpg, dcoach = rows
     assert ddpg["update_limit_per_s"] > 0
     assert abs(ddpg["ratio"] - ddpg["loop_steps_per_s"] / ddpg["update_limit_per_s"]) < 1e-9
     assert ddpg["floor_per_s"] > 0
     assert abs(ddpg["share_of_floor"] - ddpg["update_limit_per_s"] / ddpg["floor_per_s"]) < 1e-9
+    assert abs(ddpg["loop_share_of_floor"] - ddpg["loop_steps_per_s"] / ddpg["floor_per_s"]) < 1e-9
     if cpu_has_bf16():
         assert abs(ddpg["bf16_speedup"] - ddpg["bf16_update_per_s"] / ddpg["update_limit_per_s"]) < 1e-9
     else:
         assert ddpg["bf16_update_per_s"] is None and ddpg["bf16_speedup"] is None
     assert dcoach["update_limit_per_s"] is None and dcoach["ratio"] is None  # learns only on corrections
-    assert dcoach["floor_per_s"] is None and dcoach["bf16_speedup"] is None
+    assert dcoach["floor_per_s"] is None and dcoach["bf16_speedup"] is None and dcoach["loop_share_of_floor"] is None
     sb3 = data["sb3_ddpg"]
     assert sb3["env"] == "Pendulum-v1" and sb3["steps_per_s"] > 0 and sb3["ppmp_over_sb3"] is None  # no ppmp row
 

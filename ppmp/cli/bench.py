@@ -59,7 +59,7 @@ def handle(args: argparse.Namespace) -> int:
             bar.advance(task)
     table = Table(title="training loop vs update limit vs fp32 matmul floor (one torch thread)")
     for col in ("agent", "env", "loop steps/s", "update limit /s", "loop / limit", "matmul floor /s",
-                "limit / floor", "bf16 / fp32 limit"):
+                "limit / floor", "loop / floor", "bf16 / fp32 limit"):
         table.add_column(col, justify="right")
 
     def fmt(v: float | None, spec: str) -> str:
@@ -67,7 +67,7 @@ def handle(args: argparse.Namespace) -> int:
     for r in results:
         table.add_row(r.agent, r.env, f"{r.loop_steps_per_s:.1f}", fmt(r.update_limit_per_s, ".1f"),
                       fmt(r.ratio, ".2f"), fmt(r.floor_per_s, ".1f"), fmt(r.share_of_floor, ".2f"),
-                      fmt(r.bf16_speedup, ".2f"))
+                      fmt(r.loop_share_of_floor, ".2f"), fmt(r.bf16_speedup, ".2f"))
     console = Console(stderr=True)
     console.print(table)
     data = as_dict(results, sb3)
