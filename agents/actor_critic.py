@@ -164,22 +164,12 @@ class ActorCriticAgent(Agent):
         return len(self.buffer) >= max(c.batch_size, c.learning_starts)
 
     def update(self) -> dict[str, float]:
-        stepped = self.ready_to_update()
-        out: dict[str, float] = {}
-        if stepped:
-            batch = self.buffer.sample(self.config.batch_size, self.rng, self.compute.device)
-            out = self.learner.step(batch, self.demonstrations(), soft_update=False)
-            self.updates += 1
-        out.update(self.before_soft_update())
-        if stepped:
-            self.learner.soft_update()
+        if not self.ready_to_update():
+            return {}
+        batch = self.buffer.sample(self.config.batch_size, self.rng, self.compute.device)
+        out = self.learner.step(batch, self.demonstrations())
+        self.updates += 1
         return out
-
-    def before_soft_update(self) -> dict[str, float]:
-        """Learning that reads no target network (PPMP's predictor step), run before the targets move: the soft
-        update then comes last and leaves the actor and its target, which the next step acts with, in cache. It
-        draws from the agent's stream after the replay batch, as it did when it ran last."""
-        return {}
 
     def behaviour_cloning(self) -> tuple[float, bool]:
         """(lambda, Q-filtered) of the actor's regression on demonstrations; DDPG has none."""

@@ -68,8 +68,7 @@ class AutogradLearner:
         with _autocast(self.precision):
             return losses.td_target(self.actor_target, self.critic_target, batch, self.gamma)
 
-    def step(self, batch: dict[str, torch.Tensor], demo: dict[str, torch.Tensor] | None = None,
-             soft_update: bool = True) -> dict[str, float]:
+    def step(self, batch: dict[str, torch.Tensor], demo: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
         with _autocast(self.precision):
             critic_loss = losses.critic_loss(self.critic, batch, self.td_target(batch))
         self.critic_opt.zero_grad(set_to_none=True)
@@ -89,14 +88,10 @@ class AutogradLearner:
             total.backward()
         self.actor_opt.step()
         out["loss/actor"] = float(actor_loss.detach()) / self.heads
-        if soft_update:
-            self.soft_update()
-        return out
-
-    def soft_update(self) -> None:
         with torch.no_grad():
             for target, source in self._pairs:
                 torch._foreach_lerp_(target, source, self.tau)
+        return out
 
 
 class AutogradRegression:

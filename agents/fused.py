@@ -269,23 +269,16 @@ class ActorCriticLearner:
         acts = forward(torch.cat([f, action], dim=-1), layers[1:], ws[1:], p)
         return f, acts
 
-    def step(self, batch: dict[str, torch.Tensor], demo: dict[str, torch.Tensor] | None = None,
-             soft_update: bool = True) -> dict[str, float]:
-        """One critic and one actor step on ``batch``, then (unless ``soft_update`` is False: the caller
-        calls ``soft_update`` itself) the soft update; returns the losses.
+    def step(self, batch: dict[str, torch.Tensor], demo: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
+        """One critic and one actor step on ``batch``, then the soft update; returns the losses.
 
         ``demo``, a minibatch of B_c, adds the actor's regression on it (losses.actor_bc_loss,
         weight ``bc_weight``) to the actor step.
         """
         out = {"loss/critic": self._critic_step(batch)}
         out.update(self._actor_step(batch["obs"], demo))
-        if soft_update:
-            self.soft_update()
-        return out
-
-    def soft_update(self) -> None:
-        """theta' <- tau theta + (1 - tau) theta' for every target network, in one pass (critic, then actor)."""
         self.target.data.lerp_(self.online.data, self.tau)
+        return out
 
     # -- acting: the modules' forward written out, op for op (the same bits), without their call overhead --
     # It reads each Linear module's weight as the module holds it (its slice of the flat tensor here, or of

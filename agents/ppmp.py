@@ -233,8 +233,11 @@ class PPMP(ActorCriticAgent):
             return None
         return self.corrections.sample(self.config.batch_size, self.rng, self.compute.device)
 
-    def before_soft_update(self) -> dict[str, float]:
-        return {"loss/predictor": self._predictor_step()} if self.predictor_ready() else {}
+    def update(self) -> dict[str, float]:
+        out = super().update()
+        if self.predictor_ready():
+            out["loss/predictor"] = self._predictor_step()
+        return out
 
     def _predictor_step(self) -> float:
         batch = self.corrections.sample(self.config.batch_size, self.rng, self.compute.device)
