@@ -61,6 +61,19 @@ def mlflow_runs(tmp_path: Path) -> dict[str, list]:
     return out
 
 
+def wait_for(condition, failure: str, timeout: float = 120) -> None:
+    """Poll ``condition`` until it is true; the test fails with ``failure`` after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        time.sleep(0.1)
+        try:
+            if condition():
+                return
+        except Exception:  # the stores (or their tables) may not exist yet
+            pass
+    pytest.fail(failure)
+
+
 def records(lengths: list[int], returns: list[float]) -> list[EpisodeRecord]:
     out, total = [], 0
     for i, (n, ret) in enumerate(zip(lengths, returns, strict=True), 1):
@@ -246,18 +259,9 @@ def test_a_polite_kill_ends_the_open_trial_fail_and_its_runs_killed_at_once(tmp_
                           study={"seeds": 1}, run={"budget_steps": 3000, "max_episode_steps": 100})
     cmd = [sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "1", *store_args(tmp_path)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:  # until its first seed trains: the seed's run exists
-            time.sleep(0.2)
-            if (tmp_path / "mlflow.db").exists():
-                try:
-                    if mlflow_runs(tmp_path)["seed"]:
-                        break
-                except Exception:  # the store (or the experiment) may not exist yet
-                    pass
-        else:
-            pytest.fail("the study never started a seed")
+    try:  # until its first seed trains: the seed's run exists
+        wait_for(lambda: (tmp_path / "mlflow.db").exists() and mlflow_runs(tmp_path)["seed"],
+                 "the study never started a seed")
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -276,18 +280,9 @@ def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_p
     env = {**os.environ, "PPMP_STUDY_HEARTBEAT_S": "1"}
     cmd = [sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "1", *store_args(tmp_path)]
     victim = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:  # wait until it trains its first trial
-            time.sleep(0.1)
-            if (tmp_path / "optuna.db").exists():
-                try:
-                    if load(tmp_path).get_trials(states=(TrialState.RUNNING,)):
-                        break
-                except Exception:  # the study (or its tables) may not exist yet
-                    pass
-        else:
-            pytest.fail("the first worker never started a trial")
+    try:  # wait until it trains its first trial
+        wait_for(lambda: (tmp_path / "optuna.db").exists() and load(tmp_path).get_trials(states=(TrialState.RUNNING,)),
+                 "the first worker never started a trial")
         os.kill(victim.pid, signal.SIGKILL)
     finally:
         victim.wait(timeout=30)
