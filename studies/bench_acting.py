@@ -8,7 +8,7 @@ Rows: the learner's ``policy`` as the loop calls it (eager, under inference mode
 function; ``torch.compile(policy)`` (inductor, CPU; its compile time is reported); the layer-2 product (1 x 400
 by 400 x 300) alone; one tiny op (``add`` of two 1-element tensors: the dispatch cost every op pays); and
 entering ``torch.inference_mode``. Each alternative is checked against eager for the same bits on 200 random
-states (docs/guide/throughput.md, "What acting costs").
+states (docs/guide/throughput.md, "Why the loop stays below 0.9 of the update limit").
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with torch.inference_mode():
             return policy_compiled(x)
 
-    hidden = torch.randn(1, weights[2].shape[1])
+    hidden = torch.randn(1, weights[2].shape[1], generator=torch.Generator().manual_seed(2))
     w2t, b2 = weights[2].t(), weights[3]
     one = torch.zeros(1)
     rows: dict[str, Callable[[], Any]] = {
