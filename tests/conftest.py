@@ -5,12 +5,17 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import shutil
+import sqlite3
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 import torch
+
+from harness.tracking import artifact_root, ensure_store
 
 torch.set_num_threads(1)
 os.environ.setdefault("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "2")
@@ -21,10 +26,36 @@ ROOT = Path(__file__).resolve().parents[1]
 TINY = {"hidden": [16, 16], "batch_size": 8, "learning_starts": 8}
 
 
+@pytest.fixture(scope="session")
+def new_store(tmp_path_factory) -> Callable[[Path], str]:
+    """``new_store(path)`` makes a real, empty SQLite MLflow store at ``path`` and returns its URI.
+
+    Each one is a copy of a store this test worker created once with ``ensure_store``: MLflow spends
+    seconds on a new store's schema migrations, in every test that starts from an empty store. The tests
+    of creating a store (tests/test_store.py, the quickstart, a missing store's errors) start from none.
+    """
+    template = tmp_path_factory.mktemp("store-template") / "mlflow.db"
+    ensure_store(f"sqlite:///{template}")
+    with contextlib.closing(sqlite3.connect(template)) as conn:  # everything into the file, none in its WAL
+        conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+
+    def make(path: Path) -> str:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(template, path)
+        uri = f"sqlite:///{path}"
+        # MLflow wrote the Default experiment's artifact folder beside the template; point it beside this copy
+        with contextlib.closing(sqlite3.connect(path)) as conn, conn:
+            conn.execute("UPDATE experiments SET artifact_location = ? WHERE experiment_id = 0",
+                         (f"{artifact_root(uri)}/0",))
+        return uri
+
+    return make
+
+
 @pytest.fixture
-def store(tmp_path: Path) -> str:
-    """A fresh SQLite MLflow store in tmp_path."""
-    return f"sqlite:///{tmp_path / 'mlflow.db'}"
+def store(tmp_path: Path, new_store) -> str:
+    """A real, empty SQLite MLflow store in tmp_path (``new_store``)."""
+    return new_store(tmp_path / "mlflow.db")
 
 
 def run_cli(*args: str, cwd: Path | None = None, env: dict | None = None,

@@ -157,10 +157,10 @@ BUDGET = Budget(episodes=EPISODES, max_episode_steps=30, eval_every=2, agent_ove
 
 
 @pytest.fixture(scope="module")
-def stores(tmp_path_factory) -> dict:
+def stores(tmp_path_factory, new_store) -> dict:
     """A real grid: PPMP and DDPG x 2 seeds on Pendulum and LunarLander, episodes cut at 30 steps."""
     root = tmp_path_factory.mktemp("aggregate")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     build_grid(uri, "two", _cells(ENVS), BUDGET, jobs=2)
     return {"uri": uri, "root": root}
 

@@ -86,11 +86,11 @@ def test_script_rejects_a_file_that_is_not_theirs_in_one_line(tmp_path, capsys):
 # -- the overlay ----------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def full_length(tmp_path_factory) -> dict:
+def full_length(tmp_path_factory, new_store) -> dict:
     """Full-length episodes (as the authors ran them): PMP at 0 and 10% and our DDPG on Pendulum, PMP at 0
     on MountainCar; one seed, three episodes."""
     root = tmp_path_factory.mktemp("authors")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     pend = [Cell("Pendulum-v1", "pmp", 0, e) for e in (0.0, 0.1)] + [Cell("Pendulum-v1", "ddpg", 0, 0.0, "none")]
     build_grid(uri, "full", pend, Budget(episodes=3, max_episode_steps=None, eval_every=2,
                                          agent_overrides=dict(TINY8)))
@@ -204,7 +204,7 @@ VARIANTS = {"lr=authors": {"lr_critic": 1e-3}}
 
 
 @pytest.fixture(scope="module")
-def ablation(tmp_path_factory) -> dict:
+def ablation(tmp_path_factory, new_store) -> dict:
     """default: a grid (PMP, two seeds); the other variants trained into the same experiment and tagged."""
     from harness.config import RunConfig
     from harness.loop import run_name, train
@@ -212,7 +212,7 @@ def ablation(tmp_path_factory) -> dict:
     from harness.tracking import MlflowTracker
 
     root = tmp_path_factory.mktemp("ablation")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     budget = Budget(episodes=3, max_episode_steps=20, eval_every=1, agent_overrides=dict(TINY8))
     _, defaults = build_grid(uri, "abl", [Cell("Pendulum-v1", "pmp", s, 0.0) for s in (0, 1)], budget)
     client = MlflowClient(uri)

@@ -44,13 +44,13 @@ def write_config(path: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
+def study(tmp_path_factory, new_store):
     """``ppmp study`` run to the end: the config file and the storage URL."""
     root = tmp_path_factory.mktemp("dashboard")
     config = write_config(root / "s.yaml")
     storage = f"sqlite:///{root / 'optuna.db'}"
     assert main(["study", str(config), "-j", "1", "--storage", storage, "--tracking-uri",
-                 f"sqlite:///{root / 'mlflow.db'}", "--out", str(root / "out")]) == 0
+                 new_store(root / "mlflow.db"), "--out", str(root / "out")]) == 0
     trials = optuna.load_study(study_name=NAME, storage=storage).get_trials()
     assert [t.state.name for t in trials] == ["COMPLETE"] * 4
     return config, storage

@@ -77,10 +77,10 @@ def test_a_missing_store_says_how_to_make_one_whatever_was_passed(tmp_path):
                                        "store with --tracking-uri")
 
 
-def test_ctrl_c_on_a_grid_says_what_finished_what_was_killed_and_how_to_resume(tmp_path):
+def test_ctrl_c_on_a_grid_says_what_finished_what_was_killed_and_how_to_resume(tmp_path, new_store):
     grid = tmp_path / "g.yaml"
     grid.write_text(GRID.replace("episodes: 2", "episodes: 60"))
-    store = f"sqlite:///{tmp_path / 'm.db'}"
+    store = new_store(tmp_path / "m.db")
     cmd = [sys.executable, "-m", "ppmp.cli", "grid", str(grid), "-j", "1", "--tracking-uri", store]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     lines = []
@@ -100,11 +100,11 @@ def test_ctrl_c_on_a_grid_says_what_finished_what_was_killed_and_how_to_resume(t
     assert said.group(4) == f"grid {grid} -j 1 --tracking-uri {store}"
 
 
-def test_ppmp_play_replays_a_run_of_an_agent_that_only_the_grids_imports_register(tmp_path):
+def test_ppmp_play_replays_a_run_of_an_agent_that_only_the_grids_imports_register(tmp_path, new_store):
     grid = tmp_path / "g.yaml"
     grid.write_text("agents: [ddpg-tiny]\nenvs: [Pendulum-v1]\nerror_rates: [0.0]\nseeds: [0]\nepisodes: 2\n"
                     "max_episode_steps: 20\nimports: [tests.custom_agent]\n")
-    store = f"sqlite:///{tmp_path / 'm.db'}"
+    store = new_store(tmp_path / "m.db")
     res = run_main("grid", str(grid), "-j", "1", "--tracking-uri", store)
     assert res.returncode == 0, res.stderr
     from mlflow import MlflowClient

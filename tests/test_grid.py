@@ -89,11 +89,11 @@ def returns_by_cell(store: str, experiment: str) -> dict[str, list[float]]:
 
 
 @pytest.fixture(scope="module")
-def tiny_local(tmp_path_factory):
+def tiny_local(tmp_path_factory, new_store):
     """The tiny grid run once with -j 2 by the real CLI; shared by the tests that read its store."""
     tmp = tmp_path_factory.mktemp("grid")
     path = write_grid(tmp / "tiny.yaml", **TINY_GRID)
-    store = f"sqlite:///{tmp / 'mlflow.db'}"
+    store = new_store(tmp / "mlflow.db")
     proc = run_cli("grid", str(path), "-j", "2", "--tracking-uri", store, cwd=ROOT)
     return path, store, proc
 
@@ -204,10 +204,10 @@ def _cell_statuses(db: Path) -> list[str]:
         return []
 
 
-def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path):
+def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path, new_store):
     grid = dict(TINY_GRID, agents=["pmp"], episodes=6, eval_every=3)  # 4 cells
     path = write_grid(tmp_path / "killme.yaml", **grid)
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    store = new_store(tmp_path / "mlflow.db")
     proc = subprocess.Popen([sys.executable, "-m", "ppmp.cli", "grid", str(path), "-j", "2",
                              "--tracking-uri", store], cwd=ROOT, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -259,11 +259,11 @@ def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path):
 # -- failure isolation -----------------------------------------------------------------------------
 
 
-def test_a_cell_that_raises_or_whose_worker_dies_fails_alone(tmp_path):
+def test_a_cell_that_raises_or_whose_worker_dies_fails_alone(tmp_path, new_store):
     grid = dict(TINY_GRID, agents=["ddpg"], envs=["DyingPendulum-v0", "FailingPendulum-v0", "Pendulum-v1"],
                 seeds=[0], imports=["tests.failing_env"], overrides={"ddpg": dict(TINY)})
     path = write_grid(tmp_path / "failing.yaml", **grid)
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    store = new_store(tmp_path / "mlflow.db")
     proc = run_cli("grid", str(path), "-j", "2", "--tracking-uri", store, cwd=ROOT)
     assert proc.returncode == 1, proc.stderr  # some cells failed: 1 (2 is for bad input only)
     assert "3 cells, 0 already done, 1 finished, 2 failed" in proc.stderr
@@ -298,12 +298,12 @@ if multiprocessing.parent_process() is not None:  # a grid's worker, not the gri
 """
 
 
-def test_a_cell_whose_workers_die_before_starting_it_fails_after_one_retry_not_never(tmp_path):
+def test_a_cell_whose_workers_die_before_starting_it_fails_after_one_retry_not_never(tmp_path, new_store):
     (tmp_path / "dies_in_workers.py").write_text(DIES_IN_WORKERS)
     grid = dict(TINY_GRID, agents=["ddpg"], seeds=[0], error_rates=[0.0], imports=["dies_in_workers"],
                 overrides={"ddpg": dict(TINY)})
     path = write_grid(tmp_path / "dying.yaml", **grid)
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    store = new_store(tmp_path / "mlflow.db")
     proc = run_cli("grid", str(path), "-j", "1", "--tracking-uri", store, cwd=tmp_path, timeout=120,
                    env={"PYTHONPATH": f"{tmp_path}{os.pathsep}{ROOT}"})
     assert proc.returncode == 1, proc.stderr
@@ -316,14 +316,14 @@ def test_a_cell_whose_workers_die_before_starting_it_fails_after_one_retry_not_n
 # -- provenance on resume ---------------------------------------------------------------------------
 
 
-def test_resume_counts_cells_made_by_another_commit_and_reruns_them_on_request(tmp_path):
+def test_resume_counts_cells_made_by_another_commit_and_reruns_them_on_request(tmp_path, new_store):
     from harness.executors import LocalExecutor
     from harness.orchestrator import run_grid
     from harness.provenance import GIT_COMMIT, current_commit
 
     grid = dict(TINY_GRID, agents=["ddpg"], error_rates=[0.0], overrides={"ddpg": dict(TINY)})
     path = write_grid(tmp_path / "prov.yaml", **grid)
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    store = new_store(tmp_path / "mlflow.db")
     first = run_grid(load_grid(path), LocalExecutor(1), store, "prov")
     assert (first.finished, first.failed, first.other_code) == (2, [], 0)
     runs = runs_of(store, "prov")

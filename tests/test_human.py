@@ -55,9 +55,9 @@ SPACE, ESC, ENTER = key(pygame.K_SPACE), key(pygame.K_ESCAPE), key(pygame.K_RETU
 
 
 @pytest.fixture(scope="module")
-def shared_store(tmp_path_factory) -> str:
+def shared_store(tmp_path_factory, new_store) -> str:
     """One real SQLite store for the module (creating one costs seconds); each test its own experiment."""
-    return f"sqlite:///{tmp_path_factory.mktemp('store') / 'mlflow.db'}"
+    return new_store(tmp_path_factory.mktemp("store") / "mlflow.db")
 
 
 @pytest.fixture

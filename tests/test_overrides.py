@@ -55,8 +55,8 @@ def test_set_gives_the_cells_of_the_edited_file(tmp_path):
     assert by_set.text.startswith(f"# {tmp_path / 'g.yaml'} with --set seeds=[0,1,2] ")
 
 
-def test_set_on_the_command_line_plans_the_edited_files_cells(tmp_path):
-    store = ["--tracking-uri", f"sqlite:///{tmp_path / 'mlflow.db'}"]
+def test_set_on_the_command_line_plans_the_edited_files_cells(tmp_path, new_store):
+    store = ["--tracking-uri", new_store(tmp_path / "mlflow.db")]
     write(tmp_path / "g.yaml", GRID)
     by_set = run_main("grid", str(tmp_path / "g.yaml"), "--dry-run", *[a for s in SETS for a in ("--set", s)],
                       *store)
@@ -207,8 +207,8 @@ def test_a_shortened_episode_is_the_one_the_old_cut_gave():
 # -- module:id env ids ----------------------------------------------------------------------------
 
 
-def test_run_with_a_module_env_id_imports_the_module(tmp_path):
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_run_with_a_module_env_id_imports_the_module(tmp_path, new_store):
+    store = new_store(tmp_path / "mlflow.db")
     proc = run_cli("run", "--agent", "ddpg", "--env", "tests.custom_env:ShortPendulum-v0", "--episodes", "2",
                    "--eval-every", "0", "--set", "hidden=[8, 8]", "--json", "--tracking-uri", store)
     assert proc.returncode == 0, proc.stderr
@@ -217,8 +217,8 @@ def test_run_with_a_module_env_id_imports_the_module(tmp_path):
     assert MlflowClient(store).get_metric_history(run.info.run_id, "episode/length")[0].value == 30  # its limit
 
 
-def test_a_grid_with_a_module_env_id_runs_in_worker_processes(tmp_path):
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_a_grid_with_a_module_env_id_runs_in_worker_processes(tmp_path, new_store):
+    store = new_store(tmp_path / "mlflow.db")
     grid = write(tmp_path / "g.yaml", {**GRID, "agents": ["ddpg"], "envs": ["tests.custom_env:ShortPendulum-v0"],
                                        "max_episode_steps": 40})
     proc = run_cli("grid", str(grid), "-j", "2", "--tracking-uri", store)

@@ -128,10 +128,10 @@ def test_video_writer_writes_every_frame_to_mp4_and_gif(tmp_path):
 # -- ppmp play on a real store --------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory):
+def store(tmp_path_factory, new_store):
     """A store with one finished tiny PPMP run (with its checkpoint) and the trained agent."""
     root = tmp_path_factory.mktemp("play-store")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     tracker = MlflowTracker(uri, EXPERIMENT)
     config = RunConfig(PENDULUM, "ppmp", seed=3, episodes=2, eval_every=0, max_episode_steps=STEPS,
                        agent_overrides=tiny("ppmp"))

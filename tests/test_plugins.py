@@ -65,7 +65,7 @@ def test_a_module_class_name_is_an_agent_whose_source_is_part_of_the_cell():
 
 
 def test_an_installed_plugins_agent_is_found_through_its_entry_point_and_a_broken_one_costs_one_line(
-        tmp_path, monkeypatch):
+        new_store, tmp_path, monkeypatch):
     # in this process, the plugin's folder on sys.path as an installed distribution's would be (startup seconds
     # per command; the console entry point is tested elsewhere, examples/ppmp-td3's entry points through it)
     from agents import registry
@@ -76,7 +76,7 @@ def test_an_installed_plugins_agent_is_found_through_its_entry_point_and_a_broke
     listed = run_main("agents", env={"COLUMNS": "200"})
     assert listed.returncode == 0, listed.stderr
     assert "my-ddpg (from myplug==1.2): DDPG from a plugin distribution." in listed.stdout
-    store = f"sqlite:///{tmp_path / 'm.db'}"
+    store = new_store(tmp_path / "m.db")
     tiny = ["--env", "Pendulum-v1", "--episodes", "1", "--max-episode-steps", "20", "--set", "hidden=[8,8]",
             "--tracking-uri", store, "--json"]
     res = run_main("run", "--agent", "my-ddpg", *tiny)

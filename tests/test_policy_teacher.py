@@ -23,10 +23,10 @@ TINY = ["--set", "hidden=[16,16]", "--set", "batch_size=8", "--set", "learning_s
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
+def trained(tmp_path_factory, new_store):
     """A tiny DDPG run on Pendulum with its checkpoint, as `ppmp run` logs it: (store, run id, checkpoint path)."""
     root = tmp_path_factory.mktemp("policy")
-    store = f"sqlite:///{root / 'mlflow.db'}"
+    store = new_store(root / "mlflow.db")
     res = run_main("run", "--agent", "ddpg", "--env", "Pendulum-v1", "--episodes", "2", "--max-episode-steps", "30",
                    "--eval-every", "0", *TINY, "--tracking-uri", store, "--json", cwd=root)
     assert res.returncode == 0, res.stderr

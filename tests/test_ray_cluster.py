@@ -97,9 +97,9 @@ def _running(client: MlflowClient, experiment: str) -> int:
                if "cell_key" in r.data.tags)
 
 
-def test_two_node_cluster_runs_a_grid_and_a_killed_node_costs_only_its_cell(tmp_path, cluster):
+def test_two_node_cluster_runs_a_grid_and_a_killed_node_costs_only_its_cell(tmp_path, cluster, new_store):
     address, worker = cluster
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    store = new_store(tmp_path / "mlflow.db")
     path = write_grid(tmp_path / "cluster.yaml", agents=["ddpg"], envs=["Pendulum-v1"], error_rates=[0.0],
                       seeds=[0, 1, 2, 3], episodes=8, eval_every=0, checkpoint=False,
                       overrides={"ddpg": {"hidden": [16, 16], "batch_size": 16}})

@@ -21,10 +21,10 @@ NUMBERS = ("summary.csv", "probability_of_improvement.csv", "runs.csv")
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory) -> dict:
+def recorded(tmp_path_factory, new_store) -> dict:
     """A tiny real grid (PPMP and DDPG on Pendulum, two seeds, errors 0 and 0.2), reported with --record."""
     root = tmp_path_factory.mktemp("record")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     cells = tiny_cells(agents=["ppmp", "ddpg"], seeds=(0, 1), error_rates=(0.0, 0.2), partial_seeds=())
     build_grid(uri, EXPERIMENT, cells, Budget(episodes=4, agent_overrides=dict(TINY)))
     out = root / "record"

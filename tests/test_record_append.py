@@ -15,10 +15,10 @@ GRID = ("agents: [ddpg]\nenvs: [Pendulum-v1]\nerror_rates: [0.0]\nseeds: [0, 1]\
         "max_episode_steps: 20\noverrides: {ddpg: {hidden: [16, 16], batch_size: 8, learning_starts: 8}}\n")
 
 
-def test_a_record_grows_as_cells_finish_and_resumes_on_a_machine_without_the_store(tmp_path):
+def test_a_record_grows_as_cells_finish_and_resumes_on_a_machine_without_the_store(tmp_path, new_store):
     grid, record = tmp_path / "g.yaml", tmp_path / "record"
     grid.write_text(GRID)
-    first = f"sqlite:///{tmp_path / 'a.db'}"
+    first = new_store(tmp_path / "a.db")
     res = run_main("grid", str(grid), "-j", "2", "--record", str(record), "--tracking-uri", first)
     assert res.returncode == 0, res.stderr
     rec = read_record(record)
@@ -59,10 +59,10 @@ while True:  # one new run per round, as a grid's cells end
 """
 
 
-def test_a_kill_during_an_append_leaves_the_record_as_it_was_or_complete(tmp_path):
+def test_a_kill_during_an_append_leaves_the_record_as_it_was_or_complete(tmp_path, new_store):
     grid, record = tmp_path / "g.yaml", tmp_path / "record"
     grid.write_text(GRID.replace("seeds: [0, 1]", "seeds: [0]"))
-    store = f"sqlite:///{tmp_path / 'a.db'}"
+    store = new_store(tmp_path / "a.db")
     res = run_main("grid", str(grid), "-j", "1", "--record", str(record), "--tracking-uri", store)
     assert res.returncode == 0, res.stderr
     episodes = len(read_record(record).frame)
@@ -80,7 +80,7 @@ def test_a_kill_during_an_append_leaves_the_record_as_it_was_or_complete(tmp_pat
         assert set(per_run.index) <= set(prov["run_tags"])  # provenance is written first: it covers the table
 
 
-def test_record_verify_reruns_cells_bit_for_bit_and_names_the_first_episode_that_differs(tmp_path):
+def test_record_verify_reruns_cells_bit_for_bit_and_names_the_first_episode_that_differs(tmp_path, new_store):
     import gzip
 
     import pandas as pd
@@ -90,7 +90,7 @@ def test_record_verify_reruns_cells_bit_for_bit_and_names_the_first_episode_that
                     .replace("seeds: [0, 1]", "seeds: [0]")
                     .replace("{ddpg: {", "{ppmp: {hidden: [16, 16], batch_size: 8, learning_starts: 8}, ddpg: {"))
     res = run_main("grid", str(grid), "-j", "2", "--record", str(record), "--tracking-uri",
-                   f"sqlite:///{tmp_path / 'a.db'}")
+                   new_store(tmp_path / "a.db"))
     assert res.returncode == 0, res.stderr
     ok = run_cli("record", "verify", str(record), "--cells", "2")
     assert ok.returncode == 0, ok.stderr

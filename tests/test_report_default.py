@@ -18,7 +18,7 @@ def cli(capsys, *args: str) -> tuple[int, str]:
 
 
 @pytest.fixture(scope="module")
-def quick_store(tmp_path_factory):
+def quick_store(tmp_path_factory, new_store):
     """``ppmp grid quick.yaml`` (one tiny DDPG cell) into a fresh store: experiment ``quick``."""
     root = tmp_path_factory.mktemp("report-default")
     grid = root / "quick.yaml"
@@ -26,7 +26,7 @@ def quick_store(tmp_path_factory):
         "agents": ["ddpg"], "envs": ["Pendulum-v1"], "error_rates": [0.0], "seeds": [0], "episodes": 2,
         "max_episode_steps": 20, "eval_every": 1, "eval_episodes": 1, "checkpoint": False,
         "overrides": {"ddpg": TINY_DDPG}}))
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     assert main(["grid", str(grid), "-j", "1", "--tracking-uri", uri]) == 0
     return uri, root
 
@@ -70,8 +70,8 @@ def test_with_several_experiments_the_last_grids_is_reported_and_named(quick_sto
     assert "report on 1 runs of 'later'" in err
 
 
-def test_several_experiments_and_no_grid_are_one_line_naming_them(tmp_path, capsys):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_several_experiments_and_no_grid_are_one_line_naming_them(tmp_path, capsys, new_store):
+    uri = new_store(tmp_path / "mlflow.db")
     tiny_run(uri, "default")
     tiny_run(uri, "mine")
     capsys.readouterr()
@@ -83,8 +83,8 @@ def test_several_experiments_and_no_grid_are_one_line_naming_them(tmp_path, caps
     assert not (tmp_path / "out").exists()
 
 
-def test_a_store_without_training_runs_is_one_line_naming_its_experiments(tmp_path, capsys):
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_a_store_without_training_runs_is_one_line_naming_its_experiments(tmp_path, capsys, new_store):
+    uri = new_store(tmp_path / "mlflow.db")
     MlflowTracker(uri, "empty")
     status, err = cli(capsys, "report", "--tracking-uri", uri, "--out", str(tmp_path / "out"))
     lines = err.strip().splitlines()

@@ -26,11 +26,11 @@ FIGURE_STEMS = ["sample_efficiency", "robustness_curves", "robustness_final", "f
 
 
 @pytest.fixture(scope="session")
-def grid(tmp_path_factory) -> dict:
+def grid(tmp_path_factory, new_store) -> dict:
     """A tiny real grid: every agent at two seeds, two error rates, and PPMP on LunarLander with the
     partial and the full oracle; run by the grid orchestrator (one grid file per env)."""
     root = tmp_path_factory.mktemp("reports")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     cells = tiny_cells(seeds=(0, 1), error_rates=(0.0, 0.2))
     parents, children = build_grid(uri, EXPERIMENT, cells, Budget(episodes=EPISODES, agent_overrides=dict(TINY)))
     return {"uri": uri, "root": root, "parents": parents, "children": children, "cells": cells}
@@ -74,10 +74,10 @@ def test_frame_has_one_row_per_run_and_episode_and_matches_each_runs_csv(grid, t
         assert mine["env_steps"].tolist() == csv["env_steps"].tolist()
 
 
-def test_cache_is_keyed_by_the_run_set_and_runs_that_did_not_finish_are_left_out(tmp_path):
+def test_cache_is_keyed_by_the_run_set_and_runs_that_did_not_finish_are_left_out(tmp_path, new_store):
     from harness.tracking import MlflowTracker
 
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path / "mlflow.db")
     budget = Budget(episodes=3, agent_overrides=dict(TINY))
     cache = tmp_path / "cache"
     build_grid(uri, "c", [Cell("Pendulum-v1", "ddpg", 0, teacher="none")], budget)
@@ -110,10 +110,10 @@ def test_cache_is_keyed_by_the_run_set_and_runs_that_did_not_finish_are_left_out
     pd.testing.assert_frame_equal(fourth.frame, third.frame)
 
 
-def test_a_run_with_a_missing_episode_is_dropped_and_said_why(tmp_path):
+def test_a_run_with_a_missing_episode_is_dropped_and_said_why(tmp_path, new_store):
     from harness.tracking import MlflowTracker
 
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path / "mlflow.db")
     tracker = MlflowTracker(uri, "gaps")
     with tracker.run("gappy", tags={"agent": "ddpg", "env": "Pendulum-v1", "seed": "0"}) as run:
         run.log_params({"episodes": 4})
@@ -124,12 +124,12 @@ def test_a_run_with_a_missing_episode_is_dropped_and_said_why(tmp_path):
     assert list(loaded.dropped.values()) == ["1 of 4 episodes have no train/return (first missing: 3)"]
 
 
-def test_study_and_trial_runs_are_not_training_runs_whether_tagged_ppmp_kind_or_the_old_kind(tmp_path):
+def test_study_and_trial_runs_are_not_training_runs_whether_tagged_ppmp_kind_or_the_old_kind(tmp_path, new_store):
     """Studies tagged their runs ``kind`` before ``ppmp.kind``: a store made then must read the same."""
     from harness import names as N
     from harness.tracking import MlflowTracker
 
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    uri = new_store(tmp_path / "mlflow.db")
     tracker = MlflowTracker(uri, "study")
     run_tags = {"agent": "ppmp", "env": "Pendulum-v1", "seed": "0"}
     ids = {}

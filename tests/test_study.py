@@ -47,6 +47,13 @@ def store_args(tmp_path: Path) -> list[str]:
             "--out", str(tmp_path / "out")]
 
 
+@pytest.fixture
+def stores(tmp_path: Path, new_store) -> list[str]:
+    """``store_args`` with its MLflow store made first (conftest ``new_store``)."""
+    new_store(tmp_path / "mlflow.db")
+    return store_args(tmp_path)
+
+
 def load(tmp_path: Path, name: str = "t") -> optuna.Study:
     return optuna.load_study(study_name=name, storage=f"sqlite:///{tmp_path / 'optuna.db'}")
 
@@ -89,9 +96,9 @@ def test_budget_return_averages_the_episodes_that_start_within_the_budget():
     assert S.budget_return(records([50, 100, 30], [-1.0, -2.0, -9.0]), 150) == pytest.approx(-1.5)
 
 
-def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(tmp_path):
+def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(tmp_path, stores):
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 80], "n_p": [10, 40]})
-    proc = run_cli("study", str(config), "-j", "1", "--set", "study.pruner=none", *store_args(tmp_path))
+    proc = run_cli("study", str(config), "-j", "1", "--set", "study.pruner=none", *stores)
     assert proc.returncode == 0, proc.stderr
     # the dashboard hint repeats what chose the study: the file, its --set values, the storage
     assert f"{config} --set study.pruner=none --storage sqlite:///{tmp_path / 'optuna.db'} --dashboard" in proc.stderr
@@ -132,11 +139,11 @@ def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(
     assert {r.data.tags[GIT_COMMIT] for kind in ("study", "trial", "seed") for r in runs[kind]} == {current_commit()}
 
 
-def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplicated(tmp_path):
+def test_two_processes_share_one_study_and_its_cap_with_no_trial_lost_or_duplicated(tmp_path, stores):
     """A 3 x 3 grid capped at 6 trials, run by two `ppmp study` processes started together."""
     config = write_config(tmp_path / "s.yaml", study={"seeds": 1}, run={"budget_steps": 60})
     cmd = [sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "1", "--trials", "6",
-           *store_args(tmp_path)]
+           *stores]
     procs = [subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
     outs = [p.communicate(timeout=240) for p in procs]
@@ -171,7 +178,7 @@ open(os.path.join(_DIR, f"{os.getpid()}.started"), "w").close()
 """
 
 
-def test_a_study_process_alone_writes_the_stores_its_workers_only_train(tmp_path):
+def test_a_study_process_alone_writes_the_stores_its_workers_only_train(tmp_path, stores):
     """`ppmp study -j 2`: the seeds train in two worker processes, and no process but the study's own
     ever connects to the MLflow store or the Optuna storage (a Python audit hook in every process)."""
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]}, study={"seeds": 2})
@@ -182,7 +189,7 @@ def test_a_study_process_alone_writes_the_stores_its_workers_only_train(tmp_path
     env = {**os.environ, "PPMP_TEST_AUDIT_DIR": str(audit),
            "PYTHONPATH": os.pathsep.join([str(tmp_path / "hook"), str(ROOT)])}
     proc = subprocess.Popen([sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "2",
-                             *store_args(tmp_path)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                             *stores], cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
@@ -198,12 +205,12 @@ def test_a_study_process_alone_writes_the_stores_its_workers_only_train(tmp_path
     assert writers == {proc.pid}, {pid: connected[pid] for pid in writers}
 
 
-def test_a_study_on_ray_gives_each_trial_the_objective_of_its_seed_trained_here(tmp_path):
+def test_a_study_on_ray_gives_each_trial_the_objective_of_its_seed_trained_here(tmp_path, stores):
     """The study's seeds go to whichever executor runs grids: on Ray, each trial's value (read from the events
     its seed's run records) is the objective of the same run trained in this process."""
     pytest.importorskip("ray", reason="Ray is an optional extra: pip install '.[ray]'")
     path = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]}, study={"seeds": 1})
-    proc = run_cli("study", str(path), "--executor", "ray", "-j", "2", *store_args(tmp_path))
+    proc = run_cli("study", str(path), "--executor", "ray", "-j", "2", *stores)
     assert proc.returncode == 0, proc.stderr
     trials = load(tmp_path).get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
@@ -215,7 +222,7 @@ def test_a_study_on_ray_gives_each_trial_the_objective_of_its_seed_trained_here(
     assert len(seeds) == 2 and all(r.info.status == "FINISHED" for r in seeds)
 
 
-def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
+def test_the_pruner_stops_a_trial_between_seeds(tmp_path, new_store):
     """A recorded trial whose running mean is 0 (Pendulum returns are negative): the next one is pruned.
 
     DDPG's actor learning rate here: the study searches any agent's config fields.
@@ -229,7 +236,7 @@ def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
     study.add_trial(optuna.trial.create_trial(
         params={"lr_actor": 1e-4}, distributions={"lr_actor": optuna.distributions.FloatDistribution(1e-4, 1e-3)},
         value=0.0, intermediate_values={0: 0.0, 1: 0.0, 2: 0.0}))
-    tracker = MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity")
+    tracker = MlflowTracker(new_store(tmp_path / "mlflow.db"), "sensitivity")
     report = run_study(config, url, tracker, LocalExecutor(1))
 
     assert report.trials == [(1, "PRUNED", None)]  # the other grid point, pruned after its first seed
@@ -241,23 +248,23 @@ def test_the_pruner_stops_a_trial_between_seeds(tmp_path):
     assert len(runs["seed"]) == 1
 
 
-def test_a_failed_grid_point_is_run_again_and_not_counted(tmp_path):
+def test_a_failed_grid_point_is_run_again_and_not_counted(tmp_path, new_store):
     config = S.load_config(write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]}, study={"seeds": 1}))
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
     study = D.open_study(config, D.open_storage(url), url, D.StudyLock(url, config.name))
     study.add_trial(optuna.trial.create_trial(
         state=TrialState.FAIL, params={"n_q": 60}, distributions={"n_q": optuna.distributions.IntDistribution(30, 60)}))
-    run_study(config, url, MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"), LocalExecutor(1))
+    run_study(config, url, MlflowTracker(new_store(tmp_path / "mlflow.db"), "sensitivity"), LocalExecutor(1))
     trials = load(tmp_path).get_trials()
     assert [t.state for t in trials] == [TrialState.FAIL, TrialState.COMPLETE, TrialState.COMPLETE]
     assert sorted(t.params["n_q"] for t in trials[1:]) == [30, 60]
 
 
-def test_a_polite_kill_ends_the_open_trial_fail_and_its_runs_killed_at_once(tmp_path):
+def test_a_polite_kill_ends_the_open_trial_fail_and_its_runs_killed_at_once(tmp_path, stores):
     """SIGTERM (as Ctrl-C) stops the study at its next safe point: nothing is left RUNNING for the stale check."""
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]},
                           study={"seeds": 1}, run={"budget_steps": 3000, "max_episode_steps": 100})
-    cmd = [sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "1", *store_args(tmp_path)]
+    cmd = [sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "1", *stores]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:  # until its first seed trains: the seed's run exists
         wait_for(lambda: (tmp_path / "mlflow.db").exists() and mlflow_runs(tmp_path)["seed"],
@@ -274,11 +281,11 @@ def test_a_polite_kill_ends_the_open_trial_fail_and_its_runs_killed_at_once(tmp_
 
 
 @pytest.mark.slow  # two worker processes and a grace period: about a minute on a busy machine
-def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_path):
+def test_a_killed_workers_trial_goes_stale_and_its_grid_point_is_run_again(tmp_path, stores):
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]},
                           study={"seeds": 1}, run={"budget_steps": 300, "max_episode_steps": 100})
     env = {**os.environ, "PPMP_STUDY_HEARTBEAT_S": "1"}
-    cmd = [sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "1", *store_args(tmp_path)]
+    cmd = [sys.executable, "-m", "ppmp.cli", "study", str(config), "-j", "1", *stores]
     victim = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:  # wait until it trains its first trial
         wait_for(lambda: (tmp_path / "optuna.db").exists() and load(tmp_path).get_trials(states=(TrialState.RUNNING,)),
@@ -328,11 +335,11 @@ def test_a_bad_search_space_is_one_line_before_any_trial(tmp_path, monkeypatch, 
     assert not (tmp_path / "optuna.db").exists() and not (tmp_path / "mlflow.db").exists()
 
 
-def test_a_study_refuses_another_configuration_and_keeps_its_trials(tmp_path, capsys):
+def test_a_study_refuses_another_configuration_and_keeps_its_trials(tmp_path, stores, capsys):
     config = write_config(tmp_path / "s.yaml", space={"n_q": [30]}, study={"seeds": 1})
-    assert ppmp(["study", str(config), "-j", "1", *store_args(tmp_path)]) == 0
+    assert ppmp(["study", str(config), "-j", "1", *stores]) == 0
     capsys.readouterr()
-    status = ppmp(["study", str(config), "-j", "1", "--budget-steps", "60", *store_args(tmp_path)])
+    status = ppmp(["study", str(config), "-j", "1", "--budget-steps", "60", *stores])
     err = capsys.readouterr().err.strip().splitlines()
     assert status != 0 and len(err) == 1 and "was created with a different budget_steps" in err[0]
     assert len(load(tmp_path).get_trials()) == 1
@@ -354,7 +361,7 @@ def test_the_shipped_configs_are_valid_and_sized_as_documented():
     assert {(p["n_q"], p["n_p"]) for p in paper.grid_points()} >= {(4000, 1500)}  # the paper's defaults
 
 
-def test_random_trials_are_seeded_by_trial_number(tmp_path):
+def test_random_trials_are_seeded_by_trial_number(tmp_path, new_store):
     """Workers never draw alike (each trial its own stream), and a study is reproducible."""
     space = {"n_q": {"low": 10, "high": 1000}, "predictor_sigma": {"low": 0.01, "high": 0.1, "log": True}}
     drawn = []
@@ -362,7 +369,7 @@ def test_random_trials_are_seeded_by_trial_number(tmp_path):
         config = S.load_config(write_config(tmp_path / f"{name}.yaml", space=space, run={"budget_steps": 20},
                                             study={"name": name, "sampler": "random", "trials": 2, "seeds": 1}))
         run_study(config, f"sqlite:///{tmp_path / 'optuna.db'}",
-                  MlflowTracker(f"sqlite:///{tmp_path / 'mlflow.db'}", "sensitivity"), LocalExecutor(1))
+                  MlflowTracker(new_store(tmp_path / "mlflow.db"), "sensitivity"), LocalExecutor(1))
         drawn.append([t.params for t in load(tmp_path, name).trials])
     assert drawn[0] == drawn[1]
     assert drawn[0][0] != drawn[0][1]

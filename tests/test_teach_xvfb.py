@@ -122,8 +122,8 @@ def teach_with_keys(display: str, tmp_path: Path, store: str) -> tuple[str, Path
     return run_id.group(1), shot, (x, y, w, h)
 
 
-def test_teach_in_an_x_window_takes_held_keys_as_feedback_and_replays_exactly(display, tmp_path):
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+def test_teach_in_an_x_window_takes_held_keys_as_feedback_and_replays_exactly(display, tmp_path, new_store):
+    store = new_store(tmp_path / "mlflow.db")
     run_id, shot, (x, y, w, h) = teach_with_keys(display, tmp_path, store)
 
     from harness.teach import load_session

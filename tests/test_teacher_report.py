@@ -23,11 +23,11 @@ def grid_yaml(seeds: int = 2, episodes: int = 2) -> str:
 
 
 @pytest.fixture(scope="module")
-def store(tmp_path_factory) -> dict:
+def store(tmp_path_factory, new_store) -> dict:
     """ppmp and dcoach under three teachers, and ddpg without one, at 2 seeds, by ``ppmp grid``."""
     root = tmp_path_factory.mktemp("teacher_report")
     (root / "grid.yaml").write_text(grid_yaml())
-    uri = f"sqlite:///{root / 'mlflow.db'}"
+    uri = new_store(root / "mlflow.db")
     proc = run_cli("grid", str(root / "grid.yaml"), "--experiment", EXPERIMENT, "--tracking-uri", uri, "-j", "2",
                    timeout=600)
     assert proc.returncode == 0, proc.stderr
