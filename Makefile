@@ -117,8 +117,9 @@ dashboard: $(STAMP)
 # the part's report (figures, summary.md) from that record; then the sensitivity study at the paper's 15,000 steps
 # into docs/results/sensitivity-paper-s5/, one report over every record in docs/results/all/, the claims table
 # docs/results/claims.md and the verdicts that changed against docs/results/earlier/ (the 3-seed record). About
-# 4 hours on 2 cores (dry runs: ppmp grid FILE --dry-run); RESULTS=results-pendulum-s10 runs one part.
-RESULTS ?= results-pendulum-s10 results-mountaincar-s10 results-lunarlander results-lunarlander-more results-lunarlander-errors
+# 8 hours on 2 cores, 5 of them LunarLander's 500 episodes (dry runs: ppmp grid FILE --dry-run); RESULTS=results-pendulum-s10
+# runs one part.
+RESULTS ?= results-pendulum-s10 results-mountaincar-s10 results-lunarlander-500 results-lunarlander-errors-500
 RESULTS_DIR ?= docs/results
 results: $(STAMP)
 	status=0; for p in $(RESULTS); do \
