@@ -94,7 +94,7 @@ def test_record_verify_reruns_cells_bit_for_bit_and_names_the_first_episode_that
     assert res.returncode == 0, res.stderr
     ok = run_cli("record", "verify", str(record), "--cells", "2")
     assert ok.returncode == 0, ok.stderr
-    assert ok.stdout.count(": bit-identical") == 2 and "ppmp Pendulum-v1" in ok.stdout
+    assert ok.stdout.count(": bit-identical") == 2 and "ppmp Pendulum-v1 teacher=oracle" in ok.stdout
     # A recorded number that this code does not produce: the cell is named with the episode where it parts.
     frame = pd.read_csv(record / TABLE, float_precision="round_trip")
     victim = frame.loc[frame["agent"] == "ppmp", "run_id"].iloc[0]

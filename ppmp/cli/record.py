@@ -58,7 +58,9 @@ def handle(args: argparse.Namespace) -> int:
     for i, run_id in enumerate(sorted(picked), 1):
         recorded = rec.frame[rec.frame["run_id"] == run_id].sort_values("episode")
         first = recorded.iloc[0]
-        label = f"{first['agent']} {first['env']} err={first['error_rate']:g} seed={first['seed']}"
+        # the teacher too: a part can hold one agent's cells under two teachers at the same error rate and seed
+        label = (f"{first['agent']} {first['env']} teacher={first['teacher']} err={first['error_rate']:g} "
+                 f"seed={first['seed']}")
         try:
             run = RunConfig.from_resolved(configs[run_id]).resolve()
         except (ConfigError, TypeError, KeyError) as exc:
