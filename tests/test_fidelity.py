@@ -306,10 +306,12 @@ def test_grid_preset_key_and_unknown_preset(tmp_path):
 
 # -- CLI ---------------------------------------------------------------------------------------------
 
-def test_cli_preset_and_yaml12_set(tmp_path, store):
-    bad = run_main("run", "--agent", "ppmp", "--env", "Pendulum-v1", "--preset", "nope", "--tracking-uri", store)
+def test_cli_preset_and_yaml12_set(tmp_path, new_store):
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    bad = run_main("run", "--agent", "ppmp", "--env", "Pendulum-v1", "--preset", "nope", "--tracking-uri", uri)
     assert bad.returncode == 2 and "--preset: unknown preset 'nope'" in bad.stderr and "authors" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "mlflow.db").exists()
+    store = new_store(tmp_path / "mlflow.db")
     ok = run_cli("run", "--agent", "pmp", "--env", "Pendulum-v1", "--episodes", "1", "--max-episode-steps", "10",
                  "--preset", "authors", "--set", "lr_actor=1e-4", "--set", "hidden=[8,8]", "--set", "init=lillicrap",
                  "--eval-every", "0", "--tracking-uri", store)
