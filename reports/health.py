@@ -2,7 +2,7 @@
 
 PPMP's actor can saturate (every head at a tanh bound, its gradient exactly 0) while the predictor acts,
 so the training return looks healthy and the actor-alone greedy return does not (docs/guide/results.md, "PPMP's actor
-saturates"). Per (env, agent, variant, error rate), over the runs (seeds):
+saturates"). Per (env, agent, teacher, variant, error rate), over the runs (seeds):
 
 - ``saturated_runs``: runs whose actor was saturated at the end (``final_saturated`` >= HEALTH_MAJORITY);
 - ``saturated_episodes``: the mean over runs of the share of saturated episodes (metrics.share_of_episodes);
@@ -24,7 +24,8 @@ from reports import metrics as M
 from reports.figures import PANEL_W, ordered_envs
 from reports.style import agent_color, agent_label, format_estimate, percent, sort_agents
 
-GROUP = ["env", "agent", "variant", "error_rate"]
+#: The teacher too: one agent's runs under the oracle and under the partial oracle are different rows.
+GROUP = ["env", "agent", "teacher", "variant", "error_rate"]
 #: The three returns, as (summary column, label, marker).
 RETURNS = (("final_eval_return", "greedy (actor)", "o"), ("final_deployed_return", "deployed", "s"),
            ("final_train_return", "training", "^"))
@@ -39,7 +40,8 @@ def has_health(summaries: pd.DataFrame) -> bool:
 
 
 def health_table(summaries: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
-    """One row per (env, agent, variant, error rate) with a saturation measure; see the module docstring."""
+    """One row per (env, agent, teacher, variant, error rate) with a saturation measure; see the module
+    docstring."""
     rows = []
     runs_with = summaries[np.isfinite(summaries["saturated_episodes"].to_numpy(np.float64))]
     for key, runs in runs_with.groupby(GROUP, sort=True):
@@ -69,7 +71,8 @@ def health_markdown(table: pd.DataFrame) -> pd.DataFrame:
         return "-" if math.isnan(v) else f"{v:.2f}"
 
     out = pd.DataFrame({
-        "env": table["env"], "agent": table["agent"].map(agent_label), "variant": table["variant"],
+        "env": table["env"], "agent": table["agent"].map(agent_label), "teacher": table["teacher"],
+        "variant": table["variant"],
         "error rate": table["error_rate"].map(percent),
         "saturated at the end": [f"{r.saturated_runs} of {r.runs}" for r in table.itertuples()],
         "saturated episodes": table["saturated_episodes"].map(share),
@@ -82,7 +85,7 @@ def health_markdown(table: pd.DataFrame) -> pd.DataFrame:
 
 def health_figure(table: pd.DataFrame) -> Figure:
     """Per env: the share of saturated episodes (top) and the three final returns (bottom), one row per
-    (agent, variant, error rate) in the agent's colour."""
+    (agent, variant, error rate, and teacher where an env has runs under several) in the agent's colour."""
     envs = ordered_envs(table)
     n_rows = int(table.groupby("env").size().max())
     height = max(2.0, 0.3 * n_rows + 1.0)
@@ -92,8 +95,10 @@ def health_figure(table: pd.DataFrame) -> Figure:
         rows = table[table["env"] == env].copy()
         order = {a: i for i, a in enumerate(sort_agents(rows["agent"].unique()))}
         rows["_o"] = rows["agent"].map(order)
-        rows = rows.sort_values(["_o", "variant", "error_rate"]).reset_index(drop=True)
-        labels = [f"{agent_label(r.agent)} · {r.variant} · {percent(r.error_rate)}" for r in rows.itertuples()]
+        rows = rows.sort_values(["_o", "teacher", "variant", "error_rate"]).reset_index(drop=True)
+        taught = rows.loc[rows["teacher"] != "none", "teacher"].nunique() > 1
+        labels = [f"{agent_label(r.agent)} · {r.variant} · {percent(r.error_rate)}"
+                  + (f" · {r.teacher}" if taught and r.teacher != "none" else "") for r in rows.itertuples()]
         top, bottom = axes[0, j], axes[1, j]
         top.barh(range(len(rows)), rows["saturated_episodes"], color=[agent_color(a) for a in rows["agent"]])
         top.set_xlim(0, 1)

@@ -142,8 +142,8 @@ def variants_section(table: pd.DataFrame, baseline: str = "default") -> list[str
 def health_section(table: pd.DataFrame) -> list[str]:
 
     return ["## The actor's health", "",
-            f"Per agent, env, variant and error rate, over the runs (seeds): runs whose actor was saturated at the "
-            f"end (at least {HEALTH_MAJORITY:.0%} of a fixed probe of replay states with some head's |pre-tanh| "
+            "Per agent, env, teacher, variant and error rate, over the runs (seeds): runs whose actor was saturated "
+            f"at the end (at least {HEALTH_MAJORITY:.0%} of a fixed probe of replay states with some head's |pre-tanh| "
             "> 3, `actor/saturated`), the mean share of saturated episodes and of episodes with G collapsed "
             "(`selector/collapsed`), and IQM [95% CI] of the final greedy return (the actor alone), the deployed "
             "return (the policy the agent would deploy: PPMP's noise-free Q-filter between actor and predictor, "
