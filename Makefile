@@ -23,7 +23,8 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 
-# Two pytest workers, one test file each at a time (module fixtures stay in one process): 682 tests in 8-10 min on 2 cores (500 s at 0a83a44, 592 s at 6175ea5 on a noisier day).
+# Two pytest workers, one test file each at a time (module fixtures stay in one process): 683 tests in 7-10 min
+# on 2 cores (462 s at d420045; 592 s at 6175ea5 on a noisier day, before the copied MLflow stores).
 TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
