@@ -205,7 +205,9 @@ def _cell_statuses(db: Path) -> list[str]:
 
 
 def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path, new_store):
-    grid = dict(TINY_GRID, agents=["pmp"], episodes=6, eval_every=3)  # 4 cells
+    # 4 cells, each long enough that one has finished while another runs for some seconds, even on a loaded
+    # machine (at 6 episodes the grid once ended, on 2 busy cores, before the poll below saw both at once)
+    grid = dict(TINY_GRID, agents=["pmp"], episodes=12, eval_every=3)
     path = write_grid(tmp_path / "killme.yaml", **grid)
     store = new_store(tmp_path / "mlflow.db")
     proc = subprocess.Popen([sys.executable, "-m", "ppmp.cli", "grid", str(path), "-j", "2",
@@ -219,7 +221,7 @@ def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path, 
             if "FINISHED" in status and "RUNNING" in status:
                 break
             assert time.monotonic() < deadline, status
-            time.sleep(0.2)
+            time.sleep(0.1)
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)  # the grid process and its workers, mid-way
@@ -253,7 +255,7 @@ def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path, 
     assert new_parent.data.tags["cells_skipped"] == str(len(finished_before))
     assert new_parent.data.tags["cells_done"] == "4"
     for r in done:
-        assert_complete(store, r, 6, 3)
+        assert_complete(store, r, grid["episodes"], grid["eval_every"])
 
 
 # -- failure isolation -----------------------------------------------------------------------------
