@@ -190,17 +190,13 @@ def test_vectorised_seeds_log_every_seed_as_its_own_complete_run(tiny_local):
 
 
 def _cell_statuses(db: Path) -> list[str]:
-    """Statuses of the cell runs, read straight from SQLite in read-only mode while the grid writes.
-
-    (An MlflowClient would create and migrate the database if it ran before the grid's own one did.)
-    """
-    if not db.exists():
-        return []
+    """Statuses of the cell runs, read straight from SQLite in read-only mode while the grid writes (the poll
+    never holds a lock the grid's writes wait on)."""
     try:
         with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1) as con:
             return [row[0] for row in con.execute(
                 "SELECT r.status FROM runs r JOIN tags t ON t.run_uuid = r.run_uuid AND t.key = 'cell_key'")]
-    except sqlite3.OperationalError:  # tables not there yet, or the grid holds the write lock
+    except sqlite3.OperationalError:  # the grid holds the write lock
         return []
 
 
