@@ -132,6 +132,9 @@ class _GridKeys(Strict):
     (EnvOverrides)."""
     error_model: Literal["vector", "per_dim"] = "vector"
     """How an erroneous signal is made: negate the whole h (vector) or flip components (per_dim)."""
+    expert: Literal["analytic", "authors"] | None = None
+    """The expert of every oracle cell (TeacherConfig.expert): analytic (None means it) or authors, the authors'
+    trained networks (harness/teachers/authors.py); a variant's teacher may set its own."""
     imports: list[str] = Field(default_factory=list)
     """Modules imported before validation and in every worker (register custom envs or agents)."""
     partial: PartialSpec | None = None
@@ -388,6 +391,8 @@ def _teacher_for(spec: GridSpec, kind: str, rate: float, variant: tuple[str, Var
     """A synthetic teacher of the grid's error model, with the variant's teacher fields (its kind, if it
     names one, in place of the oracle; never in place of the partial oracle)."""
     fields: dict[str, Any] = {"error_model": spec.error_model}
+    if spec.expert is not None:
+        fields["expert"] = spec.expert
     if variant is not None:
         fields.update(variant[1].teacher.model_dump(exclude_unset=True))
     given = fields.pop("kind", None)

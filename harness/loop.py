@@ -28,6 +28,7 @@ from harness.checkpoint import save_checkpoint
 from harness.config import ResolvedRun, flatten
 from harness.envs import make_env
 from harness.teachers.base import EndSession, FeedbackContext, Teacher
+from harness.teachers.config import ANALYTIC
 from harness.teachers.factory import make_teacher
 from harness.teachers.models import model_label
 from harness.tracking import Tracker
@@ -123,6 +124,8 @@ def run_tags(run: ResolvedRun, teacher_name: str | None = None) -> dict[str, str
     }
     if run.config.preset is not None:
         tags[N.PRESET] = run.config.preset
+    if teacher.expert not in (None, ANALYTIC):  # runs taught by the analytic experts keep the tags they had
+        tags[N.EXPERT] = str(teacher.expert)
     return tags
 
 

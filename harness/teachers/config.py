@@ -12,8 +12,13 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from harness.fields import Range, out_of_range
+from harness.fields import Range, did_you_mean, out_of_range
 from harness.teachers.kinds import HUMAN_KIND, POLICY_KIND, TEACHER_KINDS, TeacherConfigError
+
+#: The experts an oracle can compare against (TeacherConfig.expert).
+ANALYTIC = "analytic"
+AUTHORS = "authors"
+EXPERT_NAMES: tuple[str, ...] = (ANALYTIC, AUTHORS)
 
 
 @dataclass(frozen=True)
@@ -49,6 +54,12 @@ class TeacherConfig:
     whose greedy policy is the expert, judged with the same d, schedule, error model, teacher models and random
     stream as the analytic oracle. The file's sha256 joins the cell key; it must be readable where cells run."""
 
+    expert: str | None = field(default=None, metadata={"implicit": "analytic",
+                                                       "flag": {"option": "--expert", "metavar": "EXPERT"}})
+    """Whose expert the oracle and partial kinds compare against: analytic (harness/teachers/experts.py; None
+    means it) or authors (the authors' trained networks, harness/teachers/authors.py). The authors had one
+    LunarLander oracle, so authors goes with kind oracle only."""
+
     def resolve(self, env_id: str, assumes_resolution: bool = True) -> ResolvedTeacher:
         """Every None filled in for ``env_id`` and checked (TeacherConfigError or ModelError, with the field's
         path, otherwise): what ``make_teacher`` builds, without checking it again."""
@@ -71,10 +82,11 @@ class TeacherConfig:
             model = parse_models(self.model)
         except ModelError:
             model = self.model
+        expert = self.expert if self.expert is not None else ANALYTIC
         if self.kind in ("none", HUMAN_KIND):
             return TeacherConfig(kind=self.kind, error_rate=0.0, error_model=self.error_model,
                                  resolution=0.0, amount=0.0, end=0.0, span=1.0, zero_feedback=False,
-                                 model=model, policy=self.policy)
+                                 model=model, policy=self.policy, expert=expert)
         base = default_schedule(env_id)
         return TeacherConfig(
             kind=self.kind, error_rate=self.error_rate, error_model=self.error_model,
@@ -85,6 +97,7 @@ class TeacherConfig:
             zero_feedback=bool(self.zero_feedback),
             model=model,
             policy=self.policy,
+            expert=expert,
         )
 
     def validate(self, env_id: str) -> None:
@@ -105,7 +118,8 @@ class TeacherConfig:
         if self.error_model not in ERROR_MODELS:
             raise TeacherConfigError("error_model", f"unknown error model {self.error_model!r}; expected one of: "
                                      f"{', '.join(ERROR_MODELS)}")
-        if self.kind == "oracle" and env_id not in EXPERTS:
+        self.validate_expert(env_id)
+        if self.kind == "oracle" and self.expert != AUTHORS and env_id not in EXPERTS:
             raise TeacherConfigError("kind", f"no synthetic oracle for {env_id!r}; oracles exist for: "
                                      f"{', '.join(EXPERTS)} (use --teacher none)")
         if (self.kind == POLICY_KIND) != (self.policy is not None):
@@ -118,10 +132,26 @@ class TeacherConfig:
             from harness.teachers.policy import check_policy  # torch: only for a policy teacher
 
             check_policy(self.policy, env_id)
-        if self.kind == "partial" and env_id not in PARTIAL_EXPERTS:
+        if self.kind == "partial" and self.expert != AUTHORS and env_id not in PARTIAL_EXPERTS:
             raise TeacherConfigError("kind", f"no partial oracle for {env_id!r}; it exists for: "
                                      f"{', '.join(PARTIAL_EXPERTS)}")
         self.validate_model(env_id)
+
+    def validate_expert(self, env_id: str) -> None:
+        """The expert's name, and that it has a network for ``env_id`` (TeacherConfigError, ``teacher.expert``)."""
+        from harness.teachers.authors import AUTHORS_MODELS  # numpy: see the module docstring
+
+        if self.expert not in (None, *EXPERT_NAMES):
+            raise TeacherConfigError("expert", f"unknown expert {self.expert!r}; expected one of: "
+                                     f"{', '.join(EXPERT_NAMES)}{did_you_mean(str(self.expert), EXPERT_NAMES)}")
+        if self.expert != AUTHORS:
+            return
+        if self.kind != "oracle":
+            raise TeacherConfigError("expert", f"expert authors teaches as kind oracle (the authors had one oracle "
+                                     f"per env; on LunarLander it flies and seldom lands); got kind {self.kind}")
+        if env_id not in AUTHORS_MODELS:
+            raise TeacherConfigError("expert", f"the authors have no oracle network for {env_id!r}; they have one "
+                                     f"for: {', '.join(AUTHORS_MODELS)}")
 
     def validate_model(self, env_id: str) -> None:
         """The model spec, checked; a ModelError (a ValueError) with a ``teacher.model.`` path otherwise."""

@@ -5,8 +5,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from harness.teachers.authors import authors_expert
 from harness.teachers.base import NoTeacher, Teacher
-from harness.teachers.config import ResolvedTeacher, TeacherConfig
+from harness.teachers.config import AUTHORS, ResolvedTeacher, TeacherConfig
 from harness.teachers.experts import EXPERTS, PARTIAL_EXPERTS
 from harness.teachers.kinds import HUMAN_KIND, POLICY_KIND, TEACHER_KINDS, TeacherConfigError
 from harness.teachers.models import apply_models
@@ -34,6 +35,8 @@ def make_teacher(config: ResolvedTeacher, action_space: gym.spaces.Box, rng: np.
     if config.kind == POLICY_KIND:
         assert config.policy is not None  # resolve checked it
         expert = policy_expert(config.policy, env_id)
+    elif config.expert == AUTHORS:
+        expert = authors_expert(env_id)
     else:
         expert = (PARTIAL_EXPERTS if config.kind == "partial" else EXPERTS)[env_id]
     assert config.resolution is not None and config.amount is not None
