@@ -18,6 +18,14 @@ import numpy as np
 
 #: The paper's tasks under their current gymnasium ids (Pendulum-v0, LunarLanderContinuous-v2 are gone).
 PAPER_ENVS: tuple[str, ...] = ("Pendulum-v1", "MountainCarContinuous-v0", "LunarLanderContinuous-v3")
+#: The authors' LunarLander (gym before 0.10.6: another height scaling; harness/authors_lander.py).
+AUTHORS_LANDER = "LunarLanderContinuousAuthors-v2"
+
+# Registered on import, so every process that makes envs (grid workers, Ray tasks) knows it; the entry point's
+# module (Box2D) loads only when the env is made.
+if AUTHORS_LANDER not in gym.registry:
+    gym.register(id=AUTHORS_LANDER, entry_point="harness.authors_lander:AuthorsLunarLander", max_episode_steps=1000,
+                 reward_threshold=200)
 
 
 class EnvError(ValueError):
