@@ -14,11 +14,9 @@ measured in one process; absolute numbers depend on the machine's load.
 from __future__ import annotations
 
 import copy
-import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -184,22 +182,3 @@ def as_dict(results: list[BenchResult], sb3: float | None) -> dict:
     }
 
 
-#: Where ``studies/measure_rates.py`` writes each agent's loop rate (env steps/s of one grid worker, one torch
-#: thread, two workers at a time on the 2-core reference machine), with the commit and machine it measured on.
-MEASURED_RATES_FILE = Path(__file__).with_name("measured_rates.json")
-#: What `ppmp grid --dry-run` estimates a grid's time with (docs/guide/throughput.md, "The dry run's estimate").
-MEASURED_STEPS_PER_S: dict[str, float] = json.loads(MEASURED_RATES_FILE.read_text())["steps_per_s"]
-#: For an agent the table does not know: the slowest one's rate, so the estimate stays an upper bound.
-UNKNOWN_AGENT_STEPS_PER_S = min(MEASURED_STEPS_PER_S.values())
-
-
-def estimated_seconds(steps_by_agent: dict[str, int], workers: int) -> float:
-    """Wall seconds to train ``steps_by_agent`` env steps with ``workers`` processes at the measured rates.
-
-    Work spreads evenly over the workers (a grid's cells are many and small next to its total), so the
-    estimate is the one-worker time divided by ``workers``; greedy evaluations are left out (they act
-    without learning, about 20x faster per step).
-    """
-    one = sum(steps / MEASURED_STEPS_PER_S.get(agent, UNKNOWN_AGENT_STEPS_PER_S)
-              for agent, steps in steps_by_agent.items())
-    return one / max(1, workers)

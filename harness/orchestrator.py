@@ -36,6 +36,7 @@ from harness import names as N
 from harness.executors import Done, Event, Executor, Log, Progress, Started, Task
 from harness.grid import Cell, Grid
 from harness.provenance import GIT_COMMIT, current_commit
+from harness.rates import longest_first, steps_per_s
 from harness.tracking import MlflowRun, MlflowTracker, get_client, resolve_tracking_uri, sqlite_path, with_retry
 
 log = logging.getLogger(__name__)
@@ -347,6 +348,7 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
     other = state.other_code(current_commit()) & {c.key for c in grid.cells}
     redo = other if rerun_other_code else set()
     todo = [c for c in grid.cells if (c.key not in state.finished and c.key not in recorded) or c.key in redo]
+    todo = longest_first(todo, [c.budget_steps / steps_per_s(c.config.agent) for c in todo])
     skipped = len(grid.cells) - len(todo)
     command = command or " ".join(["ppmp", *sys.argv[1:]])
     tags = _parent_tags(grid, executor, command, skipped, len(other), rerun_other_code)

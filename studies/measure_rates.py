@@ -2,7 +2,7 @@
 
     python -m studies.measure_rates [--agents ppmp pmp ddpg ddpg-authors dcoach] [--steps 1500] [--workers 2]
 
-``ppmp grid --dry-run`` estimates a grid's time from these rates (harness/bench.py ``estimated_seconds``). Each
+``ppmp grid --dry-run`` estimates a grid's time from these rates (harness/rates.py ``estimated_seconds``). Each
 agent trains on each of the paper's three envs for about ``--steps`` env steps with its paper defaults (PPMP's
 stages shortened as in ``ppmp bench`` so that the timed steps run predictor and Q-filter, as most of a long run
 does), no greedy evaluations and no store, ``--workers`` runs at a time in separate processes with one torch
@@ -20,7 +20,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from harness.bench import BENCH_OVERRIDES, MEASURED_RATES_FILE
+from harness.bench import BENCH_OVERRIDES
+from harness.rates import MEASURED_RATES_FILE
 
 ENVS = ("Pendulum-v1", "MountainCarContinuous-v0", "LunarLanderContinuous-v3")
 AGENTS = ("ppmp", "pmp", "ddpg", "ddpg-authors", "dcoach")

@@ -65,9 +65,10 @@ def test_floor_counts_the_big_products_of_each_update():
 
 
 def test_the_dry_runs_rates_come_from_the_measurement_script_and_estimate_a_real_run_within_2x():
-    from harness.bench import BENCH_OVERRIDES, MEASURED_RATES_FILE, MEASURED_STEPS_PER_S, estimated_seconds
+    from harness.bench import BENCH_OVERRIDES
     from harness.config import RunConfig
     from harness.loop import train
+    from harness.rates import MEASURED_RATES_FILE, MEASURED_STEPS_PER_S, estimated_seconds
     from harness.threads import one_torch_thread
 
     measured = json.loads(MEASURED_RATES_FILE.read_text())

@@ -162,7 +162,7 @@ def _print_other_code(n: int, rerun: bool, file) -> None:
 
 
 def _print_plan(rows, experiment: str, uri: str, workers: int) -> None:
-    from harness.bench import estimated_seconds  # startup time: torch (harness.bench), only for --dry-run
+    from harness.rates import estimated_seconds
     from harness.teachers.models import model_label
 
     variants = any(cell.variant is not None for cell, _ in rows)
@@ -190,7 +190,7 @@ def _print_plan(rows, experiment: str, uri: str, workers: int) -> None:
     if budget:
         print(f"estimated at most {duration(estimated_seconds(steps, workers))} with {workers} "
               f"worker{'s' if workers > 1 else ''} at the loop "
-              "speeds measured on a 2-core machine (harness/bench.py); episodes that end early "
+              "speeds measured on a 2-core machine (harness/rates.py); episodes that end early "
               "(MountainCar reaching the flag, a landed lander) make it shorter")
 
 
