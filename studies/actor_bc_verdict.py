@@ -6,7 +6,7 @@
     P(variant > none) with its 95% CI above 0.5.
 (b) It does not hurt robustness: at error 0.3, on both envs and for ppmp and pmp, neither the deployed nor the
     training final return of the variant is below `none`'s by more than the equivalence margin with the whole
-    95% CI of the difference (studies/claims.py's margin: 10% of R_oracle - R_random).
+    95% CI of the difference (reports/verdicts.py's equivalence rule; the margin: 10% of R_oracle - R_random).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import numpy as np
 
 from reports import metrics as M
 from reports.record import read_record
+from reports.verdicts import BEYOND_BETTER, BEYOND_WORSE, WITHIN, difference
 from studies.claims import margin_of
 
 CAR, PEND = "MountainCarContinuous-v0", "Pendulum-v1"
@@ -52,13 +53,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 for column in ("final_deployed_return", "final_train_return"):
                     a = final(summaries, env, agent, "none", 0.3, column)
                     b = final(summaries, env, agent, variant, 0.3, column)
-                    d = M.difference_interval(a, b, reps=args.reps, rng=np.random.default_rng(0))
                     margin = margin_of(env)
-                    beyond = d.low > margin
+                    d = difference(a, b, env=env, what=column, margin=margin, reps=args.reps)
+                    if d is None:
+                        continue
+                    beyond = d.outcome == BEYOND_WORSE
                     harms.append(beyond)
-                    said = "harm beyond the margin" if beyond else "within" if d.high < margin else \
-                        "inconclusive (no harm shown)"
-                    lines.append(f"{variant} (b) {env} {agent} {column} at error 0.3: none - variant = {d.value:.1f} "
+                    said = {BEYOND_WORSE: "harm beyond the margin", WITHIN: "within",
+                            BEYOND_BETTER: "better beyond the margin"}.get(d.outcome, "inconclusive (no harm shown)")
+                    lines.append(f"{variant} (b) {env} {agent} {column} at error 0.3: none - variant = {d.change:.1f} "
                                  f"[{d.low:.1f}, {d.high:.1f}] against a margin of {margin:.1f}, n = {a.size}/"
                                  f"{b.size}: {said}")
         lines.append(f"{variant}: {'register it' if helps and not any(harms) else 'do not register it'}")

@@ -35,10 +35,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,19 +48,39 @@ from reports import metrics as M
 from reports.normalization import read_table
 from reports.record import TABLE, Record, read_record
 from reports.style import agent_label
-from reports.teacher_returns import cached_expert_returns
+from reports.verdicts import (
+    BETTER,
+    BEYOND,
+    EQUIVALENCE_MARGIN,
+    INCONCLUSIVE,
+    NOT_MEASURED,
+    TIE,
+    WITHIN,
+    WORSE,
+    Comparison,
+    Equivalence,
+    compare_values,
+    fmt,
+    verdict,
+)
 
-HOLDS, PART, NOT_HOLD, NOT_MEASURED = "holds", "holds in part", "does not hold", "not measured"
-INCONCLUSIVE = "inconclusive"
-BETTER, WORSE, TIE = "better", "worse", "not separated"
-WITHIN, BEYOND = "within the margin", "beyond the margin"
-#: The equivalence margin, as a share of the env's normalised range R_oracle - R_random.
-EQUIVALENCE_MARGIN = 0.10
 #: The env of the sensitivity study (studies/sensitivity*.yaml).
 SENSITIVITY_ENV = "Pendulum-v1"
-ENVS = ("Pendulum-v1", "MountainCarContinuous-v0", "LunarLanderContinuous-v3")
-SHORT = {"Pendulum-v1": "Pendulum", "MountainCarContinuous-v0": "MountainCar",
-         "LunarLanderContinuous-v3": "LunarLander"}
+LUNAR = "LunarLanderContinuous-v3"
+ENVS = ("Pendulum-v1", "MountainCarContinuous-v0", LUNAR)
+SHORT = {"Pendulum-v1": "Pendulum", "MountainCarContinuous-v0": "MountainCar", LUNAR: "LunarLander"}
+#: The paper's claims, in the table's order (both rule versions judge these sentences).
+PAPER_CLAIMS = (
+    "PPMP and PMP beat DDPG and D-COACH in sample efficiency on every env",
+    "The predictor (PPMP vs PMP) improves sample efficiency, consistency and final performance, and reduces the "
+    "feedback needed",
+    "DDPG needs about 200 episodes on Pendulum and is worse elsewhere",
+    "PPMP/PMP's final performance is hardly affected by 30% erroneous feedback",
+    "D-COACH fails beyond 10% errors",
+    "N_Q and N_P need no careful tuning",
+    "With the partial oracle, PPMP learns to land and beats the oracle",
+    "PPMP needs less feedback than D-COACH",
+)
 
 
 @dataclass(frozen=True)
@@ -111,53 +130,6 @@ def with_training_measures(summaries: pd.DataFrame, frame: pd.DataFrame) -> pd.D
     return summaries.join(pd.DataFrame.from_dict(rows, orient="index"), on="run_id")
 
 
-@dataclass(frozen=True)
-class Comparison:
-    """A vs B on one metric in one env and task; IQMs with 95% CIs and P(A > B) with its 95% CI."""
-
-    env: str
-    a: str
-    b: str
-    metric: str
-    task: str
-    n_a: int
-    n_b: int
-    a_iqm: float
-    a_low: float
-    a_high: float
-    b_iqm: float
-    b_low: float
-    b_high: float
-    poi: float
-    poi_low: float
-    poi_high: float
-    lower_is_better: bool = False
-
-    @property
-    def outcome(self) -> str:
-        """Whether A is better than B (for a lower-is-better metric, better = lower)."""
-        up = self.poi_low > 0.5
-        down = self.poi_high < 0.5
-        if self.lower_is_better:
-            up, down = down, up
-        return BETTER if up else WORSE if down else TIE
-
-    def text(self) -> str:
-        """One line of evidence; a lower-is-better metric shows P(A < B), the chance that A needs less."""
-        op = "<" if self.lower_is_better else ">"
-        p = f"P({agent_label(self.a)}{op}{agent_label(self.b)})" if self.a != self.b else f"P(first{op}second)"
-        poi, low, high = self.poi, self.poi_low, self.poi_high
-        if self.lower_is_better:
-            poi, low, high = 1 - poi, 1 - high, 1 - low
-        return (f"{SHORT.get(self.env, self.env)}{self.task}: {_fmt(self.a_iqm)} [{_fmt(self.a_low)}, "
-                f"{_fmt(self.a_high)}] vs {_fmt(self.b_iqm)} [{_fmt(self.b_low)}, {_fmt(self.b_high)}], "
-                f"{p} = {poi:.2f} [{low:.2f}, {high:.2f}], n = {self.n_a}/{self.n_b}")
-
-
-def _fmt(x: float) -> str:
-    return "n/a" if not math.isfinite(x) else f"{x:.0f}" if abs(x) >= 10 else f"{x:.2f}"
-
-
 def runs_of(summaries: pd.DataFrame, env: str, agent: str, error_rate: float = 0.0,
             teacher: str = "oracle") -> pd.DataFrame:
     """The agent's runs in one env and task; an agent without a teacher stands in at every error rate."""
@@ -165,19 +137,6 @@ def runs_of(summaries: pd.DataFrame, env: str, agent: str, error_rate: float = 0
     if (mine["teacher"] == "none").any():
         return mine[mine["teacher"] == "none"]
     return mine[(mine["teacher"] == teacher) & np.isclose(mine["error_rate"], error_rate)]
-
-
-def compare_values(x: np.ndarray, y: np.ndarray, *, env: str, a: str, b: str, metric: str, task: str = "",
-                   lower_is_better: bool = False, reps: int = 2000, seed: int = 0) -> Comparison | None:
-    """The comparison of two sets of run values (None when either side has no finite value)."""
-    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
-    if x.size == 0 or y.size == 0:
-        return None
-    rng = np.random.default_rng(seed)
-    ia, ib = M.interval(x, reps=reps, rng=rng), M.interval(y, reps=reps, rng=rng)
-    p = M.poi_interval(x, y, reps=reps, rng=rng)
-    return Comparison(env, a, b, metric, task, x.size, y.size, ia.value, ia.low, ia.high, ib.value, ib.low,
-                      ib.high, p.value, p.low, p.high, lower_is_better)
 
 
 def compare(summaries: pd.DataFrame, env: str, a: str, b: str, metric: str, *, error_a: float = 0.0,
@@ -198,30 +157,6 @@ def margin_of(env: str) -> float:
     """EQUIVALENCE_MARGIN of the env's R_oracle - R_random (full-length episodes); NaN for an env without them."""
     ref = read_table().get((env, None))
     return EQUIVALENCE_MARGIN * (ref.oracle - ref.random) if ref is not None else math.nan
-
-
-@dataclass(frozen=True)
-class Equivalence:
-    """A harmful change (a drop, a spread) against the margin: its estimate and 95% CI."""
-
-    env: str
-    what: str
-    n: str
-    """The seeds behind it, as the evidence says them (``3/3``, ``7 trials x 2 seeds``)."""
-    change: float
-    low: float
-    high: float
-    margin: float
-
-    @property
-    def outcome(self) -> str:
-        if self.high < self.margin:
-            return WITHIN
-        return BEYOND if self.low > self.margin else INCONCLUSIVE
-
-    def text(self) -> str:
-        return (f"{SHORT.get(self.env, self.env)} {self.what}: {_fmt(self.change)} [{_fmt(self.low)}, "
-                f"{_fmt(self.high)}] against a margin of {_fmt(self.margin)}, n = {self.n}")
 
 
 def drop(summaries: pd.DataFrame, env: str, agent: str, metric: str, error_b: float, reps: int = 2000,
@@ -256,10 +191,9 @@ class Spread:
         """PPMP more consistent (better) when PMP's s.d. is above PPMP's with the whole CI."""
         return BETTER if self.low > 0 else WORSE if self.high < 0 else TIE
 
-    def text(self) -> str:
-        return (f"{SHORT.get(self.env, self.env)} seed s.d. of the final return: PPMP {_fmt(self.sd_ppmp)} vs "
-                f"PMP {_fmt(self.sd_pmp)}, PMP - PPMP {_fmt(self.diff)} [{_fmt(self.low)}, {_fmt(self.high)}], "
-                f"n = {self.n_ppmp}/{self.n_pmp}")
+    def text(self, short: str) -> str:
+        return (f"{short} seed s.d. of the final return: PPMP {fmt(self.sd_ppmp)} vs PMP {fmt(self.sd_pmp)}, "
+                f"PMP - PPMP {fmt(self.diff)} [{fmt(self.low)}, {fmt(self.high)}], n = {self.n_ppmp}/{self.n_pmp}")
 
 
 def consistency(summaries: pd.DataFrame, env: str, metric: str, reps: int = 2000) -> Spread | None:
@@ -275,6 +209,19 @@ def consistency(summaries: pd.DataFrame, env: str, metric: str, reps: int = 2000
 
 
 @dataclass(frozen=True)
+class Test:
+    """One test a verdict rests on: its line of evidence (with its outcome) and whether it supports the claim
+    (True; False: it does not; None: it cannot tell)."""
+
+    line: str
+    support: bool | None
+    contradicts: bool = False
+    """A test of a universal claim that went the other way (rules v2, G1)."""
+    brief: str = ""
+    """The test in a few numbers, for the one-row-per-claim table."""
+
+
+@dataclass(frozen=True)
 class Claim:
     """One row of the claims table."""
 
@@ -282,32 +229,39 @@ class Claim:
     verdict: str
     evidence: str
     figure: str
+    tests: tuple[Test, ...] = ()
+    """The tests one by one (rules v2's rows; v1's rows keep their evidence line only)."""
 
 
-def verdict(supports: Sequence[bool | None]) -> str:
-    """The claim's verdict from each comparison's support (True, False, or None: inconclusive)."""
-    if not supports:
-        return NOT_MEASURED
-    if all(x is True for x in supports):
-        return HOLDS
-    if any(x is True for x in supports) and any(x is False for x in supports):
-        return PART
-    return NOT_HOLD if any(x is False for x in supports) else INCONCLUSIVE
+def v1_outcome(e: Evidence) -> str:
+    """Rules v1's reading of a test, as registered: superiority by the CI of P(A > B) alone, whatever n;
+    equivalence one-sided (within when the CI's upper end is below the margin, so an improvement of any size
+    counts as within); consistency as it is."""
+    if isinstance(e, Comparison):
+        return e.bootstrap_outcome
+    if isinstance(e, Equivalence):
+        return WITHIN if e.high < e.margin else BEYOND if e.low > e.margin else INCONCLUSIVE
+    return e.outcome
 
 
 def equivalence_support(e: Equivalence) -> bool | None:
-    return {WITHIN: True, BEYOND: False}.get(e.outcome)
+    """Rules v1: within supports, beyond contradicts, inconclusive cannot tell."""
+    return {WITHIN: True, BEYOND: False}.get(v1_outcome(e))
 
 
 Evidence = Comparison | Equivalence | Spread
 
 
-def _rows(comparisons: Sequence[Any]) -> list[Any]:
+def rows_of(comparisons: Sequence[Any]) -> list[Any]:
+    """The tests that could be made (a comparison without runs on a side is None)."""
     return [c for c in comparisons if c is not None]
 
 
-def _evidence(comparisons: Sequence[Evidence], extra: str = "") -> str:
-    body = "; ".join(f"{c.text()} ({c.outcome})" for c in comparisons)
+def evidence_text(comparisons: Sequence[Evidence], extra: str = "", reading: Callable[[Evidence], str] | None = None,
+                  ) -> str:
+    """Every test's line and its outcome (``reading``: a rule version's; default the test's own, rules v2)."""
+    read = reading or (lambda e: e.outcome)
+    body = "; ".join(f"{c.text(SHORT.get(c.env, c.env))} ({read(c)})" for c in comparisons)
     return " ".join(s for s in (body, extra) if s) or "no runs in the records"
 
 
@@ -322,6 +276,9 @@ class ClaimInputs:
     teacher_returns: dict[str, np.ndarray]
     reps: int
     measure: Measure
+    partial_kind: str = "partial"
+    """The teacher kind of claim 7's cells: the analytic partial oracle, or (the authors' conditions) the oracle,
+    whose network flies and seldom lands (rules v2, claim 7)."""
 
     @property
     def envs(self) -> list[str]:
@@ -335,25 +292,25 @@ Verdict = tuple["Claim", list["Evidence"]]
 
 def _claim(text: str, comps: Sequence[Evidence], supports: Sequence[bool | None], figure: str,
            extra: str = "") -> Verdict:
-    return Claim(text, verdict(supports), _evidence(comps, extra), figure), list(comps)
+    return Claim(text, verdict(supports), evidence_text(comps, extra, v1_outcome), figure), list(comps)
 
 
 def sample_efficiency_claim(x: ClaimInputs) -> Verdict:
     """1. PPMP and PMP against DDPG and D-COACH on the AUC, every env, perfect feedback."""
-    comps = _rows([compare(x.summaries, e, a, b, x.measure.auc, reps=x.reps) for e in x.envs
+    comps = rows_of([compare(x.summaries, e, a, b, x.measure.auc, reps=x.reps) for e in x.envs
                    for a in ("ppmp", "pmp") for b in ("ddpg", "dcoach")])
     return _claim("PPMP and PMP beat DDPG and D-COACH in sample efficiency on every env",
-                  comps, [c.outcome == BETTER for c in comps], "sample_efficiency.png")
+                  comps, [v1_outcome(c) == BETTER for c in comps], "sample_efficiency.png")
 
 
 def predictor_claim(x: ClaimInputs) -> Verdict:
     """2. PPMP vs PMP on efficiency, final return and feedback; consistency as the seed spread."""
-    comps = _rows([compare(x.summaries, e, "ppmp", "pmp", m, reps=x.reps, lower_is_better=(m == "total_feedback"))
+    comps = rows_of([compare(x.summaries, e, "ppmp", "pmp", m, reps=x.reps, lower_is_better=(m == "total_feedback"))
                    for e in x.envs for m in (x.measure.auc, x.measure.final, "total_feedback")])
-    spreads = _rows([consistency(x.summaries, e, x.measure.final, reps=x.reps) for e in x.envs])
+    spreads = rows_of([consistency(x.summaries, e, x.measure.final, reps=x.reps) for e in x.envs])
     return _claim("The predictor (PPMP vs PMP) improves sample efficiency, consistency and final performance, "
                   "and reduces the feedback needed", [*comps, *spreads],
-                  [c.outcome == BETTER for c in [*comps, *spreads]], "sample_efficiency.png")
+                  [v1_outcome(c) == BETTER for c in [*comps, *spreads]], "sample_efficiency.png")
 
 
 def ddpg_claim(x: ClaimInputs) -> Verdict:
@@ -369,16 +326,16 @@ def ddpg_claim(x: ClaimInputs) -> Verdict:
             notes.append(f"Pendulum {agent_label(agent)}: {len(reached)}/{len(runs)} runs reach "
                          f"{runs['threshold'].iloc[0]:g} within {budget} episodes (at episodes {first})")
             supports.append(len(reached) < len(runs))  # "needs about 200": not there within our budget
-    comps = _rows([compare(x.summaries, e, "ppmp", b, x.measure.final, reps=x.reps)
+    comps = rows_of([compare(x.summaries, e, "ppmp", b, x.measure.final, reps=x.reps)
                    for e in x.envs if e != "Pendulum-v1" for b in ("ddpg", "ddpg-authors")])
-    supports += [c.outcome == BETTER for c in comps]
+    supports += [v1_outcome(c) == BETTER for c in comps]
     return _claim("DDPG needs about 200 episodes on Pendulum and is worse elsewhere", comps, supports,
                   "sample_efficiency.png", "; ".join(notes))
 
 
 def robustness_claim(x: ClaimInputs) -> Verdict:
     """4. PPMP/PMP: the drop in final return from perfect to 30% erroneous feedback, within the margin."""
-    drops = _rows([drop(x.summaries, e, a, x.measure.final, 0.3, reps=x.reps)
+    drops = rows_of([drop(x.summaries, e, a, x.measure.final, 0.3, reps=x.reps)
                    for e in x.envs for a in ("ppmp", "pmp")])
     return _claim("PPMP/PMP's final performance is hardly affected by 30% erroneous feedback", drops,
                   [equivalence_support(d) for d in drops], "robustness_final.png",
@@ -388,9 +345,9 @@ def robustness_claim(x: ClaimInputs) -> Verdict:
 
 def dcoach_errors_claim(x: ClaimInputs) -> Verdict:
     """5. D-COACH beyond 10% errors: worse than with perfect feedback at 20 and 30%."""
-    comps = _rows([compare(x.summaries, e, "dcoach", "dcoach", x.measure.final, error_a=0.0, error_b=err,
+    comps = rows_of([compare(x.summaries, e, "dcoach", "dcoach", x.measure.final, error_a=0.0, error_b=err,
                            reps=x.reps) for e in x.envs for err in (0.2, 0.3)])
-    return _claim("D-COACH fails beyond 10% errors", comps, [c.outcome == BETTER for c in comps],
+    return _claim("D-COACH fails beyond 10% errors", comps, [v1_outcome(c) == BETTER for c in comps],
                   "robustness_final.png",
                   "(err 0 vs err 0.2/0.3: 'better' means perfect feedback ended higher, as the claim says)")
 
@@ -402,7 +359,7 @@ def sensitivity_claim(x: ClaimInputs) -> Verdict:
 
 def partial_oracle_claim(x: ClaimInputs) -> Verdict:
     """7. The partial oracle on LunarLander: PPMP learns to land (threshold) and beats the teacher."""
-    lunar = "LunarLanderContinuous-v3"
+    lunar = LUNAR
     comps: list[Evidence] = []
     supports: list[bool | None] = []
     notes = []
@@ -410,8 +367,8 @@ def partial_oracle_claim(x: ClaimInputs) -> Verdict:
     if len(part) and lunar in x.teacher_returns:
         c = compare_values(part[x.measure.final].to_numpy(np.float64), x.teacher_returns[lunar], env=lunar,
                            a="ppmp", b="teacher", metric=x.measure.final, task=" partial", reps=x.reps)
-        comps = _rows([c])
-        supports.append(c is not None and c.outcome == BETTER)
+        comps = rows_of([c])
+        supports.append(c is not None and v1_outcome(c) == BETTER)
         landed = int(part[x.measure.reached].astype(bool).sum())
         notes.append(f"{landed}/{len(part)} PPMP runs reach {part['threshold'].iloc[0]:g} (landing) within "
                      f"{int(part['budget_episodes'].max())} episodes")
@@ -422,9 +379,9 @@ def partial_oracle_claim(x: ClaimInputs) -> Verdict:
 
 def feedback_claim(x: ClaimInputs) -> Verdict:
     """8. Feedback: PPMP needs fewer corrections than D-COACH."""
-    comps = _rows([compare(x.summaries, e, "ppmp", "dcoach", "total_feedback", lower_is_better=True, reps=x.reps)
+    comps = rows_of([compare(x.summaries, e, "ppmp", "dcoach", "total_feedback", lower_is_better=True, reps=x.reps)
                    for e in x.envs])
-    return _claim("PPMP needs less feedback than D-COACH", comps, [c.outcome == BETTER for c in comps],
+    return _claim("PPMP needs less feedback than D-COACH", comps, [v1_outcome(c) == BETTER for c in comps],
                   "feedback_efficiency.png")
 
 
@@ -448,10 +405,11 @@ def check_claims(summaries: pd.DataFrame, trials: pd.DataFrame | None, teacher_r
     return claims, every
 
 
-def _sensitivity_claim(trials: pd.DataFrame | None, reps: int = 2000) -> Claim:
-    text = "N_Q and N_P need no careful tuning"
+def sensitivity_equivalence(trials: pd.DataFrame | None, reps: int = 2000) -> tuple[Equivalence, str] | None:
+    """Claim 6's test: the spread (max - min) of the trials' mean training return, with a bootstrap CI over each
+    trial's seeds, against the margin; and a note naming the best and worst trial. None without trials."""
     if trials is None or trials.empty:
-        return Claim(text, NOT_MEASURED, "no sensitivity study in the records", "sensitivity.png")
+        return None
     done = trials[trials["state"] == "COMPLETE"]
     seed_cols = [c for c in done.columns if c.startswith("seed_") and c[5:].isdigit()]
     values = [row[np.isfinite(row)] for row in done[seed_cols].to_numpy(np.float64)]
@@ -470,30 +428,17 @@ def _sensitivity_claim(trials: pd.DataFrame | None, reps: int = 2000) -> Claim:
     def label(r: pd.Series) -> str:
         return ", ".join(f"{p}={int(r[p])}" for p in params)
 
-    evidence = (f"{eq.text()} ({eq.outcome}): trial means from {means.min():.0f} ({label(worst)}) to "
-                f"{means.max():.0f} ({label(best)})")
+    return eq, f"trial means from {means.min():.0f} ({label(worst)}) to {means.max():.0f} ({label(best)})"
+
+
+def _sensitivity_claim(trials: pd.DataFrame | None, reps: int = 2000) -> Claim:
+    text = PAPER_CLAIMS[5]
+    found = sensitivity_equivalence(trials, reps)
+    if found is None:
+        return Claim(text, NOT_MEASURED, "no sensitivity study in the records", "sensitivity.png")
+    eq, note = found
+    evidence = f"{eq.text(SHORT[SENSITIVITY_ENV])} ({v1_outcome(eq)}): {note}"
     return Claim(text, verdict([equivalence_support(eq)]), evidence, "sensitivity.png")
-
-
-def markdown(train: Sequence[Claim], greedy: Sequence[Claim], figures: dict[str, str],
-             greedy_name: str = EVAL.name) -> str:
-    """The claims table (docs/results/claims.md, and the README's): each claim's verdict on the training
-    return (the paper's measure) with its numbers, and its verdict on the greedy policy named ``greedy_name``
-    (numbers in claims-greedy.md); ``figures`` maps a figure name to its path (relative to the table's file)."""
-    lines = [f"| claim | verdict (training return, as the paper) | verdict ({greedy_name}) "
-             "| numbers: training return or feedback, IQM [95% CI], P(A>B) [95% CI] | figure |",
-             "|---|---|---|---|---|"]
-    for c, g in zip(train, greedy, strict=True):
-        fig = f"[{c.figure}]({figures[c.figure]})" if c.figure in figures else c.figure
-        lines.append(f"| {c.claim} | **{c.verdict}** | **{g.verdict}** | {c.evidence} | {fig} |")
-    return "\n".join(lines) + "\n"
-
-
-def markdown_one(claims: Sequence[Claim], measure: Measure) -> str:
-    """One measure's table with its numbers (claims-greedy.md)."""
-    lines = [f"| claim | verdict ({measure.name}) | numbers | figure |", "|---|---|---|---|"]
-    lines += [f"| {c.claim} | **{c.verdict}** | {c.evidence} | {c.figure} |" for c in claims]
-    return "\n".join(lines) + "\n"
 
 
 @dataclass(frozen=True)
@@ -599,39 +544,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--records", type=Path, default=Path("docs/results"))
     ap.add_argument("--out", type=Path, default=Path("docs/results/claims.md"))
     ap.add_argument("--reps", type=int, default=2000)
+    ap.add_argument("--loo-reps", type=int, default=500,
+                    help="bootstrap replicates of each leave-one-seed-out verdict (firmness)")
     ap.add_argument("--teacher-episodes", type=int, default=10)
     ap.add_argument("--parts", type=Path, nargs="+", default=(), metavar="DIR",
                     help="judge these part folders (episodes.csv.gz, trials.csv) instead of every one under --records")
     ap.add_argument("--compare", type=Path, metavar=VERDICTS,
                     help=f"an earlier record's {VERDICTS}: claims.md gets a section of the verdicts that changed")
+    ap.add_argument("--readme", type=Path, metavar="README.md",
+                    help="also write the one-row-per-claim table between the README's claims markers")
     args = ap.parse_args(argv)
     if args.compare is not None and not args.compare.is_file():
         ap.error(f"--compare {args.compare}: no such file; expected an earlier record's {VERDICTS}")
-    loaded = load(args.records, args.parts)
-    summaries, trials, figures = loaded.summaries, loaded.trials, loaded.figures
-    teacher = {}
-    if (summaries["teacher"] == "partial").any():
-        # the teacher's own returns (claim 7) are part of the record: rolled out once, kept beside the records
-        # (docs/results/expert-LunarLanderContinuous-v3-partial-10-full.json), read back from then on
-        teacher["LunarLanderContinuous-v3"] = np.asarray(cached_expert_returns(
-            args.records, "LunarLanderContinuous-v3", "partial", args.teacher_episodes, None), dtype=np.float64)
-    train, train_comps = check_claims(summaries, trials, teacher, args.reps, TRAIN)
-    greedy_by = greedy_measure(summaries)
-    greedy, greedy_comps = check_claims(summaries, trials, teacher, args.reps, greedy_by)
-    # each figure's path from the table's folder, wherever the figure is (os.path.relpath walks up with ..)
-    rel = {k: os.path.relpath(v, args.out.parent) for k, v in figures.items()}
+    from studies.claims_report import report  # it imports this module (the v1 rules)
+
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    text = markdown(train, greedy, rel, greedy_by.name) + "\n" + records_section(loaded)
-    verdicts = verdicts_frame([(TRAIN, train), (greedy_by, greedy)])
-    if args.compare is not None:
-        text += "\n" + changed_section(pd.read_csv(args.compare), verdicts, str(args.compare.parent))
-    args.out.write_text(text)
-    verdicts.to_csv(args.out.with_name(VERDICTS), index=False)
-    args.out.with_name(args.out.stem + "-greedy.md").write_text(markdown_one(greedy, greedy_by))
-    pd.DataFrame([{**asdict(c), "measure": m.name, "outcome": c.outcome}
-                  for m, comps in ((TRAIN, train_comps), (greedy_by, greedy_comps)) for c in comps]).to_csv(
-        args.out.with_suffix(".csv"), index=False)
-    print(args.out.read_text())
+    text = report(args.records, args.out, args.reps, args.teacher_episodes, args.parts, args.compare, args.readme,
+                  args.loo_reps)
+    print(text)
     print(f"wrote {args.out} and {args.out.with_suffix('.csv')}", file=sys.stderr)
     return 0
 

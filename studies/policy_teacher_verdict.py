@@ -4,9 +4,9 @@ expert move PPMP's results against the analytic expert?
     python -m studies.policy_teacher_verdict [--record docs/fidelity/policy-teacher]
 
 Per error rate and measure (final training return; final greedy return, the actor alone): the IQM of the
-analytic-oracle cells minus that of the policy-oracle cells, with a bootstrap 95% CI (runs resampled). "does not
-move it" when the CI lies within +-10% of R_oracle - R_random (studies/claims.py's margin), "moves it" when the
-whole CI lies beyond one bound, else "inconclusive". Prints a Markdown table.
+analytic-oracle cells minus that of the policy-oracle cells, with a bootstrap 95% CI (runs resampled), judged by
+reports/verdicts.py's one equivalence rule: "does not move it" when the CI lies within +-10% of R_oracle -
+R_random, "moves it" when the whole CI lies beyond one bound, else "inconclusive". Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -19,17 +19,15 @@ import numpy as np
 
 from reports import metrics as M
 from reports.record import read_record
+from reports.verdicts import BEYOND_BETTER, BEYOND_WORSE, INCONCLUSIVE, WITHIN, difference
 from studies.claims import margin_of
 
 ENV = "Pendulum-v1"
 MEASURES = {"final_train_return": "final training return", "final_eval_return": "final greedy return"}
 
 
-def outcome(low: float, high: float, margin: float) -> str:
-    """Two-sided equivalence: within +-margin, beyond it, or neither."""
-    if -margin < low and high < margin:
-        return "does not move it"
-    return "moves it" if low > margin or high < -margin else "inconclusive"
+#: The equivalence rule's outcomes (reports/verdicts.py), in this study's words.
+SAID = {WITHIN: "does not move it", BEYOND_WORSE: "moves it", BEYOND_BETTER: "moves it", INCONCLUSIVE: "inconclusive"}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -46,12 +44,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         for column, name in MEASURES.items():
             x, y = (s[(s["variant"] == v) & np.isclose(s["error_rate"], err)][column].to_numpy(np.float64)
                     for v in ("oracle", "policy"))
-            x, y = x[np.isfinite(x)], y[np.isfinite(y)]
-            if not x.size or not y.size:
+            d = difference(x, y, env=ENV, what=name, margin=margin, reps=args.reps)
+            if d is None:
                 continue
-            d = M.difference_interval(x, y, reps=args.reps, rng=np.random.default_rng(0))
-            lines.append(f"| {err:g} | {name} | {M.iqm(x):.0f} | {M.iqm(y):.0f} | {d.value:.0f} [{d.low:.0f}, "
-                         f"{d.high:.0f}] | {x.size}/{y.size} | {outcome(d.low, d.high, margin)} (margin "
+            lines.append(f"| {err:g} | {name} | {M.iqm(x[np.isfinite(x)]):.0f} | {M.iqm(y[np.isfinite(y)]):.0f} | "
+                         f"{d.change:.0f} [{d.low:.0f}, {d.high:.0f}] | {d.n} | {SAID[d.outcome]} (margin "
                          f"+-{margin:.0f}) |")
     print("\n".join(lines))
     return 0

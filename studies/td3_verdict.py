@@ -19,7 +19,8 @@ import pandas as pd
 
 from reports import metrics as M
 from reports.record import read_record
-from studies.claims import BETTER, SHORT, TRAIN, compare, with_training_measures
+from reports.verdicts import BETTER
+from studies.claims import SHORT, TRAIN, compare, with_training_measures
 
 ENVS = ("Pendulum-v1", "MountainCarContinuous-v0")
 PAIRS = (("ppmp-td3", "td3", "record"), ("ppmp", "ddpg", "parts"), ("ppmp-td3", "ppmp", "record"))

@@ -1,4 +1,5 @@
-"""The claims table's rules (studies/claims.py) on run summaries whose answer is known by construction."""
+"""The claims table's rules v1 (studies/claims.py, as registered) on run summaries whose answer is known by
+construction; rules v2 are tests/test_claims_v2.py's."""
 
 from __future__ import annotations
 
@@ -6,22 +7,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from reports.verdicts import BETTER, BEYOND, HOLDS, INCONCLUSIVE, NOT_HOLD, NOT_MEASURED, PART, TIE, WITHIN, WORSE
 from studies.claims import (
-    BETTER,
-    BEYOND,
-    HOLDS,
-    INCONCLUSIVE,
-    NOT_HOLD,
-    NOT_MEASURED,
-    PART,
-    TIE,
-    WITHIN,
-    WORSE,
     check_claims,
     compare,
     consistency,
     drop,
     margin_of,
+    v1_outcome,
     verdict,
 )
 from tests.conftest import ROOT
@@ -45,18 +38,18 @@ def frame(*parts: list[dict]) -> pd.DataFrame:
 def test_a_consistent_difference_separates_and_overlap_does_not():
     s = frame(runs("ppmp", PEND, [-150, -160, -155]), runs("ddpg", PEND, [-400, -420, -390]),
               runs("dcoach", PEND, [-170, -140, -600]))
-    assert compare(s, PEND, "ppmp", "ddpg", "eval_auc", reps=500).outcome == BETTER
-    assert compare(s, PEND, "ddpg", "ppmp", "eval_auc", reps=500).outcome == WORSE
-    assert compare(s, PEND, "ppmp", "dcoach", "eval_auc", reps=500).outcome == TIE
+    assert v1_outcome(compare(s, PEND, "ppmp", "ddpg", "eval_auc", reps=500)) == BETTER
+    assert v1_outcome(compare(s, PEND, "ddpg", "ppmp", "eval_auc", reps=500)) == WORSE
+    assert v1_outcome(compare(s, PEND, "ppmp", "dcoach", "eval_auc", reps=500)) == TIE
     # Fewer corrections is better for feedback.
-    assert compare(s, PEND, "ppmp", "dcoach", "total_feedback", lower_is_better=True, reps=500).outcome == TIE
+    assert v1_outcome(compare(s, PEND, "ppmp", "dcoach", "total_feedback", lower_is_better=True, reps=500)) == TIE
     assert compare(s, PEND, "ppmp", "nobody", "eval_auc") is None
 
 
 def test_a_no_teacher_baseline_stands_in_at_every_error_rate():
     s = frame(runs("ppmp", PEND, [-150, -160, -155], error_rate=0.3), runs("ddpg", PEND, [-400, -420, -390]))
     c = compare(s, PEND, "ppmp", "ddpg", "final_eval_return", error_a=0.3)
-    assert c.outcome == BETTER and c.n_b == 3
+    assert v1_outcome(c) == BETTER and c.n_b == 3
 
 
 def test_verdict_counts_the_supporting_comparisons():
@@ -75,11 +68,11 @@ def test_no_effect_needs_the_whole_ci_of_the_drop_inside_the_margin():
               runs("pmp", PEND, [-150.0, -160, -155]), runs("pmp", PEND, [-600.0, -650, -620], error_rate=0.3),
               # "not separated" yet far apart: a wide spread on both sides (LunarLander's 107 -> -34 with 3 seeds)
               runs("dcoach", PEND, [-100.0, -400, -150]), runs("dcoach", PEND, [-450.0, -120, -300], error_rate=0.3))
-    assert drop(s, PEND, "ppmp", "final_eval_return", 0.3).outcome == WITHIN
-    assert drop(s, PEND, "pmp", "final_eval_return", 0.3).outcome == BEYOND
+    assert v1_outcome(drop(s, PEND, "ppmp", "final_eval_return", 0.3)) == WITHIN
+    assert v1_outcome(drop(s, PEND, "pmp", "final_eval_return", 0.3)) == BEYOND
     wide = drop(s, PEND, "dcoach", "final_eval_return", 0.3)
-    assert wide.outcome == INCONCLUSIVE and wide.n == "3/3"
-    assert compare(s, PEND, "dcoach", "dcoach", "final_eval_return", error_a=0.0, error_b=0.3).outcome == TIE
+    assert v1_outcome(wide) == INCONCLUSIVE and wide.n == "3/3"
+    assert v1_outcome(compare(s, PEND, "dcoach", "dcoach", "final_eval_return", error_a=0.0, error_b=0.3)) == TIE
     assert drop(s, PEND, "nobody", "final_eval_return", 0.3) is None
 
 
@@ -168,7 +161,8 @@ def test_claims_of_chosen_parts_name_their_records_and_compare_with_an_earlier_t
     assert "| results-mountaincar | 24 | 3 | 30 | `e807c4a4a206` (24) |" in text
     assert "come from" not in text  # one commit: no warning
     verdicts = pd.read_csv(tmp_path / VERDICTS)
-    assert len(verdicts) == 16 and set(verdicts["measure"]) == {"training return", "greedy eval: the actor alone"}
+    assert len(verdicts) == 32 and set(verdicts["measure"]) == {"training return", "greedy eval: the actor alone"}
+    assert set(verdicts["rules"]) == {"v1", "v2"}  # both rule versions, one set of records (analytic teachers)
     sens = (verdicts["claim"] == "N_Q and N_P need no careful tuning")
     assert (verdicts.loc[sens, "verdict"] == NOT_MEASURED).all()  # the part holds no sensitivity trials
     earlier = tmp_path / "earlier" / VERDICTS

@@ -1,0 +1,325 @@
+"""The claims table from the committed records: claims.md (one row per claim), a page per claim with every test,
+the README's table between its markers, and the csv files beside them.
+
+    python -m studies.claims [--records docs/results] [--out docs/results/claims.md] [--readme README.md]
+
+Each claim is judged by rules v1 (studies/claims.py, as registered) and rules v2 (studies/claims_v2.py,
+studies/rules-v2.md), on the training return (the paper's measure) and on the greedy deployed policy, and on
+two sets of records (rules v2, "Which records"): the analytic teachers in today's envs, and the paper's
+conditions on LunarLander (the authors' network in the authors' LunarLander; Pendulum and MountainCar as in the
+first). The records of the authors' networks on Pendulum and MountainCar are judged apart, by the equivalence
+rule. Firmness (G4): each v2 verdict recomputed on every leave-one-seed-out record.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from harness.envs import AUTHORS_LANDER
+from reports import metrics
+from reports.record import CONFIGS, Record
+from reports.teacher_returns import cached_expert_returns, policy_returns
+from reports.verdicts import HOLDS, INCONCLUSIVE, NOT_HOLD, NOT_MEASURED, difference, tally
+from studies import claims as v1
+from studies import claims_v2 as v2
+
+ANALYTIC, AUTHORS = "analytic", "authors"
+#: The one-row table's markers, in claims.md and in the README (a test holds the two equal).
+START, END = "<!-- claims:start -->", "<!-- claims:end -->"
+#: Where each claim's page goes, beside claims.md.
+PAGES = "claims"
+#: How many rollouts of the authors' LunarLander network stand for its own return (claim 7, authors' conditions).
+AUTHORS_TEACHER_EPISODES = 30
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One set of records the claims are judged on."""
+
+    name: str
+    title: str
+    parts: tuple[Record, ...]
+    summaries: pd.DataFrame
+    partial_kind: str
+    """Claim 7's teacher kind: partial (the analytic partial oracle) or oracle (the authors' network)."""
+    teacher: dict[str, np.ndarray]
+    """The partial teacher's own returns per env (claim 7)."""
+
+
+def experts_of(rec: Record) -> set[str]:
+    """The oracle experts a record's runs were taught by (analytic where the config names none)."""
+    path = rec.path / CONFIGS
+    if not path.is_file():
+        return {ANALYTIC}
+    configs = json.loads(gzip.decompress(path.read_bytes()))
+    return {(c.get("teacher") or {}).get("expert") or ANALYTIC for c in configs.values()}
+
+
+def split(parts: Sequence[Record]) -> tuple[list[Record], list[Record], list[Record]]:
+    """(analytic parts, the authors' LunarLander parts, the authors' networks on other envs)."""
+    analytic, lander, others = [], [], []
+    for rec in parts:
+        if AUTHORS_LANDER in set(rec.frame["env"]):
+            lander.append(rec)
+        elif AUTHORS in experts_of(rec):
+            others.append(rec)
+        else:
+            analytic.append(rec)
+    return analytic, lander, others
+
+
+def summaries_of(parts: Sequence[Record]) -> pd.DataFrame:
+    """The run summaries of ``parts`` with the training measures; the authors' LunarLander reads as LunarLander
+    (its claims are LunarLander's, its margin v3's: rules v2)."""
+    frame = pd.concat([p.frame for p in parts], ignore_index=True)
+    frame["env"] = frame["env"].replace(AUTHORS_LANDER, v1.LUNAR)
+    return v1.with_training_measures(metrics.run_summaries(frame), frame)
+
+
+def authors_teacher_returns(cache_dir: Path) -> np.ndarray:
+    """The authors' LunarLander network flown alone in their env (reset seeds 0..29), cached beside the records."""
+    from harness.teachers.authors import authors_expert  # numpy weights: only when the part is in the records
+
+    path = cache_dir / f"expert-{AUTHORS_LANDER}-authors-{AUTHORS_TEACHER_EPISODES}-full.json"
+    if path.is_file():
+        return np.asarray(json.loads(path.read_text()), np.float64)
+    values = policy_returns(AUTHORS_LANDER, lambda _: authors_expert(AUTHORS_LANDER), AUTHORS_TEACHER_EPISODES)
+    path.write_text(json.dumps(values.tolist()))
+    return values
+
+
+def conditions(records: Path, parts: Sequence[Record], teacher_episodes: int) -> list[Condition]:
+    """The analytic condition, and the authors' where the records hold the authors' LunarLander."""
+    analytic, lander, _ = split(parts)
+    out = []
+    if analytic:
+        summaries = summaries_of(analytic)
+        teacher = {}
+        if (summaries["teacher"] == "partial").any():
+            teacher[v1.LUNAR] = np.asarray(cached_expert_returns(records, v1.LUNAR, "partial", teacher_episodes,
+                                                                 None), np.float64)
+        out.append(Condition(ANALYTIC, "analytic teachers, LunarLander v3", tuple(analytic), summaries, "partial",
+                             teacher))
+    if lander:
+        mine = [p for p in analytic if v1.LUNAR not in set(p.frame["env"])] + lander
+        out.append(Condition(AUTHORS, "the authors' teacher and LunarLander", tuple(mine), summaries_of(mine),
+                             "oracle", {v1.LUNAR: authors_teacher_returns(records)}))
+    return out
+
+
+Judge = Callable[[v1.ClaimInputs], v1.Verdict]
+
+
+def judge(cond: Condition, trials: pd.DataFrame | None, reps: int, measure: v1.Measure,
+          claims: Sequence[Judge], summaries: pd.DataFrame | None = None) -> tuple[list[v1.Claim], list]:
+    """Every claim of ``claims`` on the condition's runs (or ``summaries``, a subset of them)."""
+    inputs = v1.ClaimInputs(cond.summaries if summaries is None else summaries, trials, cond.teacher, reps, measure,
+                            cond.partial_kind)
+    rows, comps = [], []
+    for claim in claims:
+        row, tests = claim(inputs)
+        rows.append(row)
+        comps.extend(tests)
+    return rows, comps
+
+
+def firmness(cond: Condition, trials: pd.DataFrame | None, reps: int, verdicts: Sequence[str]) -> list[tuple[int, int]]:
+    """Per claim: how many leave-one-seed-out records keep its v2 training-return verdict, of how many (G4)."""
+    seeds = sorted(int(s) for s in set(cond.summaries["seed"]))
+    kept = [0] * len(verdicts)
+    for seed in seeds:
+        rest = cond.summaries[cond.summaries["seed"] != seed]
+        fewer = None if trials is None else trials.drop(columns=[f"seed_{seed}"], errors="ignore")
+        rows, _ = judge(cond, fewer, reps, v1.TRAIN, v2.CLAIMS, rest)
+        for i, row in enumerate(rows):
+            kept[i] += row.verdict == verdicts[i]
+    return [(k, len(seeds)) for k in kept]
+
+
+def why(claim: v1.Claim) -> str:
+    """One sentence on why a v2 verdict is what it is, from its tests."""
+    tests = claim.tests
+    n, yes = len(tests), sum(t.support is True for t in tests)
+    against = [t for t in tests if t.contradicts]
+    if claim.verdict == NOT_MEASURED:
+        return "No runs of it in the records."
+    if claim.verdict == HOLDS:
+        return f"All {n} of its tests support it." if n > 1 else "Its one test supports it."
+    if against:
+        return f"{len(against)} of its {n} tests went the other way, and the claim says every."
+    if claim.verdict == INCONCLUSIVE:
+        return f"{yes} of {n} tests support it; the others cannot tell (nothing contradicts it)."
+    if claim.verdict == NOT_HOLD:
+        return "Its one test does not support it." if n == 1 else f"None of its {n} tests supports it."
+    no = sum(t.support is False for t in tests)
+    return f"{yes} of {n} tests support it, {no} {'does' if no == 1 else 'do'} not."
+
+
+def deciding(claim: v1.Claim, most: int = 3) -> str:
+    """The one to three tests that decide the verdict: those against it first, then those that cannot tell."""
+    order = sorted(claim.tests, key=lambda t: (not t.contradicts, t.support is not False, t.support is not None))
+    if claim.verdict == HOLDS:
+        order = list(claim.tests)
+    return "; ".join(t.brief for t in order[:most]) or "-"
+
+
+def summary_table(rows: Sequence[dict], link: Callable[[int], str]) -> str:
+    """The one-row-per-claim table (claims.md and the README), between START and END."""
+    authors = any(r["authors"] is not None for r in rows)
+    head = ["#", "claim", "verdict"] + (["under the authors' teacher and LunarLander"] if authors else []) + \
+        ["rules v1", "why", "the deciding numbers (training return, IQM; P(A > B))", "leave one seed out"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, r in enumerate(rows, 1):
+        cells = [str(i), f"[{r['claim']}]({link(i)})", f"**{r['v2']}**"]
+        if authors:
+            cells.append(f"**{r['authors']}**" if r["authors"] else "-")
+        kept, of = r["firm"]
+        cells += [r["v1"], r["why"], r["numbers"], f"{kept}/{of} keep it"]
+        lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def tallies(rows: Sequence[dict]) -> str:
+    text = f"**Rules v2, training return (the paper's measure):** {tally([r['v2'] for r in rows])}."
+    if any(r["authors"] for r in rows):
+        text += (" Under the authors' teacher and LunarLander: "
+                 f"{tally([r['authors'] or NOT_MEASURED for r in rows])}.")
+    return text + f" Rules v1 on the same records: {tally([r['v1'] for r in rows])}."
+
+
+def block(rows: Sequence[dict], link: Callable[[int], str], seeds: str) -> str:
+    return "\n".join([START, "", tallies(rows), f"Seeds: {seeds}.", "", summary_table(rows, link).rstrip(), "",
+                      END]) + "\n"
+
+
+def claim_page(i: int, results: dict[tuple[str, str, str], tuple[list[v1.Claim], list]], figure: str | None) -> str:
+    """Every test of claim ``i``, per rule version, records and measure, with the claim's figure."""
+    text = v1.PAPER_CLAIMS[i - 1]
+    lines = [f"# Claim {i}: {text}", ""]
+    verdicts = ["| rules | records | measure | verdict |", "|---|---|---|---|"]
+    for (rules, cond, measure), (rows, _) in results.items():
+        verdicts.append(f"| {rules} | {cond} | {measure} | **{rows[i - 1].verdict}** |")
+    lines += verdicts + [""]
+    if figure:
+        lines += [f"![{text}]({figure})", ""]
+    for (rules, cond, measure), (rows, _) in results.items():
+        row = rows[i - 1]
+        lines += [f"## Rules {rules}, {cond}, {measure}: {row.verdict}", ""]
+        if row.tests:
+            lines += [f"- {'supports' if t.support else 'cannot tell' if t.support is None else 'does not support'}"
+                      f"{', contradicts' if t.contradicts else ''}: {t.line}" for t in row.tests]
+        else:
+            lines.append(row.evidence)
+        lines.append("")
+    return "\n".join(lines)
+
+
+def authors_teachers_section(records: Path, analytic: Sequence[Record], others: Sequence[Record], reps: int) -> str:
+    """Does the authors' teacher move Pendulum and MountainCar? Final training return, analytic minus the
+    authors' network, same agents and seeds, by the equivalence rule (G3)."""
+    if not others or not analytic:
+        return ""
+    theirs = summaries_of(others)
+    ours = summaries_of(analytic)
+    lines = ["### The authors' networks on Pendulum and MountainCar", "",
+             "Final training return with the analytic expert minus with the authors' network, the same cells and "
+             "seeds (rules v2's equivalence rule):", ""]
+    for (env, agent), mine in theirs.groupby(["env", "agent"]):
+        seeds = set(mine["seed"])
+        base = ours[(ours["env"] == env) & (ours["agent"] == agent) & ours["seed"].isin(seeds)
+                    & np.isclose(ours["error_rate"], 0.0) & (ours["teacher"] == "oracle")]
+        d = difference(base["final_train_return"].to_numpy(np.float64), mine["final_train_return"].to_numpy(
+            np.float64), env=env, what=f"{agent}: analytic minus the authors' network", margin=v1.margin_of(env),
+            reps=reps)
+        if d is not None:
+            lines.append(f"- {d.text(v1.SHORT.get(env, env))} ({d.outcome})")
+    return "\n".join([*lines, ""]) + "\n"
+
+
+def write_readme(readme: Path, text: str) -> None:
+    """Replace the README's table between START and END with ``text`` (the block)."""
+    old = readme.read_text()
+    if START not in old or END not in old:
+        raise SystemExit(f"{readme}: no {START} ... {END} markers; expected the claims table between them")
+    head, rest = old.split(START, 1)
+    readme.write_text(head + text.rstrip("\n") + rest.split(END, 1)[1])
+
+
+def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Sequence[Path] = (),
+           compare: Path | None = None, readme: Path | None = None, loo_reps: int = 500) -> str:
+    loaded = v1.load(records, parts)
+    conds = conditions(records, loaded.parts, teacher_episodes)
+    if not conds:
+        raise SystemExit(f"claims: no records of the paper's runs in {records}")
+    trials = loaded.trials
+    results: dict[tuple[str, str, str], tuple[list[v1.Claim], list]] = {}
+    for cond in conds:
+        greedy = v1.greedy_measure(cond.summaries)
+        for rules, fns in (("v2", v2.CLAIMS), ("v1", v1.CLAIMS)):
+            for measure in (v1.TRAIN, greedy):
+                results[(rules, cond.title, measure.name)] = judge(cond, trials, reps, measure, fns)
+    first, authors = conds[0], next((c for c in conds if c.name == AUTHORS), None)
+    main_rows = results[("v2", first.title, v1.TRAIN.name)][0]
+    v1_rows = results[("v1", first.title, v1.TRAIN.name)][0]
+    authors_rows = results[("v2", authors.title, v1.TRAIN.name)][0] if authors else None
+    firm = firmness(first, trials, loo_reps, [r.verdict for r in main_rows])
+    rows = [{"claim": r.claim, "v2": r.verdict, "v1": old.verdict, "why": why(r), "numbers": deciding(r),
+             "firm": f, "authors": authors_rows[i].verdict if authors_rows else None}
+            for i, (r, old, f) in enumerate(zip(main_rows, v1_rows, firm, strict=True))]
+    seeds = seed_note(first.summaries)
+    pages = out.parent / PAGES
+    pages.mkdir(parents=True, exist_ok=True)
+    rel = {k: os.path.relpath(v, pages) for k, v in loaded.figures.items()}
+    for i, row in enumerate(main_rows, 1):
+        (pages / f"claim-{i}.md").write_text(claim_page(i, results, rel.get(row.figure)))
+    text = ["# The paper's claims against the record", "", block(rows, lambda i: f"{PAGES}/claim-{i}.md", seeds),
+            what_the_columns_judge(authors is not None, len(set(first.summaries["seed"]))), "",
+            v1.records_section(loaded)]
+    _, _, others = split(loaded.parts)
+    text.append(authors_teachers_section(records, [p for p in first.parts], others, reps))
+    verdicts = pd.DataFrame([{"claim": c.claim, "measure": m, "rules": r, "records": cond, "verdict": c.verdict}
+                             for (r, cond, m), (claims_, _) in results.items() for c in claims_])
+    if compare is not None:  # an earlier record's v1 verdicts (files made before v2 have no rules column)
+        now = verdicts[(verdicts["rules"] == "v1") & (verdicts["records"] == first.title)]
+        before = pd.read_csv(compare)
+        if "rules" in before:
+            before = before[(before["rules"] == "v1") & (before["records"] == first.title)]
+        text.append(v1.changed_section(before, now, str(compare.parent)))
+    out.write_text("\n".join(t for t in text if t))
+    verdicts.to_csv(out.with_name(v1.VERDICTS), index=False)
+    pd.DataFrame([{**asdict(c), "rules": r, "records": cond, "measure": m,
+                   "outcome": v1.v1_outcome(c) if r == "v1" else c.outcome}
+                  for (r, cond, m), (_, comps) in results.items() for c in comps]).to_csv(out.with_suffix(".csv"),
+                                                                                         index=False)
+    if readme is not None:
+        base = os.path.relpath(pages, readme.parent)
+        write_readme(readme, block(rows, lambda i: f"{base}/claim-{i}.md", seeds))
+    return out.read_text()
+
+
+def seed_note(summaries: pd.DataFrame) -> str:
+    """Seeds per env, as the verdicts' n."""
+    per = summaries.groupby("env")["seed"].nunique()
+    return ", ".join(f"{v1.SHORT.get(e, e)} {n}" for e, n in per.items())
+
+
+def what_the_columns_judge(authors: bool, seeds: int) -> str:
+    """What each verdict column reads."""
+    text = ("**What the columns judge.** *verdict*: rules v2 (studies/rules-v2.md) on the training return, the "
+            "paper's measure, with the analytic teachers in today's envs. ")
+    if authors:
+        text += ("*Under the authors' teacher and LunarLander*: the same rules and measure with LunarLander taught "
+                 "by the authors' network in the authors' LunarLander (claim 7's partial oracle is that network); "
+                 "Pendulum and MountainCar as in the first column. ")
+    return text + ("*rules v1*: the rules as registered before (studies/claims.py), same records. *leave one seed "
+                   f"out*: how many of the {seeds} records with one seed removed keep the v2 verdict. Each claim's "
+                   "page has every test, the greedy deployed policy's verdicts and both rule versions.")
+
