@@ -1,0 +1,1 @@
+"""Benchmarks and profiles: each script says what it measures and how to run it."""
