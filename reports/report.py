@@ -163,7 +163,7 @@ def build_report(cfg: ReportConfig, progress: Progress | None = None) -> ReportR
 
     header = [f"{sources}: {len(sel.runs)} finished training runs "
               f"({summaries['agent'].nunique()} agents, {summaries['env'].nunique()} envs, "
-              f"{len(loaded.frame)} episodes)."]
+              f"{len(loaded.frame)} training episodes over all runs together)."]
     notes = _notes(cfg, loaded, skipped, thresholds)
     if variants is not None:
         kept = sorted(set(frame["variant"]))

@@ -86,8 +86,8 @@ def poi_markdown(poi: pd.DataFrame, reference: str) -> pd.DataFrame:
         return pd.DataFrame()
     out = poi.copy()
     out["baseline"] = out["baseline"].map(agent_label)
-    out[f"P({agent_label(reference)} > baseline)"] = [
-        f"{r.poi:.2f} [{r.ci_low:.2f}, {r.ci_high:.2f}]" for r in out.itertuples()]
+    out[f"P({agent_label(reference)} > baseline)"] = [poi_cell(r.poi, r.ci_low, r.ci_high, r.n_reference, r.n_baseline)
+                                                      for r in out.itertuples()]
     out["runs"] = [f"{r.n_reference} vs {r.n_baseline}" for r in out.itertuples()]
     out["error_rate"] = out["error_rate"].map(lambda e: "all" if pd.isna(e) else percent(float(e)))
     return out[["env", "teacher", "error_rate", "baseline", f"P({agent_label(reference)} > baseline)", "runs"]
@@ -151,6 +151,18 @@ def health_section(table: pd.DataFrame) -> list[str]:
             "health.csv.", "", _markdown(health_markdown(table)), ""]
 
 
+#: What a P(A > B) cell says when a side has one run: a bootstrap over one run resamples that run alone, so its
+#: interval is a point, which reads as certainty.
+ONE_RUN = "one run a side decides nothing"
+
+
+def poi_cell(poi: float, low: float, high: float, n_a: int, n_b: int, form=None) -> str:
+    """P(A > B) with its CI, or ONE_RUN when either side has a single run."""
+    if min(n_a, n_b) < 2:
+        return ONE_RUN
+    return form(poi, low, high) if form else f"{poi:.2f} [{low:.2f}, {high:.2f}]"
+
+
 def _interval(value: float, low: float, high: float) -> str:
     return f"{value:.2f} [{low:.2f}, {high:.2f}]".replace("-", "−")
 
@@ -183,7 +195,8 @@ def aggregate_section(agg) -> list[str]:
     if not agg.poi.empty:
         ref = agent_label(agg.reference)
         poi = pd.DataFrame({"baseline": agg.poi["baseline"].map(agent_label),
-                            f"P({ref} > baseline)": [_interval(r.poi, r.ci_low, r.ci_high)
+                            f"P({ref} > baseline)": [poi_cell(r.poi, r.ci_low, r.ci_high, r.n_reference,
+                                                               r.n_baseline, _interval)
                                                       for r in agg.poi.itertuples()],
                             "runs": [f"{r.n_reference} vs {r.n_baseline}" for r in agg.poi.itertuples()]})
         parts += [f"P({ref} > baseline) over the {len(agg.envs)} envs at {describe_condition(agg.base)}: per env the "

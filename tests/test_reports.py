@@ -13,7 +13,7 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from harness.provenance import GIT_COMMIT, GIT_DIRTY, current_commit
-from reports import metrics as M
+from reports import metrics
 from reports.data import ReportDataError, load_frame, load_human
 from reports.style import AGENT_COLORS, SPARE_COLORS, agent_color
 from tests.conftest import TINY, run_cli
@@ -126,7 +126,7 @@ def test_a_run_with_a_missing_episode_is_dropped_and_said_why(tmp_path, new_stor
 
 def test_study_and_trial_runs_are_not_training_runs_whether_tagged_ppmp_kind_or_the_old_kind(tmp_path, new_store):
     """Studies tagged their runs ``kind`` before ``ppmp.kind``: a store made then must read the same."""
-    from harness import names as N
+    from harness import names
     from harness.tracking import MlflowTracker
 
     uri = new_store(tmp_path / "mlflow.db")
@@ -135,9 +135,9 @@ def test_study_and_trial_runs_are_not_training_runs_whether_tagged_ppmp_kind_or_
     ids = {}
     # A trial run with the run tags (as a hand-made or older store might have), tagged the old and the new way,
     # and seed runs (training runs) tagged either way.
-    for name, kind_tags in (("old trial", {"kind": "trial"}), ("new trial", {N.KIND: N.KIND_TRIAL}),
+    for name, kind_tags in (("old trial", {"kind": "trial"}), ("new trial", {names.KIND: names.KIND_TRIAL}),
                             ("old study", {"kind": "study"}), ("old seed", {"kind": "seed"}),
-                            ("new seed", {N.KIND: N.KIND_SEED})):
+                            ("new seed", {names.KIND: names.KIND_SEED})):
         seed = str(len(ids))
         with tracker.run(name, tags={**run_tags, "seed": seed, **kind_tags}) as run:
             run.log_params({"episodes": 1})
@@ -145,9 +145,9 @@ def test_study_and_trial_runs_are_not_training_runs_whether_tagged_ppmp_kind_or_
         ids[name] = run.run_id
     loaded = load_frame(uri, "study", cache_dir=tmp_path)
     assert set(loaded.frame["run_id"]) == {ids["old seed"], ids["new seed"]}
-    assert N.run_kind({"kind": "trial"}) == N.run_kind({N.KIND: "trial"}) == "trial"
-    assert N.run_kind({N.KIND: "report", "kind": "trial"}) == "report"  # the new tag wins
-    assert N.run_kind(run_tags) == ""
+    assert names.run_kind({"kind": "trial"}) == names.run_kind({names.KIND: "trial"}) == "trial"
+    assert names.run_kind({names.KIND: "report", "kind": "trial"}) == "report"  # the new tag wins
+    assert names.run_kind(run_tags) == ""
 
 
 def test_unknown_experiment_is_a_one_line_error(grid):
@@ -158,34 +158,34 @@ def test_unknown_experiment_is_a_one_line_error(grid):
 # -- statistics: hand computations -------------------------------------------------------------------
 
 def test_iqm_is_the_mean_of_the_middle_half():
-    assert M.iqm([100, 1, 2, 3, 4, 5, 6, -50]) == pytest.approx((2 + 3 + 4 + 5) / 4)
-    assert M.iqm([4, 1, 3, 2]) == pytest.approx(2.5)  # drops 1 and 4
-    assert M.iqm([1, 2, 9]) == pytest.approx(4.0)  # 3 runs: 25% of 3 rounds down to 0 cut
+    assert metrics.iqm([100, 1, 2, 3, 4, 5, 6, -50]) == pytest.approx((2 + 3 + 4 + 5) / 4)
+    assert metrics.iqm([4, 1, 3, 2]) == pytest.approx(2.5)  # drops 1 and 4
+    assert metrics.iqm([1, 2, 9]) == pytest.approx(4.0)  # 3 runs: 25% of 3 rounds down to 0 cut
 
 
 def test_bootstrap_ci_equals_the_exact_resampling_distribution():
     # Two seeds: a resample of [0, 1] has mean 0, 0.5 or 1 with probability 1/4, 1/2, 1/4,
     # so the 2.5% and 97.5% quantiles are 0 and 1.
-    est = M.interval(np.array([0.0, 1.0]), reps=4000, rng=np.random.default_rng(1))
+    est = metrics.interval(np.array([0.0, 1.0]), reps=4000, rng=np.random.default_rng(1))
     assert (est.value, est.low, est.high, est.n) == (0.5, 0.0, 1.0, 2)
     # Stratified: strata [0, 1] and [10]; every resample keeps one run of the second stratum, so the
     # pooled IQM (= mean of 3) is (a + b + 10) / 3 with a, b drawn from {0, 1}: 10/3, 11/3 or 12/3.
-    est = M.interval([np.array([0.0, 1.0]), np.array([10.0])], reps=4000, rng=np.random.default_rng(2))
+    est = metrics.interval([np.array([0.0, 1.0]), np.array([10.0])], reps=4000, rng=np.random.default_rng(2))
     assert est.value == pytest.approx(11 / 3)
     assert (est.low, est.high) == (pytest.approx(10 / 3), pytest.approx(4.0))
 
 
 def test_stratified_resampling_never_moves_runs_between_strata():
     a, b = np.zeros(3), np.full(3, 10.0)
-    stratified = M.interval([a, b], reps=2000, rng=np.random.default_rng(0))
-    pooled = M.interval(np.concatenate([a, b]), reps=2000, rng=np.random.default_rng(0))
+    stratified = metrics.interval([a, b], reps=2000, rng=np.random.default_rng(0))
+    pooled = metrics.interval(np.concatenate([a, b]), reps=2000, rng=np.random.default_rng(0))
     assert (stratified.low, stratified.value, stratified.high) == (5.0, 5.0, 5.0)  # always 3 zeros, 3 tens
     assert pooled.width > 5.0
 
 
 def test_ci_shrinks_as_seeds_grow():
     rng = np.random.default_rng(42)
-    widths = [M.interval(rng.normal(0.0, 1.0, size=n), reps=4000, rng=np.random.default_rng(0)).width
+    widths = [metrics.interval(rng.normal(0.0, 1.0, size=n), reps=4000, rng=np.random.default_rng(0)).width
               for n in (4, 16, 64, 256)]
     assert widths == sorted(widths, reverse=True)
     assert widths[-1] < widths[0] / 4  # about 1/sqrt(n)
@@ -194,15 +194,15 @@ def test_ci_shrinks_as_seeds_grow():
 def test_probability_of_improvement_counts_pairs_with_ties_as_half():
     x, y = np.array([1.0, 2.0, 3.0]), np.array([2.0, 2.0, 0.0])
     # 1 beats only 0; 2 ties twice and beats 0; 3 beats all: (1 + 2 + 3) / 9
-    assert M.probability_of_improvement(x, y) == pytest.approx(6 / 9)
+    assert metrics.probability_of_improvement(x, y) == pytest.approx(6 / 9)
     # Over two tasks: the mean of the per-task probabilities (second task: a tie, 1/2).
-    assert M.probability_of_improvement([x, np.array([5.0])], [y, np.array([5.0])]) == pytest.approx(7 / 12)
-    est = M.poi_interval(x, y, reps=2000, rng=np.random.default_rng(0))
+    assert metrics.probability_of_improvement([x, np.array([5.0])], [y, np.array([5.0])]) == pytest.approx(7 / 12)
+    est = metrics.poi_interval(x, y, reps=2000, rng=np.random.default_rng(0))
     assert est.value == pytest.approx(6 / 9) and 0.0 <= est.low < est.value < est.high <= 1.0
-    separated = M.poi_interval(np.array([10.0, 11.0]), np.array([0.0, 1.0, 2.0]), reps=500)
+    separated = metrics.poi_interval(np.array([10.0, 11.0]), np.array([0.0, 1.0, 2.0]), reps=500)
     assert (separated.value, separated.low, separated.high) == (1.0, 1.0, 1.0)
     with pytest.raises(ValueError, match="tasks"):
-        M.probability_of_improvement([x, x], [y])
+        metrics.probability_of_improvement([x, x], [y])
 
 
 def test_run_summary_on_a_hand_made_run():
@@ -214,23 +214,23 @@ def test_run_summary_on_a_hand_made_run():
         "feedback_cumulative": 3 * episodes,
         "env_steps": 100 * episodes,
     })
-    s = M.summarize_run(run, threshold=-80.0)
+    s = metrics.summarize_run(run, threshold=-80.0)
     # Trapezoid over (5,-150) (10,-100) (15,-50) (20,0): mean height -75.
     assert s["eval_auc"] == pytest.approx(-75.0)
     assert s["final_eval_return"] == pytest.approx(0.0)  # last 10% = episodes 19, 20: only the eval at 20
     assert s["final_train_return"] == pytest.approx(np.mean([-10.0, 0.0]))
     assert (s["episodes_to_threshold"], s["env_steps_to_threshold"], s["feedback_to_threshold"]) == (15, 1500, 45)
     assert s["reached"] and s["threshold_signal"] == "eval"
-    never = M.summarize_run(run, threshold=50.0)
+    never = metrics.summarize_run(run, threshold=50.0)
     assert not never["reached"]
     assert (never["episodes_to_threshold"], never["feedback_to_threshold"]) == (20, 60)  # the whole budget
-    assert M.trailing_mean(np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), 5).tolist() == [1, 1.5, 2, 2.5, 3, 4]
+    assert metrics.trailing_mean(np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), 5).tolist() == [1, 1.5, 2, 2.5, 3, 4]
 
 
 def test_learning_curve_is_the_pointwise_iqm_of_the_runs():
     frame = pd.DataFrame([{"run_id": r, "episode": e, "v": base + e}
                           for r, base in zip("abcd", (0.0, 1.0, 2.0, 100.0), strict=True) for e in (1, 2, 3)])
-    cur = M.curve(frame, "v", reps=300)
+    cur = metrics.curve(frame, "v", reps=300)
     assert cur["episode"].tolist() == [1, 2, 3]
     assert cur["iqm"].tolist() == pytest.approx([1.5 + e for e in (1, 2, 3)])  # the 100-run is trimmed away
     assert (cur["ci_low"] <= cur["iqm"]).all() and (cur["iqm"] <= cur["ci_high"]).all()
@@ -405,3 +405,14 @@ def test_out_that_is_a_file_is_a_one_line_error(grid, tmp_path, capsys):
                                     "--out", str(target), "--no-log")
     assert status == 2 and "is a file" in err
     assert target.read_text() == "keep me"
+
+
+def test_one_run_a_side_prints_no_interval_that_looks_like_evidence():
+    """The bootstrap over one run resamples that run alone: P = 1.00 [1.00, 1.00] would read as certainty."""
+    from reports.summary import ONE_RUN, poi_markdown
+
+    poi = pd.DataFrame({"env": ["Pendulum-v1"] * 2, "teacher": ["oracle"] * 2, "error_rate": [0.0, 0.0],
+                        "baseline": ["ddpg", "dcoach"], "poi": [1.0, 0.8], "ci_low": [1.0, 0.6],
+                        "ci_high": [1.0, 1.0], "n_reference": [1, 5], "n_baseline": [1, 5]})
+    cells = poi_markdown(poi, "ppmp")["P(PPMP > baseline)"].tolist()
+    assert cells == [ONE_RUN, "0.80 [0.60, 1.00]"]
