@@ -116,11 +116,12 @@ dashboard: $(STAMP)
 # The results record (docs/guide/results.md): each part of studies/results-*.yaml runs (or resumes) into ./mlflow.db,
 # each cell joining docs/results/<part>/ as it finishes (--record: episodes.csv.gz, configs, provenance.json), then
 # the part's report (figures, summary.md) from that record; then the sensitivity study at the paper's 15,000 steps
-# into docs/results/sensitivity-paper-s5/, one report over every record in docs/results/all/, the claims table
-# docs/results/claims.md and the verdicts that changed against docs/results/earlier/ (the 3-seed record). About
-# 8 hours on 2 cores, 5 of them LunarLander's 500 episodes (dry runs: ppmp grid FILE --dry-run); RESULTS=results-pendulum-s10
-# runs one part.
-RESULTS ?= results-pendulum-s10 results-mountaincar-s10 results-lunarlander-500 results-lunarlander-errors-500
+# into docs/results/sensitivity-paper-s5/, one report over the analytic teachers' parts in docs/results/all/, the
+# claims table docs/results/claims.md (rules v1 and v2; the LunarLander of the authors' teacher and env beside
+# v3's) and the verdicts that changed against docs/results/earlier/. About 11 hours on 2 cores, 8 of them
+# LunarLander's 500 episodes (dry runs: ppmp grid FILE --dry-run); RESULTS=results-pendulum-s10 runs one part.
+ANALYTIC_PARTS ?= results-pendulum-s10 results-mountaincar-s10 results-lunarlander-500 results-lunarlander-errors-500
+RESULTS ?= $(ANALYTIC_PARTS) results-lunarlander-authors results-authors-teachers
 RESULTS_DIR ?= docs/results
 results: $(STAMP)
 	status=0; for p in $(RESULTS); do \
@@ -130,11 +131,14 @@ results: $(STAMP)
 	$(PPMP) study studies/sensitivity-paper-s5.yaml -j 2 --out $(RESULTS_DIR)/sensitivity-paper-s5 || status=$$?; \
 	$(MAKE) results-report || status=$$?; exit $$status
 
-# The combined report and the claims table again from the committed records (no training, no MLflow).
+# The combined report of the analytic teachers' parts (the authors' teacher parts have their own reports: pooling
+# them would mix two teachers in one curve) and the claims table, into claims.md, the README, the docs home page
+# and the results guide, again from the committed records (no training, no MLflow).
 results-report: $(STAMP)
 	@test -n "$(wildcard $(RESULTS_DIR)/results-*/episodes.csv.gz)" || { echo "make results-report: no records in $(RESULTS_DIR)/results-*/; run make results first" >&2; exit 2; }
-	$(PPMP) report $(foreach p,$(wildcard $(RESULTS_DIR)/results-*),--from $(p)) --out $(RESULTS_DIR)/all --formats png --no-cache
+	$(PPMP) report $(foreach p,$(ANALYTIC_PARTS),--from $(RESULTS_DIR)/$(p)) --out $(RESULTS_DIR)/all --formats png --no-cache
 	$(PY) -m studies.claims --records $(RESULTS_DIR) --out $(RESULTS_DIR)/claims.md \
+		--into README.md docs/index.md docs/guide/results.md \
 		$(if $(wildcard $(RESULTS_DIR)/earlier/claims-verdicts.csv),--compare $(RESULTS_DIR)/earlier/claims-verdicts.csv)
 
 # The docs site into site/ (mkdocs.yml; --strict: a broken link, anchor, include or API reference fails the

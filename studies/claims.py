@@ -34,6 +34,8 @@ the equivalence and consistency rules below were committed before the paper-scal
 from __future__ import annotations
 
 import argparse
+import gzip
+import json
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -46,7 +48,7 @@ import pandas as pd
 
 from reports import metrics as M
 from reports.normalization import read_table
-from reports.record import TABLE, Record, read_record
+from reports.record import CONFIGS, TABLE, Record, read_record
 from reports.style import agent_label
 from reports.verdicts import (
     BETTER,
@@ -478,11 +480,38 @@ def load(records: Path, parts: Sequence[Path] = ()) -> Records:
     return Records(with_training_measures(M.run_summaries(frame), frame), trials, figures, read, trials_file)
 
 
+def teachers_of(rec: Record) -> str:
+    """The teacher kinds of a record's runs, each with its expert (analytic, or the authors' network)."""
+    path = rec.path / CONFIGS
+    if path.is_file():
+        configs = json.loads(gzip.decompress(path.read_bytes()))
+        kinds = {(t.get("kind", "none"), t.get("expert") or "analytic") for t in
+                 ((c.get("teacher") or {}) for c in configs.values())}
+    else:  # a record from before the configs were kept: before the authors' expert existed too
+        kinds = {(kind, "analytic") for kind in set(rec.frame["teacher"])}
+    return ", ".join(kind if kind in ("none", "human") else f"{kind} ({expert})" for kind, expert in sorted(kinds))
+
+
+def grid_cells(part: str, studies: Path = Path(__file__).parent) -> str:
+    """How many cells the part's grid file (studies/<part>.yaml) has, or - without one."""
+    from harness.grid.spec import GridError, load_grid  # the grid spec (gymnasium, torch): only for this column
+
+    path = studies / f"{part}.yaml"
+    if not path.is_file():
+        return "-"
+    try:
+        return str(len(load_grid(path).cells))
+    except GridError:
+        return "-"
+
+
 def records_section(loaded: Records) -> str:
     """Markdown: each part the verdicts rest on, with its runs, seeds, episodes and the commits that made
     them; a warning when the parts' runs come from more than one commit."""
     lines = ["### The records behind the verdicts", "",
-             "| part | runs | seeds per cell | episodes | commits (runs) |", "|---|---|---|---|---|"]
+             "| part | envs | teachers (expert) | runs | of the grid's cells | seeds per cell | episodes "
+             "| commits (runs) |",
+             "|---|---|---|---|---|---|---|---|"]
     commits: set[str] = set()
     for rec in loaded.parts:
         runs = rec.frame.groupby("run_id").agg(episodes=("episode", "max"), agent=("agent", "first"),
@@ -495,12 +524,14 @@ def records_section(loaded: Records) -> str:
         by = ", ".join(f"`{c[:12]}` ({n})" for c, n in made.items()) or "not recorded"
         eps = f"{runs['episodes'].min()}" if runs["episodes"].nunique() == 1 else \
             f"{runs['episodes'].min()}-{runs['episodes'].max()}"
-        lines.append(f"| {rec.name} | {len(runs)} | {seeds} | {eps} | {by} |")
+        lines.append(f"| {rec.name} | {', '.join(sorted(set(runs['env'])))} | {teachers_of(rec)} | {len(runs)} | "
+                     f"{grid_cells(rec.name)} | {seeds} | {eps} | {by} |")
     if loaded.trials is not None and loaded.trials_file is not None:
         seed_cols = [c for c in loaded.trials.columns if c.startswith("seed_") and c[5:].isdigit()]
         done = int((loaded.trials["state"] == "COMPLETE").sum())
-        lines.append(f"| {loaded.trials_file.parent.name} (sensitivity study) | {done} of {len(loaded.trials)} "
-                     f"trials complete | {len(seed_cols)} | - | - |")
+        lines.append(f"| {loaded.trials_file.parent.name} (sensitivity study) | {SENSITIVITY_ENV} | oracle "
+                     f"(analytic) | {done} of {len(loaded.trials)} "
+                     f"trials complete | - | {len(seed_cols)} | - | - |")
     lines.append("")
     if len(commits) > 1:
         lines += [f"The records' runs come from {len(commits)} commits: a verdict that compares runs of two parts "
@@ -551,15 +582,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="judge these part folders (episodes.csv.gz, trials.csv) instead of every one under --records")
     ap.add_argument("--compare", type=Path, metavar=VERDICTS,
                     help=f"an earlier record's {VERDICTS}: claims.md gets a section of the verdicts that changed")
-    ap.add_argument("--readme", type=Path, metavar="README.md",
-                    help="also write the one-row-per-claim table between the README's claims markers")
+    ap.add_argument("--into", type=Path, nargs="+", default=(), metavar="FILE",
+                    help="also write the one-row-per-claim table between each file's claims markers (README.md)")
     args = ap.parse_args(argv)
     if args.compare is not None and not args.compare.is_file():
         ap.error(f"--compare {args.compare}: no such file; expected an earlier record's {VERDICTS}")
     from studies.claims_report import report  # it imports this module (the v1 rules)
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    text = report(args.records, args.out, args.reps, args.teacher_episodes, args.parts, args.compare, args.readme,
+    text = report(args.records, args.out, args.reps, args.teacher_episodes, args.parts, args.compare, args.into,
                   args.loo_reps)
     print(text)
     print(f"wrote {args.out} and {args.out.with_suffix('.csv')}", file=sys.stderr)

@@ -52,6 +52,8 @@ class Condition:
     """Claim 7's teacher kind: partial (the analytic partial oracle) or oracle (the authors' network)."""
     teacher: dict[str, np.ndarray]
     """The partial teacher's own returns per env (claim 7)."""
+    progress: str = ""
+    """Where a part of it is still being recorded: how many of its grid's cells are in ("10 of 25 cells")."""
 
 
 def experts_of(rec: Record) -> set[str]:
@@ -110,8 +112,11 @@ def conditions(records: Path, parts: Sequence[Record], teacher_episodes: int) ->
                              teacher))
     if lander:
         mine = [p for p in analytic if v1.LUNAR not in set(p.frame["env"])] + lander
+        done = sum(p.frame["run_id"].nunique() for p in lander)
+        total = sum(int(c) for c in (v1.grid_cells(p.name) for p in lander) if c.isdigit())
         out.append(Condition(AUTHORS, "the authors' teacher and LunarLander", tuple(mine), summaries_of(mine),
-                             "oracle", {v1.LUNAR: authors_teacher_returns(records)}))
+                             "oracle", {v1.LUNAR: authors_teacher_returns(records)},
+                             f"{done} of {total} cells" if done < total else ""))
     return out
 
 
@@ -171,10 +176,12 @@ def deciding(claim: v1.Claim, most: int = 3) -> str:
     return "; ".join(t.brief for t in order[:most]) or "-"
 
 
-def summary_table(rows: Sequence[dict], link: Callable[[int], str]) -> str:
-    """The one-row-per-claim table (claims.md and the README), between START and END."""
+def summary_table(rows: Sequence[dict], link: Callable[[int], str], progress: str = "") -> str:
+    """The one-row-per-claim table (claims.md and the README), between START and END; ``progress``: how much of
+    the authors' LunarLander part is in, while it is being recorded."""
     authors = any(r["authors"] is not None for r in rows)
-    head = ["#", "claim", "verdict"] + (["under the authors' teacher and LunarLander"] if authors else []) + \
+    title = "under the authors' teacher and LunarLander" + (f" (so far {progress})" if progress else "")
+    head = ["#", "claim", "verdict"] + ([title] if authors else []) + \
         ["rules v1", "why", "the deciding numbers (training return, IQM; P(A > B))", "leave one seed out"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for i, r in enumerate(rows, 1):
@@ -195,9 +202,9 @@ def tallies(rows: Sequence[dict]) -> str:
     return text + f" Rules v1 on the same records: {tally([r['v1'] for r in rows])}."
 
 
-def block(rows: Sequence[dict], link: Callable[[int], str], seeds: str) -> str:
-    return "\n".join([START, "", tallies(rows), f"Seeds: {seeds}.", "", summary_table(rows, link).rstrip(), "",
-                      END]) + "\n"
+def block(rows: Sequence[dict], link: Callable[[int], str], seeds: str, progress: str = "") -> str:
+    return "\n".join([START, "", tallies(rows), f"Seeds: {seeds}.", "", summary_table(rows, link, progress).rstrip(),
+                      "", END]) + "\n"
 
 
 def claim_page(i: int, results: dict[tuple[str, str, str], tuple[list[v1.Claim], list]], figure: str | None) -> str:
@@ -244,17 +251,19 @@ def authors_teachers_section(records: Path, analytic: Sequence[Record], others: 
     return "\n".join([*lines, ""]) + "\n"
 
 
-def write_readme(readme: Path, text: str) -> None:
-    """Replace the README's table between START and END with ``text`` (the block)."""
-    old = readme.read_text()
+def write_between_markers(target: Path, text: str) -> None:
+    """Replace what ``target`` holds between START and END with ``text`` (the block, markers included)."""
+    old = target.read_text()
     if START not in old or END not in old:
-        raise SystemExit(f"{readme}: no {START} ... {END} markers; expected the claims table between them")
+        raise SystemExit(f"claims: {target} has no {START} ... {END} markers; expected the claims table between them")
     head, rest = old.split(START, 1)
-    readme.write_text(head + text.rstrip("\n") + rest.split(END, 1)[1])
+    target.write_text(head + text.rstrip("\n") + rest.split(END, 1)[1])
 
 
 def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Sequence[Path] = (),
-           compare: Path | None = None, readme: Path | None = None, loo_reps: int = 500) -> str:
+           compare: Path | None = None, into: Sequence[Path] = (), loo_reps: int = 500) -> str:
+    """Judge the records, write claims.md, its pages and csv files, and the table into each of ``into``
+    (between its markers, links relative to it); returns claims.md's text."""
     loaded = v1.load(records, parts)
     conds = conditions(records, loaded.parts, teacher_episodes)
     if not conds:
@@ -280,11 +289,12 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
     rel = {k: os.path.relpath(v, pages) for k, v in loaded.figures.items()}
     for i, row in enumerate(main_rows, 1):
         (pages / f"claim-{i}.md").write_text(claim_page(i, results, rel.get(row.figure)))
-    text = ["# The paper's claims against the record", "", block(rows, lambda i: f"{PAGES}/claim-{i}.md", seeds),
-            what_the_columns_judge(authors is not None, len(set(first.summaries["seed"]))), "",
-            v1.records_section(loaded)]
     _, _, others = split(loaded.parts)
-    text.append(authors_teachers_section(records, [p for p in first.parts], others, reps))
+    progress = authors.progress if authors else ""
+    text = ["# The paper's claims against the record",
+            block(rows, lambda i: f"{PAGES}/claim-{i}.md", seeds, progress),
+            what_the_columns_judge(authors is not None, len(set(first.summaries["seed"]))),
+            v1.records_section(loaded), authors_teachers_section(records, first.parts, others, reps)]
     verdicts = pd.DataFrame([{"claim": c.claim, "measure": m, "rules": r, "records": cond, "verdict": c.verdict}
                              for (r, cond, m), (claims_, _) in results.items() for c in claims_])
     if compare is not None:  # an earlier record's v1 verdicts (files made before v2 have no rules column)
@@ -293,15 +303,15 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
         if "rules" in before:
             before = before[(before["rules"] == "v1") & (before["records"] == first.title)]
         text.append(v1.changed_section(before, now, str(compare.parent)))
-    out.write_text("\n".join(t for t in text if t))
+    out.write_text("\n\n".join(t.strip("\n") for t in text if t.strip()) + "\n")
     verdicts.to_csv(out.with_name(v1.VERDICTS), index=False)
     pd.DataFrame([{**asdict(c), "rules": r, "records": cond, "measure": m,
                    "outcome": v1.v1_outcome(c) if r == "v1" else c.outcome}
                   for (r, cond, m), (_, comps) in results.items() for c in comps]).to_csv(out.with_suffix(".csv"),
                                                                                          index=False)
-    if readme is not None:
-        base = os.path.relpath(pages, readme.parent)
-        write_readme(readme, block(rows, lambda i: f"{base}/claim-{i}.md", seeds))
+    for target in into:
+        base = os.path.relpath(pages, target.parent)
+        write_between_markers(target, block(rows, lambda i, base=base: f"{base}/claim-{i}.md", seeds, progress))
     return out.read_text()
 
 

@@ -158,7 +158,8 @@ def test_claims_of_chosen_parts_name_their_records_and_compare_with_an_earlier_t
     args = ["--records", str(tmp_path), "--parts", str(part), "--out", str(out), "--reps", "200"]
     assert main(args) == 0
     text = out.read_text()
-    assert "| results-mountaincar | 24 | 3 | 30 | `e807c4a4a206` (24) |" in text
+    assert ("| results-mountaincar | MountainCarContinuous-v0 | none, oracle (analytic) | 24 | 24 | 3 | 30 | "
+            "`e807c4a4a206` (24) |") in text
     assert "come from" not in text  # one commit: no warning
     verdicts = pd.read_csv(tmp_path / VERDICTS)
     assert len(verdicts) == 32 and set(verdicts["measure"]) == {"training return", "greedy eval: the actor alone"}

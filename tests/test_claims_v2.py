@@ -4,6 +4,7 @@ by construction, and the generated claims table that the README carries."""
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -141,14 +142,15 @@ def test_the_tally_counts_each_verdict():
     assert tally([HOLDS, HOLDS, PART, NOT_HOLD]) == "2 hold, 1 holds in part, 1 does not hold"
 
 
-def test_the_readme_carries_the_generated_claims_table():
-    """make results-report writes the one-row-per-claim table into claims.md and the README; the two must not
-    drift apart (links differ only by where each file sits)."""
+@pytest.mark.parametrize("where", ["README.md", "docs/index.md", "docs/guide/results.md"])
+def test_the_generated_claims_table_is_the_same_everywhere_a_reader_meets_it(where):
+    """make results-report writes the one-row-per-claim table into claims.md, the README, the docs home page and
+    the results guide; they must not drift apart (links differ only by where each file sits)."""
     def table(text: str) -> str:
         assert START in text and END in text
-        return text.split(START, 1)[1].split(END, 1)[0].replace("docs/results/claims/", "claims/")
+        return re.sub(r"\(([./a-z]*/)?claims/claim-", "(claims/claim-", text.split(START, 1)[1].split(END, 1)[0])
 
-    readme, claims = (ROOT / "README.md").read_text(), (ROOT / "docs" / "results" / "claims.md").read_text()
-    assert table(readme) == table(claims)
+    claims = (ROOT / "docs" / "results" / "claims.md").read_text()
+    assert table((ROOT / where).read_text()) == table(claims)
     rows = [line for line in table(claims).splitlines() if line.startswith("| ") and line[2].isdigit()]
     assert len(rows) == 8  # one row per claim
