@@ -575,8 +575,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--records", type=Path, default=Path("docs/results"))
     ap.add_argument("--out", type=Path, default=Path("docs/results/claims.md"))
     ap.add_argument("--reps", type=int, default=2000)
-    ap.add_argument("--loo-reps", type=int, default=500,
-                    help="bootstrap replicates of each leave-one-seed-out verdict (firmness)")
     ap.add_argument("--teacher-episodes", type=int, default=10)
     ap.add_argument("--parts", type=Path, nargs="+", default=(), metavar="DIR",
                     help="judge these part folders (episodes.csv.gz, trials.csv) instead of every one under --records")
@@ -590,8 +588,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from studies.claims_report import report  # it imports this module (the v1 rules)
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    text = report(args.records, args.out, args.reps, args.teacher_episodes, args.parts, args.compare, args.into,
-                  args.loo_reps)
+    text = report(args.records, args.out, args.reps, args.teacher_episodes, args.parts, args.compare, args.into)
     print(text)
     print(f"wrote {args.out} and {args.out.with_suffix('.csv')}", file=sys.stderr)
     return 0

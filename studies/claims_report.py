@@ -136,17 +136,43 @@ def judge(cond: Condition, trials: pd.DataFrame | None, reps: int, measure: v1.M
     return rows, comps
 
 
-def firmness(cond: Condition, trials: pd.DataFrame | None, reps: int, verdicts: Sequence[str]) -> list[tuple[int, int]]:
-    """Per claim: how many leave-one-seed-out records keep its v2 training-return verdict, of how many (G4)."""
+@dataclass(frozen=True)
+class Firmness:
+    """How one v2 verdict fares when one seed is left out of every part (G4)."""
+
+    kept: int
+    of: int
+    flips: tuple[tuple[int, str], ...]
+    """(the seed left out, the verdict without it) where it changes."""
+
+
+def firmness(cond: Condition, trials: pd.DataFrame | None, reps: int, verdicts: Sequence[str]) -> list[Firmness]:
+    """Per claim: which leave-one-seed-out records keep its v2 training-return verdict (G4)."""
     seeds = sorted(int(s) for s in set(cond.summaries["seed"]))
-    kept = [0] * len(verdicts)
+    flips: list[list[tuple[int, str]]] = [[] for _ in verdicts]
     for seed in seeds:
         rest = cond.summaries[cond.summaries["seed"] != seed]
         fewer = None if trials is None else trials.drop(columns=[f"seed_{seed}"], errors="ignore")
         rows, _ = judge(cond, fewer, reps, v1.TRAIN, v2.CLAIMS, rest)
         for i, row in enumerate(rows):
-            kept[i] += row.verdict == verdicts[i]
-    return [(k, len(seeds)) for k in kept]
+            if row.verdict != verdicts[i]:
+                flips[i].append((seed, row.verdict))
+    return [Firmness(len(seeds) - len(f), len(seeds), tuple(f)) for f in flips]
+
+
+def firmness_section(rows: Sequence[dict], reps: int) -> str:
+    """What leaving one seed out does to each v2 verdict: the seeds that change it, and to what."""
+    lines = ["### How firm each verdict is", "",
+             "Each v2 verdict (training return, analytic teachers) recomputed with one seed left out of every part "
+             f"that has it (the bootstrap at {reps} replicates each):", ""]
+    for i, r in enumerate(rows, 1):
+        f = r["firm"]
+        if not f.flips:
+            lines.append(f"- Claim {i}, {r['v2']}: every one of the {f.of} records keeps it.")
+        else:
+            said = "; ".join(f"without seed {seed}: {verdict}" for seed, verdict in f.flips)
+            lines.append(f"- Claim {i}, {r['v2']}: {f.kept} of {f.of} keep it ({said}).")
+    return "\n".join(lines) + "\n"
 
 
 def why(claim: v1.Claim) -> str:
@@ -188,8 +214,7 @@ def summary_table(rows: Sequence[dict], link: Callable[[int], str], progress: st
         cells = [str(i), f"[{r['claim']}]({link(i)})", f"**{r['v2']}**"]
         if authors:
             cells.append(f"**{r['authors']}**" if r["authors"] else "-")
-        kept, of = r["firm"]
-        cells += [r["v1"], r["why"], r["numbers"], f"{kept}/{of} keep it"]
+        cells += [r["v1"], r["why"], r["numbers"], f"{r['firm'].kept}/{r['firm'].of} keep it"]
         lines.append("| " + " | ".join(c.replace("|", "/") for c in cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -261,7 +286,7 @@ def write_between_markers(target: Path, text: str) -> None:
 
 
 def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Sequence[Path] = (),
-           compare: Path | None = None, into: Sequence[Path] = (), loo_reps: int = 500) -> str:
+           compare: Path | None = None, into: Sequence[Path] = ()) -> str:
     """Judge the records, write claims.md, its pages and csv files, and the table into each of ``into``
     (between its markers, links relative to it); returns claims.md's text."""
     loaded = v1.load(records, parts)
@@ -279,7 +304,8 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
     main_rows = results[("v2", first.title, v1.TRAIN.name)][0]
     v1_rows = results[("v1", first.title, v1.TRAIN.name)][0]
     authors_rows = results[("v2", authors.title, v1.TRAIN.name)][0] if authors else None
-    firm = firmness(first, trials, loo_reps, [r.verdict for r in main_rows])
+    # the same replicates as the verdicts: a flip must come from the seed left out, not from the bootstrap
+    firm = firmness(first, trials, reps, [r.verdict for r in main_rows])
     rows = [{"claim": r.claim, "v2": r.verdict, "v1": old.verdict, "why": why(r), "numbers": deciding(r),
              "firm": f, "authors": authors_rows[i].verdict if authors_rows else None}
             for i, (r, old, f) in enumerate(zip(main_rows, v1_rows, firm, strict=True))]
@@ -294,7 +320,8 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
     text = ["# The paper's claims against the record",
             block(rows, lambda i: f"{PAGES}/claim-{i}.md", seeds, progress),
             what_the_columns_judge(authors is not None, len(set(first.summaries["seed"]))),
-            v1.records_section(loaded), authors_teachers_section(records, first.parts, others, reps)]
+            firmness_section(rows, reps), v1.records_section(loaded),
+            authors_teachers_section(records, first.parts, others, reps)]
     verdicts = pd.DataFrame([{"claim": c.claim, "measure": m, "rules": r, "records": cond, "verdict": c.verdict}
                              for (r, cond, m), (claims_, _) in results.items() for c in claims_])
     if compare is not None:  # an earlier record's v1 verdicts (files made before v2 have no rules column)
