@@ -106,7 +106,7 @@ class Comparison:
         poi, low, high = self.poi, self.poi_low, self.poi_high
         if self.lower_is_better:
             poi, low, high = 1 - poi, 1 - high, 1 - low
-        rank = f", rank test p = {self.rank_p:.3f}" if self.small and math.isfinite(self.rank_p) else ""
+        rank = f", rank test p = {self.rank_p:.2g}" if self.small and math.isfinite(self.rank_p) else ""
         return (f"{short}{self.task}: {fmt(self.a_iqm)} [{fmt(self.a_low)}, {fmt(self.a_high)}] vs "
                 f"{fmt(self.b_iqm)} [{fmt(self.b_low)}, {fmt(self.b_high)}], {p} = {poi:.2f} [{low:.2f}, "
                 f"{high:.2f}]{rank}, n = {self.n_a}/{self.n_b}")

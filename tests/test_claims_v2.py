@@ -59,7 +59,7 @@ def test_few_runs_a_side_need_the_exact_rank_test_where_the_bootstrap_collapses(
     assert five.outcome == BETTER and five.rank_p == pytest.approx(1 / 252)
     worse = compare_values(np.arange(1.0, 6), np.arange(10.0, 15), env=PEND, a="x", b="y", metric="m")
     assert worse.outcome == "worse" and worse.rank_p > 0.99 and worse.rank_p_worse == pytest.approx(1 / 252)
-    assert "rank test p = 0.050" in three.text("Pendulum")
+    assert "rank test p = 0.05," in three.text("Pendulum")
     many = compare_values(np.arange(10.0, 16), np.arange(1.0, 7), env=PEND, a="x", b="y", metric="m")
     assert many.outcome == BETTER and "rank test" not in many.text("Pendulum")  # n > 5: the bootstrap decides
 
