@@ -137,7 +137,7 @@ results: $(STAMP)
 results-report: $(STAMP)
 	@test -n "$(wildcard $(RESULTS_DIR)/results-*/episodes.csv.gz)" || { echo "make results-report: no records in $(RESULTS_DIR)/results-*/; run make results first" >&2; exit 2; }
 	$(PPMP) report $(foreach p,$(ANALYTIC_PARTS),--from $(RESULTS_DIR)/$(p)) --out $(RESULTS_DIR)/all --formats png --no-cache
-	$(PY) -m studies.claims --records $(RESULTS_DIR) --out $(RESULTS_DIR)/claims.md \
+	$(PY) -m studies.claims_report --records $(RESULTS_DIR) --out $(RESULTS_DIR)/claims.md \
 		--into README.md docs/index.md docs/guide/results.md \
 		$(if $(wildcard $(RESULTS_DIR)/earlier/claims-verdicts.csv),--compare $(RESULTS_DIR)/earlier/claims-verdicts.csv)
 

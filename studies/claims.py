@@ -1,6 +1,7 @@
 """The paper's claims, one by one, checked against committed results records (docs/guide/results.md).
 
-    python -m studies.claims [--records docs/results] [--out docs/results/claims.md]
+The table itself is written by studies/claims_report.py (``python -m studies.claims_report``), which judges
+the records by these rules (v1) and by studies/claims_v2.py's (v2).
 
 Reads every record under ``--records`` (``reports.record``: the folders ``ppmp report --record``
 writes) and the sensitivity study's trials.csv, and writes a Markdown table, one row per claim:
@@ -33,11 +34,9 @@ the equivalence and consistency rules below were committed before the paper-scal
 
 from __future__ import annotations
 
-import argparse
 import gzip
 import json
 import math
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -568,31 +567,3 @@ def changed_section(before: pd.DataFrame, after: pd.DataFrame, before_name: str)
     lines += ["| claim | measure | before | now |", "|---|---|---|---|"]
     lines += [f"| {claim} | {measure} | {was} | **{now}** |" for claim, measure, was, now in rows]
     return "\n".join([*lines, ""])
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--records", type=Path, default=Path("docs/results"))
-    ap.add_argument("--out", type=Path, default=Path("docs/results/claims.md"))
-    ap.add_argument("--reps", type=int, default=2000)
-    ap.add_argument("--teacher-episodes", type=int, default=10)
-    ap.add_argument("--parts", type=Path, nargs="+", default=(), metavar="DIR",
-                    help="judge these part folders (episodes.csv.gz, trials.csv) instead of every one under --records")
-    ap.add_argument("--compare", type=Path, metavar=VERDICTS,
-                    help=f"an earlier record's {VERDICTS}: claims.md gets a section of the verdicts that changed")
-    ap.add_argument("--into", type=Path, nargs="+", default=(), metavar="FILE",
-                    help="also write the one-row-per-claim table between each file's claims markers (README.md)")
-    args = ap.parse_args(argv)
-    if args.compare is not None and not args.compare.is_file():
-        ap.error(f"--compare {args.compare}: no such file; expected an earlier record's {VERDICTS}")
-    from studies.claims_report import report  # it imports this module (the v1 rules)
-
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    text = report(args.records, args.out, args.reps, args.teacher_episodes, args.parts, args.compare, args.into)
-    print(text)
-    print(f"wrote {args.out} and {args.out.with_suffix('.csv')}", file=sys.stderr)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

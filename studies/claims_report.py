@@ -1,7 +1,7 @@
 """The claims table from the committed records: claims.md (one row per claim), a page per claim with every test,
 the README's table between its markers, and the csv files beside them.
 
-    python -m studies.claims [--records docs/results] [--out docs/results/claims.md] [--readme README.md]
+    python -m studies.claims_report [--records docs/results] [--out docs/results/claims.md] [--into README.md ...]
 
 Each claim is judged by rules v1 (studies/claims.py, as registered) and rules v2 (studies/claims_v2.py,
 studies/rules-v2.md), on the training return (the paper's measure) and on the greedy deployed policy, and on
@@ -13,9 +13,11 @@ rule. Firmness (G4): each v2 verdict recomputed on every leave-one-seed-out reco
 
 from __future__ import annotations
 
+import argparse
 import gzip
 import json
 import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -337,9 +339,13 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
                   for (r, cond, m), (_, comps) in results.items() for c in comps]).to_csv(out.with_suffix(".csv"),
                                                                                          index=False)
     for target in into:
-        base = os.path.relpath(pages, target.parent)
-        write_between_markers(target, block(rows, lambda i, base=base: f"{base}/claim-{i}.md", seeds, progress))
+        write_between_markers(target, block(rows, page_links(os.path.relpath(pages, target.parent)), seeds, progress))
     return out.read_text()
+
+
+def page_links(base: str) -> Callable[[int], str]:
+    """Claim i's page, as a link from a file whose path to the pages folder is ``base``."""
+    return lambda i: f"{base}/claim-{i}.md"
 
 
 def seed_note(summaries: pd.DataFrame) -> str:
@@ -360,3 +366,28 @@ def what_the_columns_judge(authors: bool, seeds: int) -> str:
                    f"out*: how many of the {seeds} records with one seed removed keep the v2 verdict. Each claim's "
                    "page has every test, the greedy deployed policy's verdicts and both rule versions.")
 
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--records", type=Path, default=Path("docs/results"))
+    ap.add_argument("--out", type=Path, default=Path("docs/results/claims.md"))
+    ap.add_argument("--reps", type=int, default=2000)
+    ap.add_argument("--teacher-episodes", type=int, default=10)
+    ap.add_argument("--parts", type=Path, nargs="+", default=(), metavar="DIR",
+                    help="judge these part folders (episodes.csv.gz, trials.csv) instead of every one under --records")
+    ap.add_argument("--compare", type=Path, metavar=v1.VERDICTS,
+                    help=f"an earlier record's {v1.VERDICTS}: claims.md gets a section of the verdicts that changed")
+    ap.add_argument("--into", type=Path, nargs="+", default=(), metavar="FILE",
+                    help="also write the one-row-per-claim table between each file's claims markers (README.md)")
+    args = ap.parse_args(argv)
+    if args.compare is not None and not args.compare.is_file():
+        ap.error(f"--compare {args.compare}: no such file; expected an earlier record's {v1.VERDICTS}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    text = report(args.records, args.out, args.reps, args.teacher_episodes, args.parts, args.compare, args.into)
+    print(text)
+    print(f"wrote {args.out} and {args.out.with_suffix('.csv')}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

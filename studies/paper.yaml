@@ -25,6 +25,8 @@
 #                                        participants, Pendulum only; `ppmp agents` lists them)
 #     env_kwargs                         keyword arguments of gymnasium.make (better given per env)
 #   error_model                        vector (negate h, the reference code) or per_dim (default vector)
+#   expert                             the oracle's expert: analytic (default) or authors (the authors'
+#                                      trained networks, harness/teachers/authors.py)
 #   overrides                          per agent name: agent config fields (see `ppmp agents`), e.g.
 #                                        ppmp: {n_q: 2000}
 #                                      and under an env id, fields for that env's cells (over the agent's):

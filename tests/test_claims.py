@@ -151,7 +151,8 @@ def test_verdicts_that_changed_are_listed_and_the_greedy_measures_count_as_one()
 def test_claims_of_chosen_parts_name_their_records_and_compare_with_an_earlier_table(tmp_path, capsys):
     """A committed record part (real episodes.csv.gz and provenance), judged alone, then against its own
     verdicts with one of them changed by hand."""
-    from studies.claims import VERDICTS, main
+    from studies.claims import VERDICTS
+    from studies.claims_report import main
 
     part = ROOT / "docs" / "results" / "earlier" / "results-mountaincar"
     out = tmp_path / "claims.md"

@@ -42,7 +42,8 @@ def runs(agent: str, env: str, values: list[float], error_rate: float = 0.0, tea
     return [{"agent": agent, "env": env, "teacher": teacher, "error_rate": error_rate if teacher != "none" else 0.0,
              "seed": i, "train_auc": v, "final_train_return": v, "total_feedback": 100.0 + i,
              "train_reached": math.isfinite(f), "train_episodes_to_threshold": f if math.isfinite(f) else budget,
-             "threshold": -300.0, "budget_episodes": budget} for i, (v, f) in enumerate(zip(values, first))]
+             "threshold": -300.0, "budget_episodes": budget}
+            for i, (v, f) in enumerate(zip(values, first, strict=True))]
 
 
 def inputs(*parts: list[dict], teacher: dict | None = None, kind: str = "partial") -> ClaimInputs:

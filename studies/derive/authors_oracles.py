@@ -21,6 +21,7 @@ import hashlib
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +58,7 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def convert(tf, folder: Path, rng: np.random.Generator) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+def convert(tf: Any, folder: Path, rng: np.random.Generator) -> tuple[dict[str, Any], np.ndarray, np.ndarray]:
     """One SavedModel -> (weights, fixture states, TensorFlow's predict of them)."""
     graph = tf.Graph()
     with graph.as_default():
@@ -65,7 +66,7 @@ def convert(tf, folder: Path, rng: np.random.Generator) -> tuple[dict[str, np.nd
         tf.compat.v1.saved_model.loader.load(sess, ["serve"], str(folder))
         if sess.run("is_training:0"):
             raise SystemExit(f"{folder}: is_training is set; batch normalisation would use batch statistics")
-        weights: dict[str, np.ndarray] = {}
+        weights: dict[str, Any] = {}
         for key, scope in LAYERS:
             names = ("W", "b") if key.startswith(("fc", "out")) else ("gamma", "beta", "moving_mean",
                                                                        "moving_variance")
@@ -73,7 +74,7 @@ def convert(tf, folder: Path, rng: np.random.Generator) -> tuple[dict[str, np.nd
                 weights[f"{key}.{name}"] = sess.run(f"{scope}/{name}:0")
         for key in ("bn0", "bn1"):
             scope = dict(LAYERS)[key]
-            weights[f"{key}.epsilon"] = np.float32(sess.run(f"{scope}/batchnorm/add/y:0"))
+            weights[f"{key}.epsilon"] = np.asarray(sess.run(f"{scope}/batchnorm/add/y:0"), np.float32)
         weights["bound"] = sess.run("Mul/y:0")
         weights["clip_low"] = sess.run("clip_by_value/y:0")
         weights["clip_high"] = sess.run("clip_by_value/Minimum/y:0")
@@ -84,7 +85,7 @@ def convert(tf, folder: Path, rng: np.random.Generator) -> tuple[dict[str, np.nd
         sess.close()
     k = heads.shape[1] // ACT_DIM[folder.name]
     predict = np.array(np.hsplit(heads, k)).mean(0)  # Oracle.predict: the mean over the k heads
-    weights["heads"] = np.int64(k)
+    weights["heads"] = np.asarray(k, np.int64)
     return weights, states, predict
 
 
@@ -93,12 +94,12 @@ def main() -> None:
     parser.add_argument("--source", type=Path, required=True, help="a checkout of janscholten/ppmp")
     parser.add_argument("--commit", required=True, help="the checkout's commit (40 hex digits)")
     args = parser.parse_args()
-    import tensorflow as tf  # only this script needs TensorFlow, in its own venv
+    import tensorflow as tf  # type: ignore[import-untyped]  # only this script needs TensorFlow, in its venv
 
     tf.compat.v1.disable_eager_execution()
     OUT.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(20190101)
-    fixture: dict[str, np.ndarray] = {}
+    fixture: dict[str, Any] = {}
     manifest: dict[str, object] = {"source": f"https://github.com/{REPO}", "commit": args.commit,
                                    "license": "MIT, Copyright (c) 2019 Jan Scholten (LICENSE beside this file)",
                                    "tensorflow": tf.__version__, "envs": {}}
