@@ -27,7 +27,7 @@ from agents.base import Agent
 from agents.compute import Compute
 from agents.dcoach import AUTHORS_DCOACH, DCOACH
 from agents.ddpg import DDPG
-from agents.plugins import EntryPoints, import_named
+from agents.plugins import EntryPoints, did_you_mean, import_named, lookup
 from agents.ppmp import PPMP
 
 log = logging.getLogger(__name__)
@@ -136,15 +136,10 @@ def agent_names() -> list[str]:
 
 
 def get_entry(name: str) -> AgentEntry:
-    if name in REGISTRY:
-        return REGISTRY[name]
-    if isinstance(name, str) and ":" in name:
-        return _from_module(name)
-    load_plugins()
-    if name in REGISTRY:
-        return REGISTRY[name]
-    raise UnknownAgentError(PLUGINS.failures.get(name) or f"unknown agent {name!r}; expected one of: "
-                            f"{', '.join(REGISTRY)} (or module:Class, or a plugin's entry point)")
+    """The registered (or plugin, or ``module:Class``) agent ``name``; UnknownAgentError (one line) if none."""
+    return lookup(name, REGISTRY, _from_module, PLUGINS, lambda: (
+        f"unknown agent {name!r}{did_you_mean(name, REGISTRY)}; expected one of: {', '.join(REGISTRY)} "
+        "(or module:Class, or a plugin's entry point)"), UnknownAgentError)
 
 
 def resolve_config(name: str, overrides: dict[str, Any] | None = None) -> Any:
@@ -155,7 +150,7 @@ def resolve_config(name: str, overrides: dict[str, Any] | None = None) -> Any:
     known = config_fields(config_cls)
     unknown = sorted(set(values) - set(known))
     if unknown:
-        raise ValueError(f"unknown {name} config field(s) {', '.join(unknown)}; "
+        raise ValueError(f"unknown {name} config field(s) {', '.join(unknown)}{did_you_mean(unknown[0], known)}; "
                          f"expected some of: {', '.join(known)}")
     cleaned = {}
     for key, value in values.items():

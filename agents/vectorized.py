@@ -229,8 +229,8 @@ _BATCHED_UPDATES = (ActorCriticAgent.update, PPMP.update)
 def batchable(agent: object) -> TypeGuard[ActorCriticAgent]:
     """Whether ``BatchedActorCritic`` can batch this agent's updates: an actor-critic agent that learns as
     DDPG or PPMP do. Seeds of any other cell in lockstep update one by one, the same maths: ``actor_bc``'s,
-    and a subclass's with an ``update`` of its own (TD3's twin critics, say), which the batch would replace
-    by DDPG's without a word (``ppmp check-agent``'s lockstep check found it)."""
+    and a subclass's with an ``update`` of its own (TD3's twin critics, say), which the batch would otherwise
+    replace by DDPG's without a word (``ppmp check-agent``'s lockstep check holds every agent to this)."""
     return (isinstance(agent, ActorCriticAgent) and agent.behaviour_cloning()[0] == 0
             and type(agent).update in _BATCHED_UPDATES)
 

@@ -99,18 +99,18 @@ class RunConfig:
         agent = d.pop("agent")
         name = agent.pop("name")
         ev = d.pop("eval")
-        known = {f.name for f in dataclasses.fields(cls)} - _WRITTEN_ABOVE
+        known = {f.name for f in dataclasses.fields(cls)} - _RESHAPED_FIELDS
         return cls(env_id=d.pop("env"), agent=name, seed=d.pop("seed"), episodes=d.pop("episodes"),
                    teacher=TeacherConfig(**d.pop("teacher")), agent_overrides=agent,
                    eval_every=ev["every"], eval_episodes=ev["episodes"],
                    **{k: v for k, v in d.items() if k in known})
 
-    def resolve(self, here: bool = True) -> ResolvedRun:
+    def resolve(self, check_machine: bool = True) -> ResolvedRun:
         """Check every value and fill in every default, once: what the loop, tracker and grid read.
 
         Raises ConfigError with a one-line reason (and the setting's ``path``) for any bad value.
-        ``here``: also check that this machine computes on ``device`` in ``precision`` (a cell key or
-        the resolved settings of a cuda cell can be had on a CPU machine).
+        ``check_machine``: also check that this machine computes on ``device`` in ``precision`` (False: a
+        cell key or the resolved settings of a cuda cell can be had on a CPU machine).
         """
         from agents.compute import check  # startup time (above)
         from agents.registry import BUILT_IN, get_entry, resolve_config
@@ -140,7 +140,7 @@ class RunConfig:
                 self.teacher.validate(self.env_id)
             teacher = self._teacher(cls, preset).resolve(self.env_id, cls.assumes_resolution)
             teacher_from = teacher_source(teacher.kind)
-            if here:
+            if check_machine:
                 check(self.compute(), self.agent, cls.devices, cls.precisions)
         except ConfigError:
             raise
@@ -156,7 +156,7 @@ class RunConfig:
         }
         # Every other field as it is, so a new one reaches the params and (unless metadata says not) cell_key.
         data.update({f.name: copy.deepcopy(getattr(self, f.name)) for f in dataclasses.fields(RunConfig)
-                     if f.name not in _WRITTEN_ABOVE})
+                     if f.name not in _RESHAPED_FIELDS})
         if entry.source != BUILT_IN:  # a plugin's version (or module) is part of what the cell is
             data["agent_source"] = entry.source
         if teacher_from is not None:  # likewise for a plugin teacher
@@ -188,11 +188,11 @@ class RunConfig:
 
     def resolved_settings(self) -> dict[str, Any]:
         """The fully resolved configuration (every default filled in) as plain data."""
-        return self.resolve(here=False).as_dict()
+        return self.resolve(check_machine=False).as_dict()
 
     def cell_key(self) -> str:
         """The hash of the resolved config, without fields at their ``implicit`` value (see below)."""
-        return self.resolve(here=False).key
+        return self.resolve(check_machine=False).key
 
 
 @dataclass(frozen=True)
@@ -216,9 +216,10 @@ class ResolvedRun:
         return copy.deepcopy(self.data)
 
 
-#: The RunConfig fields that ``resolve`` writes into the resolved settings in their own shape (above).
-_WRITTEN_ABOVE = frozenset({"env_id", "agent", "teacher", "agent_overrides", "seed", "episodes", "eval_every",
-                            "eval_episodes"})
+#: The RunConfig fields that ``resolve`` writes into the resolved settings in a shape of their own (``env``,
+#: ``agent.name``, ``eval.every``, ...); every other field goes in as it is.
+_RESHAPED_FIELDS = frozenset({"env_id", "agent", "teacher", "agent_overrides", "seed", "episodes", "eval_every",
+                              "eval_episodes"})
 
 
 def _check_ranges(config: RunConfig) -> None:

@@ -16,6 +16,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from harness.fields import did_you_mean
+
 #: The paper's tasks under their current gymnasium ids (Pendulum-v0, LunarLanderContinuous-v2 are gone).
 PAPER_ENVS: tuple[str, ...] = ("Pendulum-v1", "MountainCarContinuous-v0", "LunarLanderContinuous-v3")
 #: The authors' LunarLander (gym before 0.10.6: another height scaling; harness/authors_lander.py).
@@ -67,7 +69,8 @@ def _action_space_problem(env_id: str, kwargs_json: str = "{}") -> str | None:
     except EnvError as exc:
         return str(exc)
     if name not in gym.registry:
-        where = f" (module {split_env_id(env_id)[0]!r} did not register it)" if name != env_id else ""
+        where = f" (module {split_env_id(env_id)[0]!r} did not register it)" if name != env_id else \
+            did_you_mean(name, gym.registry, cutoff=0.75)  # gymnasium registers a hundred ids: close ones only
         return f"unknown env {name!r}{where}; {_SUPPORTED}"
     kwargs = json.loads(kwargs_json)
     try:

@@ -21,9 +21,10 @@ from itertools import pairwise
 from typing import Any
 
 
-def did_you_mean(word: str, choices) -> str:
-    """``" (did you mean X?)"`` for the closest of ``choices`` to a mistyped ``word`` (difflib), else ``""``."""
-    close = difflib.get_close_matches(word, list(choices), n=1)
+def did_you_mean(word: str, choices, cutoff: float = 0.6) -> str:
+    """``" (did you mean X?)"`` for the closest of ``choices`` to a mistyped ``word`` (difflib), else ``""``;
+    ``cutoff``: how alike they must be (difflib's ratio, 0-1), higher where the choices are many."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=cutoff)
     return f" (did you mean {close[0]}?)" if close else ""
 
 

@@ -23,7 +23,7 @@ import numpy as np
 import yaml
 
 from agents import Agent, Transition, make_agent
-from harness import names as N
+from harness import names
 from harness.checkpoint import save_checkpoint
 from harness.config import ResolvedRun, flatten
 from harness.envs import make_env
@@ -72,20 +72,20 @@ class EpisodeRecord:
 
     def metrics(self) -> dict[str, float]:
         m = {
-            N.TRAIN_RETURN: self.train_return,
-            N.FEEDBACK_RATE: self.feedback_count / max(self.steps, 1),
-            N.FEEDBACK_EVENTS: self.feedback_events / max(self.steps, 1),
-            N.FEEDBACK_COUNT: self.feedback_count,
-            N.FEEDBACK_CUMULATIVE: self.feedback_cumulative,
-            N.FEEDBACK_ERRORS: self.feedback_errors,
-            N.ENV_STEPS: self.env_steps,
-            N.EPISODE_LENGTH: self.steps,
+            names.TRAIN_RETURN: self.train_return,
+            names.FEEDBACK_RATE: self.feedback_count / max(self.steps, 1),
+            names.FEEDBACK_EVENTS: self.feedback_events / max(self.steps, 1),
+            names.FEEDBACK_COUNT: self.feedback_count,
+            names.FEEDBACK_CUMULATIVE: self.feedback_cumulative,
+            names.FEEDBACK_ERRORS: self.feedback_errors,
+            names.ENV_STEPS: self.env_steps,
+            names.EPISODE_LENGTH: self.steps,
             **self.extra,
         }
         if self.eval_return is not None:
-            m[N.EVAL_RETURN] = self.eval_return
+            m[names.EVAL_RETURN] = self.eval_return
         if self.deployed_return is not None:
-            m[N.DEPLOYED_RETURN] = self.deployed_return
+            m[names.DEPLOYED_RETURN] = self.deployed_return
         return m
 
 
@@ -109,23 +109,23 @@ class RunResult:
 def run_tags(run: ResolvedRun, teacher_name: str | None = None) -> dict[str, str]:
     """The tags every run carries (the schema of harness/tracking.py, docs/guide/cli.md, "What a run records").
 
-    Tags describe the settings, not this machine: resolve with ``here=False`` where a driver without the
+    Tags describe the settings, not this machine: resolve with ``check_machine=False`` where a driver without the
     cells' GPU names them.
     """
     teacher = run.teacher
     tags = {
-        N.AGENT: run.config.agent,
-        N.ENV: run.config.env_id,
-        N.ERROR_RATE: str(teacher.error_rate),
-        N.SEED: str(run.config.seed),
-        N.TEACHER: teacher_name or teacher.kind,
-        N.TEACHER_MODEL: model_label(teacher.model),
-        N.CELL_KEY: run.key,
+        names.AGENT: run.config.agent,
+        names.ENV: run.config.env_id,
+        names.ERROR_RATE: str(teacher.error_rate),
+        names.SEED: str(run.config.seed),
+        names.TEACHER: teacher_name or teacher.kind,
+        names.TEACHER_MODEL: model_label(teacher.model),
+        names.CELL_KEY: run.key,
     }
     if run.config.preset is not None:
-        tags[N.PRESET] = run.config.preset
+        tags[names.PRESET] = run.config.preset
     if teacher.expert not in (None, ANALYTIC):  # runs taught by the analytic experts keep the tags they had
-        tags[N.EXPERT] = str(teacher.expert)
+        tags[names.EXPERT] = str(teacher.expert)
     return tags
 
 

@@ -34,10 +34,10 @@ PRESET = "preset"
 VARIANT = "variant"
 """A grid variant's name (grids with ``variants``; absent: the default variant)."""
 
-# -- human sessions (harness/teach.py) -------------------------------------------------------------
+# -- human sessions (harness/human/teach.py, harness/human/server.py) ------------------------------
 
 PARTICIPANT = "participant"
-"""Who taught a human session."""
+"""Who taught a human session (a browser study's: the participant's pseudonym, never the id or link)."""
 PHASE = "phase"
 """Session phase: demo, practice or recorded."""
 REPLAY_OF = "replay_of"
@@ -50,8 +50,19 @@ PROTOCOL = "protocol"
 """The session's protocol (which phases it had)."""
 RUN_INDEX = "run_index"
 """A phase's place in the session (0: demo or practice)."""
+ABORTED = "aborted"
+"""Why a session's run was cut off (dropout: the participant's page was gone too long; server_stopped); such a
+run is KILLED, its finished episodes and session.json kept."""
+SESSION_SOURCE = "session_source"
+"""Where the participant sat: window or browser."""
+STUDY = "study"
+"""The study (protocol file's ``study``) a browser session belongs to."""
+CONDITION = "condition"
+"""A browser study's condition (agent x env) the run taught."""
+CONDITION_POSITION = "condition_position"
+"""The condition's place in the participant's counterbalanced order (1 first)."""
 
-# -- grid parent runs and their cells (harness/orchestrator.py) ------------------------------------
+# -- grid parent runs and their cells (harness/grid/orchestrator.py) ------------------------------------
 
 GRID_FILE = "grid_file"
 """Path of the grid file; the tag that marks a run as a grid's parent."""

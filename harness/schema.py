@@ -1,6 +1,6 @@
 """File models and their errors: one YAML reader, one ``--set``, one one-line message for every file.
 
-Grid files (harness/grid.py) and study files (harness/study/config.py) are
+Grid files (harness/grid/spec.py) and study files (harness/study/config.py) are
 pydantic models built on ``Strict``. ``load_file`` reads a file as YAML 1.2
 (harness/yaml12.py), applies ``--set KEY.PATH=VALUE`` items at the file's key
 paths (harness/setpath.py), validates the result against a model and raises a
@@ -318,15 +318,20 @@ def _first_cause(errors: list[Any]) -> list[Any]:
     return sorted(errors, key=lambda e: not near_miss(e))
 
 
+#: What the first line of a file's errors says of the others; ``ppmp -v`` lists them below it instead.
+LISTED_WITH_V = "; ppmp -v lists them"
+
+
 def describe(exc: ValidationError, root: type[BaseModel]) -> str:
     """The first pydantic error as ``key.path: what was wrong; what was expected`` (``root``: the file's model),
-    then every problem on a line of its own (``ppmp -v`` prints them; one line shows without)."""
+    with how many more there are, then each of the others on a line of its own (``ppmp -v`` prints them; without
+    it, the first line alone)."""
     errors = _first_cause(exc.errors())
     lines = [_describe_one(e, root) for e in errors]
     if len(lines) == 1:
         return lines[0]
-    more = f" (and {len(lines) - 1} more problem{'s' if len(lines) > 2 else ''}; ppmp -v lists them)"
-    return "\n".join([lines[0] + more, *(f"  - {line}" for line in lines)])
+    more = f" (and {len(lines) - 1} more problem{'s' if len(lines) > 2 else ''}{LISTED_WITH_V})"
+    return "\n".join([lines[0] + more, *(f"  - {line}" for line in lines[1:])])
 
 
 def _describe_one(err: Any, root: type[BaseModel]) -> str:

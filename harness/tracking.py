@@ -165,6 +165,20 @@ def with_retry(fn: Callable[[], T], what: str, attempts: int = 12) -> T:
     raise AssertionError("unreachable")
 
 
+def search_all_runs(client, experiment_id: str, filter_string: str = "") -> list[Any]:
+    """Every run of the experiment that ``filter_string`` selects (MLflow's search syntax; "" for all), following
+    the pages of ``client.search_runs`` (1000 runs a page), each page retried while the store is busy."""
+    runs: list[Any] = []
+    token = None
+    while True:
+        page = with_retry(partial(client.search_runs, [experiment_id], filter_string=filter_string,
+                                  max_results=1000, page_token=token), "search runs")
+        runs.extend(page)
+        token = page.token
+        if not token:
+            return runs
+
+
 _READY: set[str] = set()
 """SQLite stores this process has already created or checked (ensure_store)."""
 

@@ -20,10 +20,10 @@ _EXPORTS = {
     "RunConfig": "harness.config", "ResolvedRun": "harness.config", "ConfigError": "harness.config",
     "TeacherConfig": "harness.teachers.config",
     "train": "harness.loop", "RunResult": "harness.loop",
-    "load_grid": "harness.grid", "run_grid": "harness.orchestrator",
+    "load_grid": "harness.grid.spec", "run_grid": "harness.grid.orchestrator",
     "register_agent": "agents.registry", "make_agent": "agents.registry", "agent_names": "agents.registry",
     "register_teacher": "harness.teachers.registry",
-    "run_checks": "harness.conformance",
+    "run_checks": "harness.tools.conformance",
     "save_checkpoint": "harness.checkpoint", "read_checkpoint": "harness.checkpoint",
     "rebuild_agent": "harness.checkpoint",
     "ReportConfig": "reports.report", "build_report": "reports.report",
@@ -40,12 +40,12 @@ if TYPE_CHECKING:
     from agents.registry import agent_names, make_agent, register_agent
     from harness.checkpoint import read_checkpoint, rebuild_agent, save_checkpoint
     from harness.config import ConfigError, ResolvedRun, RunConfig
-    from harness.conformance import run_checks
-    from harness.grid import load_grid
+    from harness.grid.orchestrator import run_grid
+    from harness.grid.spec import load_grid
     from harness.loop import RunResult, train
-    from harness.orchestrator import run_grid
     from harness.teachers.config import TeacherConfig
     from harness.teachers.registry import register_teacher
+    from harness.tools.conformance import run_checks
     from reports.record import read_record
     from reports.report import ReportConfig, build_report
 

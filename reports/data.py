@@ -34,7 +34,7 @@ import pandas as pd
 import yaml
 
 from harness import names as N
-from harness.tracking import get_client, with_retry
+from harness.tracking import get_client, search_all_runs, with_retry
 
 log = logging.getLogger(__name__)
 
@@ -174,18 +174,6 @@ def get_experiment(client, name: str, uri: str):
         known = ", ".join(experiment_names(client)) or "none"
         raise ReportDataError(f"experiment {name!r} does not exist in {uri} (experiments there: {known})")
     return exp
-
-
-def search_all_runs(client, experiment_id: str, filter_string: str = "") -> list:
-    """Every run of the experiment, following the pages."""
-    runs, token = [], None
-    while True:
-        page = with_retry(partial(client.search_runs, [experiment_id], filter_string=filter_string,
-                                  max_results=1000, page_token=token), "search runs")
-        runs.extend(page)
-        token = page.token
-        if not token:
-            return runs
 
 
 def is_training_run(run) -> bool:
@@ -398,7 +386,7 @@ def load_human(uri: str, experiment: str = "human", cache_dir: Path | None = Non
                workers: int = 8) -> pd.DataFrame | None:
     """The human sessions as a tidy frame; None when there are none.
 
-    Schema (harness/teach.py): runs tagged teacher=human and participant, phase
+    Schema (harness/human/teach.py): runs tagged teacher=human and participant, phase
     ``recorded``; a session the participant ended early is FINISHED with the
     tag episodes_finished. Replays of a session (tag replay_of) are not sessions.
     """

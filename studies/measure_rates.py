@@ -20,8 +20,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from harness.bench import BENCH_OVERRIDES
 from harness.rates import MEASURED_RATES_FILE
+from harness.tools.bench import BENCH_OVERRIDES
 
 ENVS = ("Pendulum-v1", "MountainCarContinuous-v0", "LunarLanderContinuous-v3")
 AGENTS = ("ppmp", "pmp", "ddpg", "ddpg-authors", "dcoach")

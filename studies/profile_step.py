@@ -6,7 +6,7 @@ Runs the loop's step (harness/loop.py ``act`` then ``update``: propose -> teache
 observe -> update) by hand with one torch thread and times each phase with ``perf_counter_ns``; the update is
 split into its replay sample, critic step, actor step, predictor step and the rest (targets' soft update,
 bookkeeping) by timing the learner's own methods. PPMP's stages are shortened as in ``ppmp bench``
-(harness/bench.py ``BENCH_OVERRIDES``) so the timed steps run the Q-filter. Prints a table of microseconds
+(harness/tools/bench.py ``BENCH_OVERRIDES``) so the timed steps run the Q-filter. Prints a table of microseconds
 per step (docs/guide/throughput.md's table, "One PPMP step end to end"). Only public methods and the learner's
 step functions are read, so the same script times an older checkout (``PYTHONPATH=worktree``).
 """
@@ -28,8 +28,8 @@ import torch
 
 from agents import make_agent
 from agents.base import Transition
-from harness.bench import BENCH_OVERRIDES
 from harness.teachers import FeedbackContext, TeacherConfig, make_teacher
+from harness.tools.bench import BENCH_OVERRIDES
 
 ACTING = ("propose", "teacher", "correct", "env step", "observe")
 UPDATE = ("sample", "critic step", "actor step", "predictor step")

@@ -1,4 +1,4 @@
-"""Agents that each break one rule of harness/conformance.py, for ``ppmp check-agent``'s own tests."""
+"""Agents that each break one rule of harness/tools/conformance.py, for ``ppmp check-agent``'s own tests."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ from agents.actor_critic import SATURATION_THRESHOLD, probe_indices, saturation
 from agents.networks import Affine
 from agents.ppmp import COLLAPSE_EPSILON, PREDICTOR, Q_FILTER, STANDBY
 from agents.reference import ReferenceUpdate
-from harness import names as N
+from harness import names
 from harness.config import RunConfig
 from harness.loop import train
 from harness.presets import get_preset
@@ -98,12 +98,12 @@ def test_a_run_logs_the_deployed_return_beside_the_greedy_one():
     result = train(config.resolve())
     metrics = [r.metrics() for r in result.records]
     for m in metrics:  # the four diagnostics, every episode
-        assert {N.ACTOR_SATURATED, N.ACTOR_PRE_TANH_MAX, N.ACTOR_SHARE, N.SELECTOR_COLLAPSED} <= set(m)
-    evals = [m for m in metrics if N.EVAL_RETURN in m]
-    assert len(evals) == 2 and all(N.DEPLOYED_RETURN in m for m in evals)
+        assert {names.ACTOR_SATURATED, names.ACTOR_PRE_TANH_MAX, names.ACTOR_SHARE, names.SELECTOR_COLLAPSED} <= set(m)
+    evals = [m for m in metrics if names.EVAL_RETURN in m]
+    assert len(evals) == 2 and all(names.DEPLOYED_RETURN in m for m in evals)
     assert [r.extra["agent/stage"] for r in result.records][-1] == 2.0  # the Q-filter was deployed at the end
     # the predictor acted in some steps, so the actor's share fell below 1
-    assert min(m[N.ACTOR_SHARE] for m in metrics) < 1.0
+    assert min(m[names.ACTOR_SHARE] for m in metrics) < 1.0
     ddpg = train(RunConfig(env_id="MountainCarContinuous-v0", agent="ddpg", seed=0, episodes=2, eval_every=1,
                            eval_episodes=1, max_episode_steps=20, agent_overrides=dict(TINY)).resolve())
     assert all(r.deployed_return == r.eval_return for r in ddpg.records)

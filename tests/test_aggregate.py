@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from reports import metrics as M
+from reports import metrics
 from reports import normalization as norm
 from reports.style import agent_color
 from tests.conftest import TINY
@@ -28,7 +28,7 @@ REPS = 4000
 
 
 def test_golden_point_estimates_follow_rliables_definitions():
-    est = M.aggregate_intervals([A, B], reps=10, rng=np.random.default_rng(0))
+    est = metrics.aggregate_intervals([A, B], reps=10, rng=np.random.default_rng(0))
     # IQM: pooled [0, 1, 2, 4], trim 25% (one run) off each end: mean(1, 2) = 1.5.
     assert est["IQM"].value == pytest.approx(1.5)
     # mean and median over tasks of the task means 0.5 and 3: both 1.75.
@@ -39,19 +39,19 @@ def test_golden_point_estimates_follow_rliables_definitions():
     # Three tasks, unequal runs: A, B and C = [10]. Task means 0.5, 3, 10: median 3 (the pooled median
     # would be 2), mean 13.5 / 3 = 4.5 (the pooled mean would be 17 / 5 = 3.4). IQM: pooled
     # [0, 1, 2, 4, 10], int(0.25 * 5) = 1 cut per end: mean(1, 2, 4) = 7/3. Gap: 1 - 4/5.
-    three = M.aggregate_intervals([A, B, np.array([10.0])], reps=10)
+    three = metrics.aggregate_intervals([A, B, np.array([10.0])], reps=10)
     assert three["median"].value == pytest.approx(3.0)
     assert three["mean"].value == pytest.approx(4.5)
     assert three["IQM"].value == pytest.approx(7 / 3)
     assert three["optimality gap"].value == pytest.approx(0.2)
     # rliable's (N runs, M tasks) matrix gives the same as the list of tasks.
-    matrix = M.aggregate_intervals(np.column_stack([A, B]), reps=200, rng=np.random.default_rng(5))
-    listed = M.aggregate_intervals([A, B], reps=200, rng=np.random.default_rng(5))
+    matrix = metrics.aggregate_intervals(np.column_stack([A, B]), reps=200, rng=np.random.default_rng(5))
+    listed = metrics.aggregate_intervals([A, B], reps=200, rng=np.random.default_rng(5))
     assert matrix == listed
 
 
 def test_golden_stratified_bootstrap_percentile_intervals():
-    est = M.aggregate_intervals([A, B], reps=REPS, rng=np.random.default_rng(3))
+    est = metrics.aggregate_intervals([A, B], reps=REPS, rng=np.random.default_rng(3))
     # IQM of a resample = (max of A's two + min of B's two) / 2. max A is 0 w.p. 1/4, 1 w.p. 3/4;
     # min B is 2 w.p. 3/4, 4 w.p. 1/4. So IQM = 1 (3/16), 1.5 (9/16), 2 (1/16), 2.5 (3/16):
     # the 2.5% quantile is 1 and the 97.5% one 2.5. (Resampling the pooled runs instead of within
@@ -64,18 +64,18 @@ def test_golden_stratified_bootstrap_percentile_intervals():
     assert (est["optimality gap"].low, est["optimality gap"].high) == (pytest.approx(0.0), pytest.approx(0.5))
     # A 70% interval: the 15% quantile is still 1 (3/16 = 18.75% of the mass), the 85% one 2.5
     # (only 81.25% lies below it): the interval is read off the replicates' percentiles.
-    narrow = M.aggregate_intervals([A, B], {"IQM": M.aggregate_iqm}, reps=REPS, confidence=0.7,
+    narrow = metrics.aggregate_intervals([A, B], {"IQM": metrics.aggregate_iqm}, reps=REPS, confidence=0.7,
                                    rng=np.random.default_rng(4))["IQM"]
     assert (narrow.low, narrow.high) == (pytest.approx(1.0), pytest.approx(2.5))
     # A 30% interval: 35% and 65% quantiles both inside the 1.5 atom (18.75% .. 75%).
-    mid = M.aggregate_intervals([A, B], {"IQM": M.aggregate_iqm}, reps=REPS, confidence=0.3,
+    mid = metrics.aggregate_intervals([A, B], {"IQM": metrics.aggregate_iqm}, reps=REPS, confidence=0.3,
                                 rng=np.random.default_rng(4))["IQM"]
     assert (mid.low, mid.high) == (pytest.approx(1.5), pytest.approx(1.5))
 
 
 def test_golden_performance_profile():
     taus = np.array([-1.0, 0.0, 1.0, 1.5, 3.0, 4.0])
-    prof = M.performance_profile([A, B], taus, reps=REPS, rng=np.random.default_rng(6))
+    prof = metrics.performance_profile([A, B], taus, reps=REPS, rng=np.random.default_rng(6))
     # Fraction of the 4 runs strictly above tau: all; 3 (0 is not above 0); 2; 2; 1 (the 4); none.
     assert prof.fraction.tolist() == pytest.approx([1.0, 0.75, 0.5, 0.5, 0.25, 0.0])
     # Bands: at tau = 0 the count above is 2 + (ones among A's two): 2, 3 or 4 runs -> [0.5, 1];
@@ -87,9 +87,9 @@ def test_golden_performance_profile():
 
 
 def test_normalised_score_puts_random_at_0_and_the_oracle_at_1():
-    assert M.normalized_score([-1200.0, -150.0, -675.0], -1200.0, -150.0).tolist() == pytest.approx([0, 1, 0.5])
+    assert metrics.normalized_score([-1200.0, -150.0, -675.0], -1200.0, -150.0).tolist() == pytest.approx([0, 1, 0.5])
     with pytest.raises(ValueError, match="above R_random"):
-        M.normalized_score(1.0, 5.0, 5.0)
+        metrics.normalized_score(1.0, 5.0, 5.0)
 
 
 # -- the R_random / R_oracle table ---------------------------------------------------------------------
@@ -230,7 +230,7 @@ def test_aggregate_figures_keep_each_agents_colour(stores, tmp_path):
     from reports.figures import aggregate_intervals_figure, performance_profile_figure, poi_figure
 
     frame = load_frame(stores["uri"], "two").frame
-    agg = AG.build(M.run_summaries(frame), frame, list(ENVS), reps=100, cache_dir=tmp_path)
+    agg = AG.build(metrics.run_summaries(frame), frame, list(ENVS), reps=100, cache_dir=tmp_path)
     fig = aggregate_intervals_figure(agg)
     for ax in fig.axes:
         bars = [mc.to_hex(p.get_facecolor()[:3]) for p in ax.patches]
@@ -271,7 +271,7 @@ def test_one_env_adds_nothing_and_an_env_without_a_score_is_named(stores, tmp_pa
 
     build_grid(uri, "two", _cells(("MountainCarContinuous-v0",), seeds=(0,)), BUDGET, jobs=2)
     frame = load_frame(uri, "two").frame
-    agg = AG.build(M.run_summaries(frame), frame, ["Pendulum-v1", "MountainCarContinuous-v0"], reps=50,
+    agg = AG.build(metrics.run_summaries(frame), frame, ["Pendulum-v1", "MountainCarContinuous-v0"], reps=50,
                    cache_dir=tmp_path / "cache")
     assert agg is not None and agg.table.empty and agg.envs == ["Pendulum-v1"]
     section = "\n".join(aggregate_section(agg))

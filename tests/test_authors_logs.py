@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
 
-from reports import authors as A
+from reports.authors import LABEL, SUBSTITUTE_LABEL, TABLE, capped_envs, comparison, load_table
 from reports.data import load_frame
 from tests.tiny_grid import Budget, Cell, build_grid
 
@@ -31,7 +31,7 @@ def test_shipped_table_rederives_from_a_slice_of_the_authors_file():
     # The transform's premise: their Reward is a 5-episode mean of integer returns.
     assert np.allclose(raw["Reward"] * 5, np.round(raw["Reward"] * 5))
     mine = derive(raw)
-    shipped = A.load_table()
+    shipped = load_table()
     shipped = shipped[(shipped["env"] == "Pendulum-v1") & (shipped["agent"].isin(["pmp", "ddpg-authors"]))
                       & ((shipped["agent"] == "ddpg-authors") | np.isclose(shipped["error_rate"], 0.2))]
     pd.testing.assert_frame_equal(mine.reset_index(drop=True), shipped.reset_index(drop=True), check_dtype=False)
@@ -48,7 +48,7 @@ def test_shipped_table_rederives_from_a_slice_of_the_authors_file():
 
 
 def test_shipped_table_covers_what_the_authors_logged():
-    table = A.load_table()
+    table = load_table()
     cells = table.groupby(["env", "agent"])["error_rate"].apply(lambda e: sorted(set(e))).to_dict()
     for env in ("Pendulum-v1", "MountainCarContinuous-v0"):
         for agent in ("pmp", "dcoach"):
@@ -57,7 +57,7 @@ def test_shipped_table_covers_what_the_authors_logged():
     assert cells[("LunarLanderContinuous-v3", "ppmp")] == [0.0]
     assert table.groupby(["env", "agent", "error_rate"])["episode"].max().to_dict()[
         ("LunarLanderContinuous-v3", "ppmp", 0.0)] == 499
-    assert A.TABLE.stat().st_size < 150_000
+    assert TABLE.stat().st_size < 150_000
 
 
 def test_a_damaged_authors_table_is_a_one_line_error(tmp_path):
@@ -66,9 +66,9 @@ def test_a_damaged_authors_table_is_a_one_line_error(tmp_path):
     bad = tmp_path / "oracle_logs.csv.gz"
     bad.write_bytes(b"not gzip")
     with pytest.raises(ReportDataError, match=r"cannot read the authors' table .*--no-authors"):
-        A.load_table(bad)
+        load_table(bad)
     with pytest.raises(ReportDataError, match="does-not-exist"):
-        A.load_table(tmp_path / "does-not-exist.csv.gz")
+        load_table(tmp_path / "does-not-exist.csv.gz")
 
 
 def test_script_rejects_a_file_that_is_not_theirs_in_one_line(tmp_path, capsys):
@@ -101,11 +101,11 @@ def full_length(tmp_path_factory, new_store) -> dict:
 
 
 def _figure_data(uri: str, experiment: str, authors: bool = True):
-    from reports import metrics as M
+    from reports import metrics
     from reports.figures import FigureData
 
     frame = load_frame(uri, experiment).frame
-    return FigureData(frame, M.run_summaries(frame), reps=100, authors=A.load_table() if authors else None)
+    return FigureData(frame, metrics.run_summaries(frame), reps=100, authors=load_table() if authors else None)
 
 
 def _authors_lines(fig) -> dict[str, list]:
@@ -125,7 +125,7 @@ def test_overlay_on_sample_efficiency_and_robustness_for_pendulum_and_mountainca
     from reports.style import agent_color
 
     data = _figure_data(full_length["uri"], "full")
-    table = A.load_table()
+    table = load_table()
     for draw in (sample_efficiency, robustness_curves):
         fig = draw(data)
         lines = _authors_lines(fig)
@@ -141,10 +141,10 @@ def test_overlay_on_sample_efficiency_and_robustness_for_pendulum_and_mountainca
         np.testing.assert_allclose(pmp[0].get_ydata(), want)
         # Only our ddpg on Pendulum: their DDPG stands in, in its own colour, with its own label.
         sub = [ln for t, found in lines.items() if t.startswith("Pendulum") for ln in found
-               if ln.get_label().startswith(A.SUBSTITUTE_LABEL)]
+               if ln.get_label().startswith(SUBSTITUTE_LABEL)]
         assert sub and to_hex(sub[0].get_color()) == agent_color("ddpg-authors")
         legend = [t.get_text() for t in fig.legends[0].get_texts()]
-        assert any(t.startswith(A.LABEL) for t in legend) and A.SUBSTITUTE_LABEL in legend
+        assert any(t.startswith(LABEL) for t in legend) and SUBSTITUTE_LABEL in legend
         assert "-v0/-v2" in fig.legends[0].get_title().get_text()
         assert "training returns" in fig.legends[0].get_title().get_text()
     fig = robustness_curves(data)  # the overlay sits on the training-return row, never on greedy evals
@@ -186,9 +186,9 @@ def test_comparison_at_fixed_episodes_with_both_cis():
              "episode": e, "train_return": -1000.0 + 10 * e + s, "max_episode_steps": -1}
             for s in range(3) for e in episodes]
     frame = pd.DataFrame(rows)
-    vs = A.comparison(frame, A.load_table(), reps=200)
+    vs = comparison(frame, load_table(), reps=200)
     assert vs["episode"].tolist() == [10, 20, 30]
-    theirs = A.load_table().set_index(["env", "agent", "error_rate", "episode"]).loc[("Pendulum-v1", "pmp", 0.1)]
+    theirs = load_table().set_index(["env", "agent", "error_rate", "episode"]).loc[("Pendulum-v1", "pmp", 0.1)]
     np.testing.assert_allclose(vs["iqm_authors"], theirs.loc[[10, 20, 30], "return_iqm"])
     # Ours: IQM of the 5-episode trailing mean (3 runs: the mean); at 10 that is -1000 + 10 * 8 + 1.
     assert vs["iqm"].iloc[0] == pytest.approx(-919.0)
@@ -252,12 +252,12 @@ def test_effect_of_each_detail_table_figure_and_default_only_elsewhere(ablation,
     assert table["poi"].between(0, 1).all() and (table["poi_ci_low"] <= table["poi_ci_high"]).all()
     assert (table["final_ci_low"] <= table["final_iqm"]).all() and (table["final_iqm"] <= table["final_ci_high"]).all()
     # The numbers are those of the variant's own runs.
-    from reports import metrics as M
+    from reports import metrics
 
     frame = load_frame(ablation["uri"], "abl").frame
-    s = M.run_summaries(frame)
+    s = metrics.run_summaries(frame)
     auth = s[s["variant"] == "lr=authors"]["final_eval_return"].to_numpy()
-    assert table.set_index("variant").loc["lr=authors", "final_iqm"] == pytest.approx(M.iqm(auth))
+    assert table.set_index("variant").loc["lr=authors", "final_iqm"] == pytest.approx(metrics.iqm(auth))
     summary = (out / "summary.md").read_text()
     assert "## Effect of each detail" in summary and "| lr=authors |" in summary
     assert (out / "variants.png").stat().st_size > 5000
@@ -272,4 +272,4 @@ def test_no_overlay_where_our_episodes_were_cut_short(ablation):
 
     data = _figure_data(ablation["uri"], "abl")  # Pendulum cut at 20 of its 200 steps
     assert not _authors_lines(sample_efficiency(data))
-    assert A.capped_envs(data.frame) == ["Pendulum-v1"]
+    assert capped_envs(data.frame) == ["Pendulum-v1"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 from agents.compute import cpu_has_bf16
-from harness.bench import floor_shapes
+from harness.tools.bench import floor_shapes
 from tests.conftest import run_cli, run_main
 
 
@@ -65,11 +65,11 @@ def test_floor_counts_the_big_products_of_each_update():
 
 
 def test_the_dry_runs_rates_come_from_the_measurement_script_and_estimate_a_real_run_within_2x():
-    from harness.bench import BENCH_OVERRIDES
     from harness.config import RunConfig
     from harness.loop import train
     from harness.rates import MEASURED_RATES_FILE, MEASURED_STEPS_PER_S, estimated_seconds
     from harness.threads import one_torch_thread
+    from harness.tools.bench import BENCH_OVERRIDES
 
     measured = json.loads(MEASURED_RATES_FILE.read_text())
     assert measured["steps_per_s"] == MEASURED_STEPS_PER_S and measured["command"].startswith(

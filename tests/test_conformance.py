@@ -1,4 +1,4 @@
-"""The conformance checks (harness/conformance.py) over every registered agent, and each one failing on purpose.
+"""The conformance checks (harness/tools/conformance.py) over every registered agent, and each one failing on purpose.
 
 As SB3 runs its tests over every model: a new built-in agent is checked here with no new test.
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from agents.registry import BUILT_IN, REGISTRY
-from harness.conformance import CHECKS, run_checks
+from harness.tools.conformance import CHECKS, run_checks
 from tests.conftest import run_main
 
 BUILT_INS = [name for name, entry in REGISTRY.items() if entry.source == BUILT_IN]
@@ -45,7 +45,7 @@ def test_the_lockstep_check_catches_an_agent_whose_update_the_batch_would_replac
     # TD3 before agents.vectorized.batchable refused subclasses with their own update: batched as DDPG
     import agents.vectorized
     from agents.actor_critic import ActorCriticAgent
-    from harness.conformance import check_lockstep
+    from harness.tools.conformance import check_lockstep
 
     assert check_lockstep("td3") is None
     monkeypatch.setattr(agents.vectorized, "batchable", lambda a: isinstance(a, ActorCriticAgent))

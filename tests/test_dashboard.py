@@ -19,10 +19,11 @@ import optuna
 import pytest
 import yaml
 
-from harness.dashboard import DashboardConfig
-from harness.ui import check_port, free_port
+from harness.tools.dashboard import DashboardConfig
+from harness.tools.ui import check_port, free_port
 from ppmp.cli import main
 from tests.conftest import ROOT, TINY
+from tests.sockets import descendants, listening, needs_proc, not_loopback
 
 pytest.importorskip("optuna_dashboard", reason="pip install optuna-dashboard (the `dashboard` extra)")
 #: A study, then a server process that imports torch, sklearn and optuna-dashboard: its start took 111 s
@@ -104,6 +105,13 @@ def test_the_dashboard_prints_the_studys_url_and_serves_its_trials(dashboard, st
     assert len(detail["trials"]) == 4 and {t["state"] for t in detail["trials"]} == {"Complete"}
     importances = api(config, f"/api/studies/{study_id}/param_importances")["param_importances"][0]
     assert {p["name"] for p in importances} == {"n_q", "n_p"}
+
+
+@needs_proc
+def test_the_dashboard_listens_on_loopback_only(dashboard):
+    proc, config, _ = dashboard
+    addresses = listening(descendants(proc.pid))
+    assert ("127.0.0.1", config.port) in addresses and not_loopback(addresses) == []
 
 
 def test_browser_shows_the_trials_and_the_importances(dashboard, browser, screenshots):

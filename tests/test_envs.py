@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -13,9 +14,19 @@ def test_paper_envs_have_continuous_box_actions(env_id):
     env.close()
 
 
-def test_any_continuous_gymnasium_id_is_accepted():
-    check_env_id("MountainCarContinuous-v0")
-    check_env_id("BipedalWalker-v3")
+@pytest.mark.parametrize("env_id, act_dim", [("BipedalWalker-v3", 4), ("tests.custom_env:ShortPendulum-v0", 1)])
+def test_any_continuous_gymnasium_id_is_accepted(env_id, act_dim):
+    """Not only the paper's envs: a continuous Box id that gymnasium ships, or one a module registers."""
+    assert env_id not in PAPER_ENVS
+    assert check_env_id(env_id) is None  # no EnvError
+    env = make_env(env_id)
+    try:
+        assert isinstance(env.action_space, gym.spaces.Box) and env.action_space.shape == (act_dim,)
+        assert np.issubdtype(env.action_space.dtype, np.floating)
+        obs, _ = env.reset(seed=0)
+        assert env.observation_space.contains(obs)
+    finally:
+        env.close()
 
 
 @pytest.mark.parametrize("env_id, message", [("NoSuchEnv-v9", "unknown env 'NoSuchEnv-v9'"),

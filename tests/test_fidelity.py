@@ -17,7 +17,7 @@ from agents.base import Proposal, Transition
 from agents.networks import AUTHORS_HIDDEN_SIGMA
 from agents.ppmp import PREDICTOR, STANDBY
 from harness.config import ConfigError, RunConfig, implicit_values
-from harness.grid import GridError, parse_grid
+from harness.grid.spec import GridError, parse_grid
 from harness.loop import train
 from harness.presets import get_preset
 from harness.teachers.base import FeedbackContext

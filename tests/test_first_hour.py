@@ -56,8 +56,12 @@ def test_a_key_typo_is_named_first_and_v_lists_every_problem(tmp_path):
     assert res.returncode == 2
     assert res.stderr.strip() == (f"ppmp grid: error: {grid}: error_rate: unknown key; did you mean error_rates? "
                                   "(and 1 more problem; ppmp -v lists them)")
-    with pytest.raises(ValueError):  # -v: every problem, then the traceback
-        run_main("-v", "grid", str(grid), "--dry-run", "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}")
+    verbose = run_main("-v", "grid", str(grid), "--dry-run", "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}")
+    assert verbose.returncode == 2 and "Traceback" not in verbose.stderr
+    problems = [ln for ln in verbose.stderr.splitlines() if ln.startswith(("ppmp ", "  - "))]  # not -v's log lines
+    assert problems == [f"ppmp grid: error: {grid}: error_rate: unknown key; did you mean error_rates? "
+                        "(and 1 more problem)",  # -v given: no word of -v
+                        "  - error_rates: missing; expected a list of error rates in [0, 1]"]
 
 
 def test_a_tiny_grid_estimates_its_time_in_seconds_not_zero_hours(tmp_path):

@@ -133,7 +133,7 @@ def test_devices_and_precisions_that_cannot_run_are_one_line_errors():
 def test_grid_device_and_precision_flags_rekey_only_for_precision():
     from pathlib import Path
 
-    from harness.grid import GridError, parse_grid, with_compute
+    from harness.grid.spec import GridError, parse_grid, with_compute
 
     text = "agents: [ppmp, ddpg]\nenvs: [Pendulum-v1]\nerror_rates: [0.0]\nseeds: [0, 1]\nepisodes: 2\n"
     grid = parse_grid(text, Path("g.yaml"))

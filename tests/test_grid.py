@@ -1,91 +1,31 @@
-"""Grids end to end: real worker processes, a real SQLite MLflow store, a real SIGKILL, a real local Ray."""
+"""Grid files to cells, and the tiny grid end to end: real worker processes, a real SQLite MLflow store, a real
+local Ray. The orchestrator's resume and the executors' failures have files of their own (test_orchestrator.py,
+test_executors.py)."""
 
 from __future__ import annotations
 
-import csv
-import io
 import os
-import signal
-import sqlite3
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from mlflow.tracking import MlflowClient
 
-from harness.grid import GridError, load_grid, parse_grid
-from harness.orchestrator import plan, read_state
-from tests.conftest import ROOT, TINY, run_cli, run_main
-
-#: Metrics every cell run must have at every episode (docs/guide/cli.md, "What a run records").
-PER_EPISODE = {"train/return", "feedback/rate", "feedback/count", "feedback/cumulative", "feedback/errors",
-               "env/steps", "episode/length"}
-EPISODES, EVAL_EVERY = 4, 2
-
-#: The issue's tiny grid: 2 agents x 2 seeds x 2 error rates = 8 cells.
-TINY_GRID = {
-    "agents": ["pmp", "dcoach"],
-    "envs": ["Pendulum-v1"],
-    "error_rates": [0.0, 0.2],
-    "seeds": [0, 1],
-    "episodes": EPISODES,
-    "max_episode_steps": 20,
-    "eval_every": EVAL_EVERY,
-    "eval_episodes": 1,
-    "checkpoint": False,
-    "overrides": {"pmp": dict(TINY), "dcoach": {"hidden": [16, 16], "batch_size": 8}},
-}
-
-
-def write_grid(path: Path, **fields) -> Path:
-    path.write_text(yaml.safe_dump(fields, sort_keys=False))
-    return path
-
-
-def runs_of(store: str, experiment: str) -> list:
-    client = MlflowClient(store)
-    exp = client.get_experiment_by_name(experiment)
-    return [] if exp is None else client.search_runs([exp.experiment_id], max_results=1000)
-
-
-def children(runs):
-    return [r for r in runs if "cell_key" in r.data.tags]
-
-
-def parents(runs):
-    return [r for r in runs if "grid_file" in r.data.tags]
-
-
-def assert_complete(store: str, run, episodes: int, eval_every: int) -> None:
-    """Every metric history of a cell run is complete: one value per episode, equal to its episodes.csv."""
-    client = MlflowClient(store)
-    rid = run.info.run_id
-    assert PER_EPISODE <= set(run.data.metrics), set(run.data.metrics)
-    for key in run.data.metrics:
-        steps = [m.step for m in client.get_metric_history(rid, key)]
-        assert len(steps) == len(set(steps)), (key, steps)  # nothing written twice
-        if key in PER_EPISODE:
-            assert sorted(steps) == list(range(1, episodes + 1)), (key, steps)
-    evals = sorted(m.step for m in client.get_metric_history(rid, "eval/return"))
-    assert evals == list(range(eval_every, episodes + 1, eval_every))
-    rows = list(csv.DictReader(io.StringIO(
-        Path(client.download_artifacts(rid, "episodes.csv")).read_text())))
-    logged = {m.step: m.value for m in client.get_metric_history(rid, "train/return")}
-    assert {int(r["episode"]): float(r["train_return"]) for r in rows} == pytest.approx(logged)
-
-
-def returns_by_cell(store: str, experiment: str) -> dict[str, list[float]]:
-    client = MlflowClient(store)
-    out = {}
-    for r in children(runs_of(store, experiment)):
-        hist = sorted(client.get_metric_history(r.info.run_id, "train/return"), key=lambda m: m.step)
-        evals = sorted(client.get_metric_history(r.info.run_id, "eval/return"), key=lambda m: m.step)
-        out[r.data.tags["cell_key"]] = [m.value for m in hist] + [m.value for m in evals]
-    return out
+from harness.grid.spec import GridError, load_grid, parse_grid
+from tests.conftest import ROOT, run_cli, run_main
+from tests.grid_store import (
+    EPISODES,
+    EVAL_EVERY,
+    TINY_GRID,
+    assert_complete,
+    children,
+    parents,
+    returns_by_cell,
+    runs_of,
+    write_grid,
+)
+from tests.sockets import descendants, listening, not_loopback
 
 
 @pytest.fixture(scope="module")
@@ -132,8 +72,8 @@ def test_tiny_grid_with_two_workers_gives_eight_finished_runs_under_one_parent(t
 
 
 def test_a_finished_grid_started_again_runs_nothing(tiny_local):
-    from harness.executors import LocalExecutor
-    from harness.orchestrator import run_grid
+    from harness.grid.executors import LocalExecutor
+    from harness.grid.orchestrator import run_grid
 
     path, store, _ = tiny_local
     before = {r.info.run_id for r in runs_of(store, "tiny")}
@@ -148,25 +88,46 @@ def test_a_finished_grid_started_again_runs_nothing(tiny_local):
     assert new[0].data.tags["cells_skipped"] == "8" and new[0].data.tags["cells_done"] == "8"
 
 
-def test_ray_executor_gives_the_same_result_as_local(tiny_local):
+def test_ray_executor_gives_the_same_result_as_local_on_a_loopback_node(tiny_local):
+    """The tiny grid again on a local Ray, in this process: the same numbers, and while its cells run, the
+    node's address and every socket this process and its children listen on are loopback (127.0.0.1)."""
     pytest.importorskip("ray", reason="Ray is an optional extra: pip install '.[ray]'")
+    from harness.grid.executors import RayExecutor
+    from harness.grid.orchestrator import NullObserver, run_grid
+
     path, store, proc = tiny_local
     assert proc.returncode == 0, proc.stderr
-    ray_proc = run_cli("grid", str(path), "--executor", "ray", "-j", "2", "--experiment", "tiny-ray",
-                       "--tracking-uri", store, cwd=ROOT)
-    assert ray_proc.returncode == 0, ray_proc.stderr
+
+    class WhereRayListens(NullObserver):
+        def __init__(self) -> None:
+            self.nodes: list[str] = []
+            self.addresses: set[tuple[str, int]] = set()
+
+        def cell_started(self, cell, worker) -> None:
+            import ray  # the executor's Ray, up while its cells run
+
+            self.nodes += [node["NodeManagerAddress"] for node in ray.nodes()]
+            self.addresses |= listening(descendants(os.getpid()))
+
+    seen = WhereRayListens()
+    outcome = run_grid(load_grid(path), RayExecutor(2), store, "tiny-ray", seen)
+    assert (outcome.finished, outcome.failed) == (8, [])
     (parent,) = parents(runs_of(store, "tiny-ray"))
     assert parent.data.tags["executor"] == "ray" and parent.data.tags["cells_done"] == "8"
     local, remote = returns_by_cell(store, "tiny"), returns_by_cell(store, "tiny-ray")
     assert len(local) == 8 and remote == local
     for r in children(runs_of(store, "tiny-ray")):
         assert_complete(store, r, EPISODES, EVAL_EVERY)
+    assert seen.nodes and set(seen.nodes) == {"127.0.0.1"}
+    if sys.platform.startswith("linux"):  # sockets from /proc
+        assert seen.addresses, "found no listening socket: the check below would pass for nothing"
+        assert not_loopback(seen.addresses) == []
 
 
 def test_vectorised_seeds_log_every_seed_as_its_own_complete_run(tiny_local):
     """--vectorize-seeds 2: the two seeds of each cell train together; the store looks the same."""
-    from harness.executors import LocalExecutor
-    from harness.orchestrator import run_grid, tasks_for
+    from harness.grid.executors import LocalExecutor
+    from harness.grid.orchestrator import run_grid, tasks_for
 
     path, store, proc = tiny_local
     assert proc.returncode == 0, proc.stderr
@@ -184,169 +145,6 @@ def test_vectorised_seeds_log_every_seed_as_its_own_complete_run(tiny_local):
     assert set(vec) == set(local)
     for key in local:  # batched matmuls round differently: equal up to float drift
         np.testing.assert_allclose(vec[key], local[key], rtol=1e-3, atol=1e-2)
-
-
-# -- resume after SIGKILL --------------------------------------------------------------------------
-
-
-def _cell_statuses(db: Path) -> list[str]:
-    """Statuses of the cell runs, read straight from SQLite in read-only mode while the grid writes (the poll
-    never holds a lock the grid's writes wait on)."""
-    try:
-        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1) as con:
-            return [row[0] for row in con.execute(
-                "SELECT r.status FROM runs r JOIN tags t ON t.run_uuid = r.run_uuid AND t.key = 'cell_key'")]
-    except sqlite3.OperationalError:  # the grid holds the write lock
-        return []
-
-
-def test_sigkilled_grid_resumes_with_every_cell_finished_exactly_once(tmp_path, new_store):
-    # 4 cells, each long enough that one has finished while another runs for some seconds, even on a loaded
-    # machine (at 6 episodes the grid once ended, on 2 busy cores, before the poll below saw both at once)
-    grid = dict(TINY_GRID, agents=["pmp"], episodes=12, eval_every=3)
-    path = write_grid(tmp_path / "killme.yaml", **grid)
-    store = new_store(tmp_path / "mlflow.db")
-    proc = subprocess.Popen([sys.executable, "-m", "ppmp.cli", "grid", str(path), "-j", "2",
-                             "--tracking-uri", store], cwd=ROOT, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 180
-    try:
-        while True:
-            assert proc.poll() is None, f"grid ended before it could be killed: {proc.stderr.read()}"
-            status = _cell_statuses(tmp_path / "mlflow.db")
-            if "FINISHED" in status and "RUNNING" in status:
-                break
-            assert time.monotonic() < deadline, status
-            time.sleep(0.1)
-    finally:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)  # the grid process and its workers, mid-way
-        except ProcessLookupError:
-            pass
-        proc.wait()
-    killed = runs_of(store, "killme")
-    finished_before = {r.info.run_id for r in children(killed) if r.info.status == "FINISHED"}
-    running_before = {r.info.run_id for r in children(killed) if r.info.status == "RUNNING"}
-    assert finished_before and running_before and len(finished_before) < 4
-    (old_parent,) = parents(killed)
-    assert old_parent.info.status == "RUNNING"
-
-    state = read_state(store, "killme")  # what --dry-run reports: the partial runs do not count as done
-    assert sorted(state.finished.values()) == sorted(finished_before)
-    assert [s for _, s in plan(load_grid(path), state)].count("done") == len(finished_before)
-
-    again = run_cli("grid", str(path), "-j", "2", "--tracking-uri", store, cwd=ROOT)
-    assert again.returncode == 0, again.stderr
-    runs = runs_of(store, "killme")
-    cells = children(runs)
-    done = [r for r in cells if r.info.status == "FINISHED"]
-    assert sorted(r.data.tags["cell_key"] for r in done) == sorted(c.key for c in load_grid(path).cells)
-    assert finished_before <= {r.info.run_id for r in done}  # what had finished was not run again
-    assert all(r.info.status == "KILLED" for r in cells if r.info.run_id in running_before)
-    assert not [r for r in runs if r.info.status == "RUNNING"]
-    by_id = {r.info.run_id: r for r in runs}
-    assert by_id[old_parent.info.run_id].info.status == "KILLED"
-    assert "killed" in by_id[old_parent.info.run_id].data.tags["mlflow.note.content"]
-    (new_parent,) = [p for p in parents(runs) if p.info.run_id != old_parent.info.run_id]
-    assert new_parent.data.tags["cells_skipped"] == str(len(finished_before))
-    assert new_parent.data.tags["cells_done"] == "4"
-    for r in done:
-        assert_complete(store, r, grid["episodes"], grid["eval_every"])
-
-
-# -- failure isolation -----------------------------------------------------------------------------
-
-
-def test_a_cell_that_raises_or_whose_worker_dies_fails_alone(tmp_path, new_store):
-    grid = dict(TINY_GRID, agents=["ddpg"], envs=["DyingPendulum-v0", "FailingPendulum-v0", "Pendulum-v1"],
-                seeds=[0], imports=["tests.failing_env"], overrides={"ddpg": dict(TINY)})
-    path = write_grid(tmp_path / "failing.yaml", **grid)
-    store = new_store(tmp_path / "mlflow.db")
-    proc = run_cli("grid", str(path), "-j", "2", "--tracking-uri", store, cwd=ROOT)
-    assert proc.returncode == 1, proc.stderr  # some cells failed: 1 (2 is for bad input only)
-    assert "3 cells, 0 already done, 1 finished, 2 failed" in proc.stderr
-    assert "2 of 3 cells failed" in proc.stderr
-    runs = runs_of(store, "failing")
-    cells = {(r.data.tags["env"], r.data.tags["seed"]): r for r in children(runs)}
-    assert len(cells) == 3
-    client = MlflowClient(store)
-    for (env, _), r in cells.items():
-        if env == "Pendulum-v1":
-            assert r.info.status == "FINISHED"
-            assert_complete(store, r, EPISODES, EVAL_EVERY)
-            continue
-        assert r.info.status == "FAILED"
-        tb = Path(client.download_artifacts(r.info.run_id, "traceback.txt")).read_text()
-        if env == "FailingPendulum-v0":
-            assert "RuntimeError: FailingPendulum: injected failure" in tb
-            # episode 1 (20 steps) finished before the failure at step 26: its metrics were kept
-            assert [m.step for m in client.get_metric_history(r.info.run_id, "train/return")] == [1]
-        else:
-            assert "died (exit code -9, killed by SIGKILL)" in tb
-    (parent,) = parents(runs)
-    assert parent.info.status == "FAILED" and parent.data.tags["cells_failed"] == "2"
-    assert parent.data.tags["cells_done"] == "1"
-    assert "2 failed" in parent.data.tags["mlflow.note.content"]
-    assert proc.stderr.count("failed: ddpg") == 2
-
-
-DIES_IN_WORKERS = """import multiprocessing, os
-if multiprocessing.parent_process() is not None:  # a grid's worker, not the grid process that checks the imports
-    os._exit(3)
-"""
-
-
-def test_a_cell_whose_workers_die_before_starting_it_fails_after_one_retry_not_never(tmp_path, new_store):
-    (tmp_path / "dies_in_workers.py").write_text(DIES_IN_WORKERS)
-    grid = dict(TINY_GRID, agents=["ddpg"], seeds=[0], error_rates=[0.0], imports=["dies_in_workers"],
-                overrides={"ddpg": dict(TINY)})
-    path = write_grid(tmp_path / "dying.yaml", **grid)
-    store = new_store(tmp_path / "mlflow.db")
-    proc = run_cli("grid", str(path), "-j", "1", "--tracking-uri", store, cwd=tmp_path, timeout=120,
-                   env={"PYTHONPATH": f"{tmp_path}{os.pathsep}{ROOT}"})
-    assert proc.returncode == 1, proc.stderr
-    assert "1 cells, 0 already done, 0 finished, 1 failed" in proc.stderr, proc.stderr
-    (run,) = children(runs_of(store, "dying"))
-    tb = Path(MlflowClient(store).download_artifacts(run.info.run_id, "traceback.txt")).read_text()
-    assert "died (exit code 3) before this cell started, 2 workers in a row (it is not handed out again)" in tb
-
-
-# -- provenance on resume ---------------------------------------------------------------------------
-
-
-def test_resume_counts_cells_made_by_another_commit_and_reruns_them_on_request(tmp_path, new_store):
-    from harness.executors import LocalExecutor
-    from harness.orchestrator import run_grid
-    from harness.provenance import GIT_COMMIT, current_commit
-
-    grid = dict(TINY_GRID, agents=["ddpg"], error_rates=[0.0], overrides={"ddpg": dict(TINY)})
-    path = write_grid(tmp_path / "prov.yaml", **grid)
-    store = new_store(tmp_path / "mlflow.db")
-    first = run_grid(load_grid(path), LocalExecutor(1), store, "prov")
-    assert (first.finished, first.failed, first.other_code) == (2, [], 0)
-    runs = runs_of(store, "prov")
-    assert all(r.data.tags[GIT_COMMIT] == current_commit() for r in runs)  # parent and cells
-    # One cell as if an earlier commit had made it.
-    old = next(r for r in children(runs) if r.data.tags["seed"] == "1")
-    MlflowClient(store).set_tag(old.info.run_id, GIT_COMMIT, "0" * 40)
-
-    again = run_main("grid", str(path), "--tracking-uri", store, cwd=ROOT)
-    assert again.returncode == 0, again.stderr
-    assert "2 already done, 0 finished" in again.stderr
-    assert "1 finished cells were made by another commit: skipped; --rerun-other-code reruns them" in again.stderr
-    rerun = run_main("grid", str(path), "--rerun-other-code", "--tracking-uri", store, cwd=ROOT)
-    assert rerun.returncode == 0, rerun.stderr
-    assert "1 already done, 1 finished, 0 failed" in rerun.stderr
-    cells = children(runs_of(store, "prov"))
-    assert len(cells) == 3
-    new = [r for r in cells if r.data.tags["seed"] == "1" and r.info.run_id != old.info.run_id]
-    assert len(new) == 1 and new[0].data.tags[GIT_COMMIT] == current_commit()
-    parent = max(parents(runs_of(store, "prov")), key=lambda r: r.info.start_time)
-    assert parent.data.tags["cells_other_code"] == "1" and parent.data.tags["rerun_other_code"] == "true"
-    # Now every cell has a run of this commit: nothing is left to rerun.
-    last = run_main("grid", str(path), "--rerun-other-code", "--tracking-uri", store, cwd=ROOT)
-    assert last.returncode == 0 and "2 already done, 0 finished" in last.stderr
-    assert "another commit" not in last.stderr
 
 
 # -- validation --------------------------------------------------------------------------------------
@@ -397,7 +195,8 @@ def test_the_shipped_studies_expand_to_their_documented_cell_counts():
 
 @pytest.mark.parametrize("edit, message", [
     (lambda t: t + "colour: red\n", "g.yaml: colour: unknown key; expected one of: agents, envs,"),
-    (lambda t: t.replace("[pmp, ddpg]", "[pmp, ppmq]"), "g.yaml: agents[1]: unknown agent 'ppmq'; expected one of:"),
+    (lambda t: t.replace("[pmp, ddpg]", "[pmp, ppmq]"),
+     "g.yaml: agents[1]: unknown agent 'ppmq' (did you mean ppmp?); expected one of:"),
     (lambda t: t.replace("[pmp, ddpg]", "[]"), "g.yaml: agents: expected a non-empty list, got []"),
     (lambda t: t.replace("[pmp, ddpg]", "[pmp, pmp]"), "g.yaml: agents: 'pmp' is listed twice"),
     (lambda t: t.replace("Pendulum-v1, Lunar", "Nope-v0, Lunar"), "g.yaml: envs[0]: unknown env 'Nope-v0'"),
@@ -472,14 +271,6 @@ def test_bad_grid_on_the_command_line_is_one_line_exit_2_and_starts_nothing(tmp_
     assert not (tmp_path / "mlflow.db").exists()
 
 
-def test_ray_missing_is_a_clear_message(monkeypatch):
-    from harness.executors import ExecutorError, make_executor
-
-    monkeypatch.setitem(sys.modules, "ray", None)  # what `import ray` meets where the extra is not installed
-    with pytest.raises(ExecutorError, match=r"needs Ray, which is not installed: pip install '\.\[ray\]'"):
-        make_executor("ray", 2)
-
-
 def test_eta_scales_the_remaining_budget_by_what_finished_cells_used():
     from ppmp.cli.grid import Throughput
 
@@ -491,39 +282,3 @@ def test_eta_scales_the_remaining_budget_by_what_finished_cells_used():
     t.finished(steps=500, budget=1000)  # episodes ended early: half the budget used
     assert t.rate() == pytest.approx(50.0)
     assert not t.upper_bound and t.eta(2000) == pytest.approx(2000 * 0.5 / 50)
-
-
-def test_a_live_grid_blocks_a_second_one_and_what_dead_grids_left_running_is_killed(store):
-    import socket
-
-    from harness.executors import LocalExecutor
-    from harness.orchestrator import GridBusyError, _bury, _process_token, run_grid, scan
-    from harness.tracking import MlflowTracker
-
-    tracker = MlflowTracker(store, "busy")
-    old = f"{time.time() - 3600:.0f}"
-
-    def grid_run(host: str, pid: str, beat: str):
-        return tracker.start_run("grid other.yaml", {"grid_file": "other.yaml", "grid_host": host,
-                                                     "grid_pid": pid, "grid_heartbeat": beat})
-
-    here = socket.gethostname()
-    dead_here = grid_run(here, "999999999:1", old)  # no such process
-    dead_there = grid_run("elsewhere", "42", old)  # another host, silent for an hour
-    live_there = grid_run("elsewhere", "42", f"{time.time():.0f}")
-    orphan = tracker.start_run("cell", {"cell_key": "k1"}, parent_run_id=dead_here.run_id)
-    state = scan(tracker.client, tracker.experiment_id)
-    assert {r.info.run_id for r in state.stale_parents} == {dead_here.run_id, dead_there.run_id}
-    assert [r.info.run_id for r in state.live_grids] == [live_there.run_id]
-    assert [r.info.run_id for r in state.stale_children] == [orphan.run_id]
-    assert state.status("k1") == "failed" and not state.finished
-    _bury(tracker.client, state)
-    assert {tracker.client.get_run(r).info.status for r in (dead_here.run_id, dead_there.run_id,
-                                                             orphan.run_id)} == {"KILLED"}
-    live_there.end("FINISHED")
-    live_here = grid_run(here, _process_token(os.getppid()), old)  # pytest's parent: alive, not us
-    grid = parse_grid(BASE, Path("g.yaml"))
-    with pytest.raises(GridBusyError, match=r"experiment 'busy' has a grid running \(other.yaml, pid"):
-        run_grid(grid, LocalExecutor(1), store, "busy")
-    assert len(children(runs_of(store, "busy"))) == 1  # nothing started
-    live_here.end("FINISHED")

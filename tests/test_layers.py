@@ -7,6 +7,9 @@ under ``if TYPE_CHECKING:`` never runs, so it counts for the floors but not for 
 counts them, ``from pkg import mod`` is an arrow to ``pkg.mod``, and a module's own packages
 are not arrows (importing ``agents.base`` runs ``agents/__init__.py`` first, whoever asks).
 
+harness/ has floors of its own (``HARNESS_FLOORS``), by the same rule: the core's base, the synthetic
+teachers, the run core, then the grid engine and human teaching side by side, the study, the tools.
+
 An import inside a function says why in a comment (startup time, measured, an optional dependency, a
 test that patches the name): on its line, on the first line of its block of consecutive import lines, or
 on the line just above that block. Otherwise it belongs with the module's imports at the top.
@@ -21,6 +24,20 @@ from pathlib import Path
 from tests.conftest import ROOT
 
 FLOORS = ("agents", "harness", "reports", "studies", "ppmp")
+
+#: The floors inside harness/, bottom up (ARCHITECTURE.md, "Map of the modules"); a module of harness/ is on the
+#: floor of the longest name here that it is or lies under, and a new one must be placed.
+HARNESS_FLOORS: tuple[tuple[str, ...], ...] = (
+    # the core's base: settings' words, store names, envs, checkpoints, the store itself
+    ("harness.fields", "harness.names", "harness.envs", "harness.authors_lander", "harness.checkpoint",
+     "harness.presets", "harness.yaml12", "harness.setpath", "harness.threads", "harness.provenance",
+     "harness.rates", "harness.tracking"),
+    ("harness.teachers",),  # the synthetic teachers
+    ("harness.config", "harness.schema", "harness.loop"),  # the run core: resolve a run, read files, run it
+    ("harness.grid", "harness.human"),  # the grid engine and human teaching, side by side
+    ("harness.study",),  # the Optuna study, on the grid's engine
+    ("harness.tools",),  # the CLI's tools: ui, dashboard, play, video, bench, conformance
+)
 
 
 def modules() -> dict[str, Path]:
@@ -124,6 +141,45 @@ def test_no_module_imports_a_floor_above_its_own():
                 if floor[b.split(".")[0]] > floor[a.split(".")[0]])
     assert not up, f"imports that run up a floor: {up}"
     assert len(known) > 100 and sum(map(len, graph.values())) > 300  # the walk saw the code
+
+
+def harness_floor(name: str, floors: tuple[tuple[str, ...], ...] = HARNESS_FLOORS) -> int | None:
+    """The floor of a module of harness/ (None: on none; the package ``harness`` itself is on the lowest)."""
+    if name == "harness":
+        return 0
+    placed = [(len(prefix), i) for i, floor in enumerate(floors) for prefix in floor
+              if name == prefix or name.startswith(prefix + ".")]
+    return max(placed)[1] if placed else None
+
+
+def harness_arrows_up(graph: dict[str, set[str]], floors: tuple[tuple[str, ...], ...] = HARNESS_FLOORS) -> list[str]:
+    """``a -> b`` for each import inside harness/ that runs up a floor of ``floors``, and each module on none."""
+    inside = {a: {b for b in targets if b.split(".")[0] == "harness"} for a, targets in graph.items()
+              if a.split(".")[0] == "harness"}
+    floor = {a: harness_floor(a, floors) for a in {*inside, *(b for targets in inside.values() for b in targets)}}
+    unplaced = sorted(f"{a}: on no floor of HARNESS_FLOORS" for a in inside if floor[a] is None)
+    up = sorted(f"{a} -> {b}" for a, targets in inside.items() for b in targets
+                if (fa := floor[a]) is not None and (fb := floor[b]) is not None and fb > fa)
+    return unplaced + up
+
+
+def test_no_module_of_harness_imports_a_floor_above_its_own():
+    graph = arrows(modules())
+    assert not harness_arrows_up(graph), f"inside harness/: {harness_arrows_up(graph)}"
+    inside = {a for a in graph if a.startswith("harness.")}
+    assert {harness_floor(a) for a in inside} == set(range(len(HARNESS_FLOORS)))  # every floor holds modules
+
+
+def test_the_harness_floors_catch_an_arrow_up_and_a_module_on_none():
+    """The checker on a made-up graph: a teacher importing human teaching runs up; the run core importing a
+    teacher runs down; a module under no listed name is reported."""
+    graph = {"harness.teachers.x": {"harness.human.session", "harness.envs", "agents.base"},
+             "harness.loop": {"harness.teachers.x"}, "harness.human.session": {"harness.config"},
+             "harness.elsewhere": set(), "harness": set()}
+    assert harness_arrows_up(graph) == ["harness.elsewhere: on no floor of HARNESS_FLOORS",
+                                        "harness.teachers.x -> harness.human.session"]
+    assert harness_floor("harness.grid.spec") == harness_floor("harness.human.teach") == 3
+    assert harness_floor("harness.tracking") == 0 and harness_floor("harness.tools") == 5
 
 
 def test_no_circles_among_the_modules():

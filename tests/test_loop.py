@@ -26,10 +26,19 @@ def test_same_seed_same_curve_different_seed_different_curve():
     assert a != c
 
 
-def test_streams_are_independent_per_consumer():
-    s = Streams.from_seed(0)
-    draws = [g.random() for g in (s.env, s.agent, s.teacher, s.eval)]
-    assert len(set(draws)) == 4
+def test_each_consumers_stream_draws_the_same_however_much_the_others_draw():
+    """Independent streams, as the loop needs them: the teacher's coin flips at a seed do not move when an agent
+    draws more noise or an env more start states (common random numbers across agents), and the reverse."""
+    consumers = ("env", "agent", "teacher", "eval")
+    alone = {name: getattr(Streams.from_seed(0), name).random(8) for name in consumers}
+    for busy in consumers:
+        streams = Streams.from_seed(0)
+        getattr(streams, busy).random(1000)  # one consumer draws much more than the others
+        for name in consumers:
+            if name != busy:
+                np.testing.assert_array_equal(getattr(streams, name).random(8), alone[name], err_msg=f"{busy}->{name}")
+    assert len({tuple(v) for v in alone.values()}) == 4  # four streams, not one handed out four times
+    assert not np.array_equal(Streams.from_seed(1).teacher.random(8), alone["teacher"])  # and the seed picks them
 
 
 def test_eval_cadence_and_per_episode_metrics():

@@ -14,7 +14,7 @@ from mlflow.tracking import MlflowClient
 
 from harness.config import RunConfig
 from harness.envs import make_env
-from harness.grid import GridError, load_grid
+from harness.grid.spec import GridError, load_grid
 from harness.loop import Run, train
 from harness.teachers.factory import TeacherConfig
 from tests.conftest import TINY, run_cli, run_main

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -21,9 +22,10 @@ from harness.checkpoint import CheckpointError, read_checkpoint, rebuild_agent
 from harness.config import RunConfig
 from harness.envs import make_env
 from harness.loop import run_tags, train
+from harness.tools.video import VideoWriter
 from harness.tracking import MlflowTracker
-from harness.video import VideoWriter
 from ppmp.cli import main
+from tests.sockets import descendants, listening, not_loopback
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
@@ -198,7 +200,7 @@ def test_play_log_attaches_the_mp4_to_the_run(store, capsys, tmp_path):
 def _crafted_run(store, name: str, agent_name: str, env_id: str, checkpoint: dict | bytes | None) -> str:
     """A run with the tags of ``agent_name`` on ``env_id`` whose checkpoint.pt is ``checkpoint`` (or none)."""
     tracker = store["tracker"]
-    run = tracker.start_run(name, run_tags(RunConfig(env_id, agent_name).resolve(here=False)))
+    run = tracker.start_run(name, run_tags(RunConfig(env_id, agent_name).resolve(check_machine=False)))
     if checkpoint is not None:
         path = store["root"] / name / "checkpoint.pt"
         path.parent.mkdir()
@@ -207,6 +209,13 @@ def _crafted_run(store, name: str, agent_name: str, env_id: str, checkpoint: dic
         else:
             torch.save(checkpoint, path)
         run.log_file(path)
+    run.end()
+    return run.run_id
+
+
+def _tagged_run(store, name: str, tags: dict[str, str]) -> str:
+    """A run that trained nothing (a grid's parent, a report, a trial), as the store holds one."""
+    run = store["tracker"].start_run(name, tags)
     run.end()
     return run.run_id
 
@@ -230,6 +239,11 @@ def _checkpoint(agent: str, env_id: str, state_env: str | None = None, extra: di
     ("field", r"ddpg config field\(s\) noise_schedule unknown to this version of ppmp \(the checkpoint was made by a "
               r"newer or older version\)"),
     ("garbage", r"run \w+'s checkpoint\.pt is not a torch checkpoint"),
+    ("grid", r"run \w+ is the parent run of the grid studies/quick\.yaml, which trained nothing itself: play one of "
+             r"its cells, its child runs"),
+    ("report", r"run \w+ is a ppmp report run \(figures and tables\), which trained nothing: play one of the runs"),
+    ("trial", r"run \w+ is trial 3 of the Optuna study 'sens', which trained nothing itself: its seeds are its "
+              r"child runs"),
 ])
 def test_what_cannot_be_played_is_one_line(store, capsys, case, message):
     run_id = {
@@ -243,6 +257,10 @@ def test_what_cannot_be_played_is_one_line(store, capsys, case, message):
         "field": lambda: _crafted_run(store, "field", "ddpg", PENDULUM,
                                       _checkpoint("ddpg", PENDULUM, extra={"noise_schedule": "cosine"})),
         "garbage": lambda: _crafted_run(store, "garbage", "ddpg", PENDULUM, b"not a checkpoint"),
+        "grid": lambda: _tagged_run(store, "grid quick.yaml", {"grid_file": "studies/quick.yaml", "cells_total": "14"}),
+        "report": lambda: _tagged_run(store, "report", {"ppmp.kind": "report"}),
+        "trial": lambda: _tagged_run(store, "trial 3", {"ppmp.kind": "trial", "optuna.study": "sens",
+                                                         "optuna.trial": "3"}),
     }[case]()
     runs_before = len(store["tracker"].client.search_runs([store["tracker"].experiment_id]))
     status, out, err = play_cli(capsys, run_id, "--tracking-uri", store["uri"])
@@ -275,7 +293,7 @@ def test_a_store_that_does_not_exist_is_one_line(tmp_path, capsys):
 # -- the logged video in the MLflow UI -----------------------------------------------------------------
 
 def test_the_logged_video_shows_in_the_ui_artifact_view(store, capsys, tmp_path):
-    from harness.ui import WORKFLOW, UiConfig, UiServer, free_port
+    from harness.tools.ui import WORKFLOW, UiConfig, UiServer, free_port
     from tests.browser import Chromium, chromium_path
 
     if chromium_path() is None:
@@ -289,6 +307,8 @@ def test_the_logged_video_shows_in_the_ui_artifact_view(store, capsys, tmp_path)
     config = UiConfig(store["uri"], port=free_port())
     with UiServer(config, tmp_path / "ui.log") as server, Chromium(width=1400, height=900) as browser:
         server.wait_ready()
+        if sys.platform.startswith("linux"):  # the server binds loopback only (its default host)
+            assert server.pgid is not None and not_loopback(listening(descendants(server.pgid))) == []
         exp_id = store["tracker"].experiment_id
         browser.goto(f"{config.base_url}/#/experiments/{exp_id}/runs/{store['run_id']}/artifacts/videos/"
                      f"ui-check.mp4?{WORKFLOW}")

@@ -72,7 +72,7 @@ def test_a_run_taught_by_a_runs_policy_is_keyed_by_the_checkpoints_contents(trai
 
 
 def test_a_grid_variant_teaches_its_oracle_cells_with_a_policy_and_leaves_the_rest(trained, tmp_path):
-    from harness.grid import load_grid
+    from harness.grid.spec import load_grid
 
     _, _, path = trained
     grid = tmp_path / "policy.yaml"

@@ -1,8 +1,10 @@
 """A grid on a real two-node Ray cluster (``ray start --head``, then a second node joining it).
 
-Both nodes run on this machine with one CPU each, as a user's first cluster would. The grid
-connects with ``--ray-address`` and ships this checkout as ``py_modules``. A SIGKILLed worker
-node costs only the cell running on it; the next invocation reruns exactly that cell.
+Both nodes run on this machine with one CPU each, as a user's first cluster would, on loopback only: the
+head's node address is 127.0.0.1 (Ray's single-machine switch on, as harness/grid/executors.py's local Ray
+has it), and the second node, joining 127.0.0.1, takes that address too. The grid connects with
+``--ray-address`` and ships this checkout as ``py_modules``. A SIGKILLed worker node costs only the cell
+running on it; the next invocation reruns exactly that cell.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from tests.conftest import ROOT, run_cli
-from tests.test_grid import children, parents, runs_of, write_grid
+from tests.grid_store import children, parents, runs_of, write_grid
+from tests.sockets import descendants, listening, needs_proc, not_loopback
 
 pytest.importorskip("ray", reason="Ray is an optional extra: pip install '.[ray]'")
 RAY = str(Path(sys.executable).with_name("ray"))
@@ -33,9 +36,9 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _node(*args: str, temp_dir: str) -> subprocess.Popen:
+def _node(*args: str, temp_dir: str, env: dict[str, str] | None = None) -> subprocess.Popen:
     """``ray start ... --block`` in its own process group, so that one node can be killed alone."""
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", **(env or {})}
     return subprocess.Popen([RAY, "start", *args, "--num-cpus", "1", "--block", "--disable-usage-stats"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=temp_dir,
                             start_new_session=True)
@@ -62,8 +65,10 @@ def cluster():
     temp_dir = tempfile.mkdtemp(prefix="ray", dir="/tmp")
     port = _free_port()
     address = f"127.0.0.1:{port}"
-    head = _node("--head", "--port", str(port), "--include-dashboard=false", "--temp-dir", temp_dir,
-                 temp_dir=temp_dir)
+    # Asked for 127.0.0.1, `ray start` takes the host's network address unless the single-machine switch is on;
+    # the joining node finds 127.0.0.1 itself, from the head's address (the switch would refuse it a join).
+    head = _node("--head", "--port", str(port), "--node-ip-address", "127.0.0.1", "--include-dashboard=false",
+                 "--temp-dir", temp_dir, temp_dir=temp_dir, env={"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"})
     worker = None
     try:
         deadline = time.monotonic() + 180
@@ -74,7 +79,7 @@ def cluster():
         while _cluster_cpus(address) < 2:
             assert worker.poll() is None and time.monotonic() < deadline, "the second node did not join"
             time.sleep(1)
-        yield address, worker
+        yield address, head, worker
     finally:
         for node in (worker, head):
             if node is not None:
@@ -97,8 +102,16 @@ def _running(client: MlflowClient, experiment: str) -> int:
                if "cell_key" in r.data.tags)
 
 
+@needs_proc
+def test_both_nodes_listen_on_loopback_only(cluster):
+    _, head, worker = cluster
+    addresses = listening(descendants(head.pid) | descendants(worker.pid))
+    assert addresses, "found no listening socket of the nodes: the check would pass for nothing"
+    assert not_loopback(addresses) == []
+
+
 def test_two_node_cluster_runs_a_grid_and_a_killed_node_costs_only_its_cell(tmp_path, cluster, new_store):
-    address, worker = cluster
+    address, _, worker = cluster
     store = new_store(tmp_path / "mlflow.db")
     path = write_grid(tmp_path / "cluster.yaml", agents=["ddpg"], envs=["Pendulum-v1"], error_rates=[0.0],
                       seeds=[0, 1, 2, 3], episodes=8, eval_every=0, checkpoint=False,

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from harness.provenance import CPU, GIT_COMMIT, current_tags
-from reports import health as H
+from reports import health
 from reports.data import load_frame
 from reports.record import PROVENANCE, RECORD_COLUMNS, TABLE, read_record
 from tests.conftest import TINY, run_cli, run_main
@@ -175,8 +175,8 @@ def test_the_record_has_the_actors_health_and_the_report_its_panel(recorded):
     assert frame.loc[frame["agent"] == "ddpg", "selector_collapsed"].isna().all()  # no Selector
     summary = (recorded["out"] / "summary.md").read_text()
     assert "## The actor's health" in summary and (recorded["out"] / "health.png").is_file()
-    health = pd.read_csv(recorded["out"] / "health.csv")
-    assert set(health["agent"]) == {"ppmp", "ddpg"} and (health["runs"] == 2).all()
+    rows = pd.read_csv(recorded["out"] / "health.csv")
+    assert set(rows["agent"]) == {"ppmp", "ddpg"} and (rows["runs"] == 2).all()
 
 
 def test_the_actors_health_keeps_one_agents_teachers_apart():
@@ -187,8 +187,8 @@ def test_the_actors_health_keeps_one_agents_teachers_apart():
         "saturated_episodes": [0.9, 0.8, 0.1, 0.2], "collapsed_episodes": 0.0,
         "final_eval_return": [10.0, 20.0, 200.0, 210.0], "final_deployed_return": [150.0, 160.0, 220.0, 230.0],
         "final_train_return": [180.0, 190.0, 240.0, 250.0]})
-    table = H.health_table(runs, reps=50)
+    table = health.health_table(runs, reps=50)
     assert list(table["teacher"]) == ["oracle", "partial"] and list(table["runs"]) == [2, 2]
     assert list(table["saturated_runs"]) == [2, 0]
     assert table["final_eval_return_iqm"].tolist() == pytest.approx([15.0, 205.0])
-    assert list(H.health_markdown(table)["teacher"]) == ["oracle", "partial"]
+    assert list(health.health_markdown(table)["teacher"]) == ["oracle", "partial"]

@@ -5,6 +5,7 @@ with the same words by the dataclass, a file and a flag."""
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,9 +15,9 @@ from pydantic import ValidationError
 
 from harness.config import ConfigError, RunConfig, file_settings
 from harness.fields import Range, field_docs
-from harness.grid import EnvOverrides, GridError, GridSpec, parse_grid
+from harness.grid.spec import EnvOverrides, GridError, GridSpec, parse_grid
 from harness.schema import Strict, describe, model_of
-from harness.study import config as S
+from harness.study.config import STUDY_SETTINGS, RunSection, StudyConfig, StudyConfigError, load_config
 from harness.teachers.factory import TeacherConfig
 from tests.conftest import ROOT, TINY
 
@@ -43,7 +44,7 @@ def test_every_run_setting_is_a_key_of_grid_and_study_files_with_its_docstring_a
     assert set(names) == set(AWAY), "give the new setting a value in AWAY"
     assert not {"env_id", "agent", "seed", "episodes", "teacher", "agent_overrides", "device"} & set(names)
     docs = field_docs(RunConfig)
-    for model, defaults in ((GridSpec, {}), (EnvOverrides, None), (S.RunSection, S.STUDY_SETTINGS)):
+    for model, defaults in ((GridSpec, {}), (EnvOverrides, None), (RunSection, STUDY_SETTINGS)):
         for f in file_settings():
             key = model.model_fields[f.name]
             assert key.description == docs[f.name] and key.description, (model.__name__, f.name)
@@ -67,8 +68,8 @@ def test_a_value_out_of_range_has_the_same_words_in_python_a_grid_and_a_study(tm
     assert str(per_env.value).endswith(f"overrides.Pendulum-v1.{name}: {words}")
     study = tmp_path / "s.yaml"
     study.write_text(yaml.safe_dump({"run": {name: bad}, "search_space": {"n_q": [30, 60]}}))
-    with pytest.raises(S.StudyConfigError) as err:
-        S.load_config(study)
+    with pytest.raises(StudyConfigError) as err:
+        load_config(study)
     assert str(err.value) == f"{study}: run.{name}: {words}"
 
 
@@ -99,12 +100,12 @@ def test_every_run_setting_reaches_the_cells_of_a_grid_top_level_and_per_env(tmp
 
 
 def test_every_run_setting_reaches_each_run_of_a_study_and_its_fingerprint(tmp_path):
-    def load(run: dict) -> S.StudyConfig:
+    def load(run: dict) -> StudyConfig:
         path = tmp_path / "s.yaml"
         path.write_text(yaml.safe_dump({"study": {"seeds": 1, "pruner": "none"},
                                         "run": {"budget_steps": 40, "overrides": dict(TINY), **run},
                                         "search_space": {"n_q": [30, 60]}}))
-        return S.load_config(path)
+        return load_config(path)
 
     plain = load({})
     config = plain.run_config(0, {"n_q": 30})
@@ -116,7 +117,7 @@ def test_every_run_setting_reaches_each_run_of_a_study_and_its_fingerprint(tmp_p
     # A setting at its default adds nothing to the fingerprint (so stored studies resume); away from it, it does.
     assert set(away.fingerprint()) - set(plain.fingerprint()) == set(AWAY) - {"max_episode_steps"}
     assert load({"eval_every": 0, "preset": None}).fingerprint() == plain.fingerprint()
-    with pytest.raises(S.StudyConfigError, match=r"run\.preset: unknown preset 'nope'"):
+    with pytest.raises(StudyConfigError, match=r"run\.preset: unknown preset 'nope'"):
         load({"preset": "nope"})
 
 
@@ -164,11 +165,33 @@ def test_run_settings_that_name_something_are_checked_at_their_key_path(text, me
     assert str(err.value).startswith(message) and "\n" not in str(err.value), str(err.value)
 
 
+def documented_keys(text: str) -> set[str]:
+    """The keys a grid file's ``# Keys`` comment block names in its first column (``#   agents, envs, seeds   the
+    axes``), not words anywhere in its prose."""
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("# Keys"))
+    keys: set[str] = set()
+    for line in lines[start + 1:]:
+        if not line.startswith("#"):
+            break
+        named = re.match(r"#\s+([a-z_]+(?:, [a-z_]+)*)(?:\s{2,}|$)", line)
+        if named:
+            keys |= set(named.group(1).split(", "))
+    return keys
+
+
 def test_the_paper_grid_documents_every_key_a_grid_file_has():
-    comments = "\n".join(line for line in (ROOT / "studies" / "paper.yaml").read_text().splitlines()
-                         if line.startswith("#"))
-    for name in GridSpec.model_fields:
-        assert name in comments, name
+    keys = documented_keys((ROOT / "studies" / "paper.yaml").read_text())
+    assert sorted(set(GridSpec.model_fields) - keys) == [], "keys of GridSpec that studies/paper.yaml does not document"
+    assert sorted(keys - set(GridSpec.model_fields)) == [], "keys studies/paper.yaml documents that a grid has not"
+
+
+def test_documented_keys_reads_the_key_column_only():
+    text = ("# 10 seeds x 3 envs, with a partial oracle\n# Keys (all checked):\n#   agents, envs   the axes\n"
+            "#   episodes       one number, or a map\n#                  per env: eval_every and imports\n"
+            "#     checkpoint   save each cell's networks\n#   run settings   every field\nagents: [ppmp]\n"
+            "# seeds   after the block\n")
+    assert documented_keys(text) == {"agents", "envs", "episodes", "checkpoint"}
 
 
 def test_every_field_away_from_its_default_changes_the_cell_key_unless_it_says_it_does_not():
@@ -178,10 +201,10 @@ def test_every_field_away_from_its_default_changes_the_cell_key_unless_it_says_i
     away = {**AWAY, "seed": 3, "episodes": 7, "agent_overrides": {"n_q": 10}, "precision": "bf16",
             "device": "cuda", "teacher": TeacherConfig(error_rate=0.1)}
     assert set(away) == {f.name for f in dataclasses.fields(RunConfig)} - {"env_id", "agent"}
-    run = base.resolve(here=False)
+    run = base.resolve(check_machine=False)
     for f in dataclasses.fields(RunConfig):
         if f.name in away:
-            changed = dataclasses.replace(base, **{f.name: away[f.name]}).resolve(here=False)
+            changed = dataclasses.replace(base, **{f.name: away[f.name]}).resolve(check_machine=False)
             if f.metadata.get("cell_key", True) and f.name != "preset":
                 assert changed.key != run.key, f.name
             elif f.name == "checkpoint" or f.name == "device":
@@ -190,11 +213,11 @@ def test_every_field_away_from_its_default_changes_the_cell_key_unless_it_says_i
     assert {f.name for f in dataclasses.fields(RunConfig) if not f.metadata.get("cell_key", True)} == {
         "checkpoint", "preset", "device"}
     # preset is not hashed by name: what it sets is, so a preset and its switches given by hand are one cell.
-    by_hand = RunConfig(env_id="Pendulum-v1", agent="ppmp", preset="authors").resolve(here=False)
+    by_hand = RunConfig(env_id="Pendulum-v1", agent="ppmp", preset="authors").resolve(check_machine=False)
     from agents.ppmp import PPMPConfig
     from harness.presets import get_preset
     fields = get_preset("authors").agent_fields(PPMPConfig)
     teacher = get_preset("authors").teacher_fields("Pendulum-v1", PPMPConfig)
     same = RunConfig(env_id="Pendulum-v1", agent="ppmp", agent_overrides=fields,
-                     teacher=TeacherConfig(**teacher)).resolve(here=False)
+                     teacher=TeacherConfig(**teacher)).resolve(check_machine=False)
     assert same.key == by_hand.key

@@ -17,12 +17,12 @@ import yaml
 from mlflow.tracking import MlflowClient
 from optuna.trial import TrialState
 
-from harness.executors import LocalExecutor
+from harness.grid.executors import LocalExecutor
 from harness.loop import EpisodeRecord, train
 from harness.provenance import GIT_COMMIT, current_commit
-from harness.study import config as S
-from harness.study import storage as D
+from harness.study.config import budget_return, load_config
 from harness.study.engine import run_study
+from harness.study.storage import StudyLock, open_storage, open_study
 from harness.tracking import MlflowTracker
 from ppmp.cli import main as ppmp
 from tests.conftest import ROOT, TINY, run_cli
@@ -91,9 +91,9 @@ def records(lengths: list[int], returns: list[float]) -> list[EpisodeRecord]:
 
 def test_budget_return_averages_the_episodes_that_start_within_the_budget():
     recs = records([200] * 80, list(range(80)))
-    assert S.budget_return(recs, 15_000) == pytest.approx(sum(range(75)) / 75)  # the paper's 75 episodes
-    assert S.budget_return(recs, 401) == pytest.approx((0 + 1 + 2) / 3)  # the third starts at step 400
-    assert S.budget_return(records([50, 100, 30], [-1.0, -2.0, -9.0]), 150) == pytest.approx(-1.5)
+    assert budget_return(recs, 15_000) == pytest.approx(sum(range(75)) / 75)  # the paper's 75 episodes
+    assert budget_return(recs, 401) == pytest.approx((0 + 1 + 2) / 3)  # the third starts at step 400
+    assert budget_return(records([50, 100, 30], [-1.0, -2.0, -9.0]), 150) == pytest.approx(-1.5)
 
 
 def test_a_four_trial_study_writes_the_table_and_figures_and_tracks_every_trial(tmp_path, stores):
@@ -214,8 +214,8 @@ def test_a_study_on_ray_gives_each_trial_the_objective_of_its_seed_trained_here(
     assert proc.returncode == 0, proc.stderr
     trials = load(tmp_path).get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
-    config = S.load_config(path)
-    here = {q: S.budget_return(train(config.run_config(0, {"n_q": q}).resolve()).records, config.budget_steps)
+    config = load_config(path)
+    here = {q: budget_return(train(config.run_config(0, {"n_q": q}).resolve()).records, config.budget_steps)
             for q in (30, 60)}
     assert {t.params["n_q"]: t.value for t in trials} == here
     seeds = mlflow_runs(tmp_path)["seed"]
@@ -227,12 +227,12 @@ def test_the_pruner_stops_a_trial_between_seeds(tmp_path, new_store):
 
     DDPG's actor learning rate here: the study searches any agent's config fields.
     """
-    config = S.load_config(write_config(tmp_path / "s.yaml", space={"lr_actor": [1e-4, 1e-3]},
+    config = load_config(write_config(tmp_path / "s.yaml", space={"lr_actor": [1e-4, 1e-3]},
                                         study={"seeds": 3, "pruner": "median", "pruner_startup_trials": 1},
                                         run={"agent": "ddpg", "budget_steps": 40}))
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
-    lock = D.StudyLock(url, config.name)
-    study = D.open_study(config, D.open_storage(url), url, lock)
+    lock = StudyLock(url, config.name)
+    study = open_study(config, open_storage(url), url, lock)
     study.add_trial(optuna.trial.create_trial(
         params={"lr_actor": 1e-4}, distributions={"lr_actor": optuna.distributions.FloatDistribution(1e-4, 1e-3)},
         value=0.0, intermediate_values={0: 0.0, 1: 0.0, 2: 0.0}))
@@ -249,9 +249,9 @@ def test_the_pruner_stops_a_trial_between_seeds(tmp_path, new_store):
 
 
 def test_a_failed_grid_point_is_run_again_and_not_counted(tmp_path, new_store):
-    config = S.load_config(write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]}, study={"seeds": 1}))
+    config = load_config(write_config(tmp_path / "s.yaml", space={"n_q": [30, 60]}, study={"seeds": 1}))
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
-    study = D.open_study(config, D.open_storage(url), url, D.StudyLock(url, config.name))
+    study = open_study(config, open_storage(url), url, StudyLock(url, config.name))
     study.add_trial(optuna.trial.create_trial(
         state=TrialState.FAIL, params={"n_q": 60}, distributions={"n_q": optuna.distributions.IntDistribution(30, 60)}))
     run_study(config, url, MlflowTracker(new_store(tmp_path / "mlflow.db"), "sensitivity"), LocalExecutor(1))
@@ -353,9 +353,9 @@ def test_report_only_needs_an_existing_study(tmp_path, capsys):
 
 
 def test_the_shipped_configs_are_valid_and_sized_as_documented():
-    quick = S.load_config(ROOT / "studies" / "sensitivity.yaml")
+    quick = load_config(ROOT / "studies" / "sensitivity.yaml")
     assert quick.agent == "ppmp" and quick.param_names == ["n_q", "n_p"] and quick.trial_cap == 9
-    paper = S.load_config(ROOT / "studies" / "sensitivity-paper.yaml")
+    paper = load_config(ROOT / "studies" / "sensitivity-paper.yaml")
     assert paper.budget_steps == 15_000 and paper.episodes == 75  # the paper's first 15,000 Pendulum steps
     assert paper.trial_cap == len(paper.grid_points()) == 25 and len(paper.seeds) == 10
     assert {(p["n_q"], p["n_p"]) for p in paper.grid_points()} >= {(4000, 1500)}  # the paper's defaults
@@ -366,7 +366,7 @@ def test_random_trials_are_seeded_by_trial_number(tmp_path, new_store):
     space = {"n_q": {"low": 10, "high": 1000}, "predictor_sigma": {"low": 0.01, "high": 0.1, "log": True}}
     drawn = []
     for name in ("a", "b"):
-        config = S.load_config(write_config(tmp_path / f"{name}.yaml", space=space, run={"budget_steps": 20},
+        config = load_config(write_config(tmp_path / f"{name}.yaml", space=space, run={"budget_steps": 20},
                                             study={"name": name, "sampler": "random", "trials": 2, "seeds": 1}))
         run_study(config, f"sqlite:///{tmp_path / 'optuna.db'}",
                   MlflowTracker(new_store(tmp_path / "mlflow.db"), "sensitivity"), LocalExecutor(1))
@@ -403,7 +403,7 @@ def test_the_old_config_option_still_works_with_a_deprecation_note(tmp_path, cap
 
 
 def test_workers_default_to_the_cpus_as_in_grids_but_never_more_than_trials():
-    from harness.executors import default_workers
+    from harness.grid.executors import default_workers
     from ppmp.cli.study import worker_count
 
     assert worker_count(None, 1000) == default_workers()

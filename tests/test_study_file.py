@@ -17,9 +17,9 @@ from optuna.distributions import CategoricalDistribution, FloatDistribution, Int
 from agents.ppmp import PPMPConfig
 from agents.registry import coerce_field, resolve_config
 from harness.config import RunConfig
-from harness.grid import parse_grid
-from harness.study import config as S
-from harness.study import storage as D
+from harness.grid.spec import parse_grid
+from harness.study.config import StudyConfigError, load_config, suggest
+from harness.study.storage import CONFIG_ATTR, StudyLock, open_storage, open_study
 from harness.teachers.factory import TeacherConfig
 from ppmp.cli import main as ppmp
 from tests.conftest import ROOT, TINY
@@ -99,11 +99,11 @@ def test_a_malformed_study_file_is_one_line_at_its_key_path(tmp_path, monkeypatc
 def test_a_study_file_that_is_not_a_study_is_one_line(tmp_path, text, message):
     path = tmp_path / "s.yaml"
     path.write_text(text)
-    with pytest.raises(S.StudyConfigError) as err:
-        S.load_config(path)
+    with pytest.raises(StudyConfigError) as err:
+        load_config(path)
     assert str(err.value).startswith(f"{path}: {message}") and "\n" not in str(err.value), str(err.value)
-    with pytest.raises(S.StudyConfigError, match=r"no such study file"):
-        S.load_config(tmp_path / "none.yaml")
+    with pytest.raises(StudyConfigError, match=r"no such study file"):
+        load_config(tmp_path / "none.yaml")
 
 
 def test_a_study_teacher_has_every_teacher_config_field_and_keeps_its_defaults():
@@ -120,7 +120,7 @@ def test_a_study_teacher_has_every_teacher_config_field_and_keeps_its_defaults()
 
 
 def test_the_shipped_study_is_searched_over_optuna_int_distributions_with_its_grid_points():
-    config = S.load_config(ROOT / "studies" / "sensitivity.yaml")
+    config = load_config(ROOT / "studies" / "sensitivity.yaml")
     assert config.space == {"n_q": IntDistribution(1000, 4000), "n_p": IntDistribution(500, 3000)}
     assert config.grid_values == {"n_q": [1000, 2500, 4000], "n_p": [500, 1500, 3000]}
     assert config.log_params == set() and config.discrete_params == {"n_q", "n_p"}
@@ -130,7 +130,7 @@ def test_every_kind_of_dimension_becomes_its_distribution_and_trials_draw_from_i
     space = {"n_q": {"low": 100, "high": 1000, "step": 30}, "predictor_sigma": {"low": 0.01, "high": 0.1, "log": True},
              "c_s": {"low": 1, "high": 2, "step": 0.25}, "use_predictor": [True, False],
              "n_p": {"type": "categorical", "values": [10, 20]}, "offset_mode": ["paper", "diagonal"]}
-    config = S.load_config(write(tmp_path / "s.yaml", space, {"sampler": "random", "trials": 3}))
+    config = load_config(write(tmp_path / "s.yaml", space, {"sampler": "random", "trials": 3}))
     assert config.space == {
         "n_q": IntDistribution(100, 1000, step=30), "predictor_sigma": FloatDistribution(0.01, 0.1, log=True),
         "c_s": FloatDistribution(1.0, 2.0, step=0.25), "use_predictor": CategoricalDistribution([True, False]),
@@ -141,7 +141,7 @@ def test_every_kind_of_dimension_becomes_its_distribution_and_trials_draw_from_i
                                 sampler=optuna.samplers.RandomSampler(seed=3))
     for _ in range(5):
         trial = study.ask()
-        params = {name: S.suggest(trial, name, dist) for name, dist in config.space.items()}
+        params = {name: suggest(trial, name, dist) for name, dist in config.space.items()}
         assert all(config.space[name]._contains(config.space[name].to_internal_repr(v)) for name, v in params.items())
         study.tell(trial, 0.0)
     stored = study.trials[-1]  # read back from the storage: the distributions as built, unchanged
@@ -151,12 +151,12 @@ def test_every_kind_of_dimension_becomes_its_distribution_and_trials_draw_from_i
 
 def test_set_edits_a_study_file_at_its_key_paths_and_values_read_as_yaml_1_2(tmp_path, capsys):
     path = write(tmp_path / "s.yaml")
-    config = S.load_config(path, ["search_space.n_q=[30, 90]", "run.teacher.error_rate=0.1",
+    config = load_config(path, ["search_space.n_q=[30, 90]", "run.teacher.error_rate=0.1",
                                   "run.overrides.lr_actor=1e-4", "study.seeds=[3, 4]"], trials=1)
     assert config.grid_values == {"n_q": [30, 90]} and config.seeds == (3, 4) and config.trial_cap == 1
     assert config.teacher == TeacherConfig(error_rate=0.1) and config.overrides["lr_actor"] == 1e-4
     path.write_text(path.read_text().replace("search_space:", "search_space:\n  lr_critic: [1e-4, 1e-3]\n", 1))
-    assert S.load_config(path).grid_values["lr_critic"] == [1e-4, 1e-3]  # YAML 1.1 read "1e-4" as a string
+    assert load_config(path).grid_values["lr_critic"] == [1e-4, 1e-3]  # YAML 1.1 read "1e-4" as a string
     status = ppmp(["study", str(path), "--set", "run.teacher.error_rate=2", "--report-only"])
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2 and err == [f"ppmp study: error: {path}: run.teacher.error_rate: expected a number in "
@@ -215,23 +215,23 @@ RICH_FINGERPRINT = (
 
 @pytest.mark.parametrize("name", list(FINGERPRINTS))
 def test_the_fingerprint_of_a_shipped_study_is_byte_identical_to_the_one_stored_before(name):
-    assert json.dumps(S.load_config(ROOT / "studies" / name).fingerprint()) == FINGERPRINTS[name]
+    assert json.dumps(load_config(ROOT / "studies" / name).fingerprint()) == FINGERPRINTS[name]
 
 
 def test_a_storage_made_before_the_schema_resumes(tmp_path):
     path = tmp_path / "rich.yaml"
     path.write_text(RICH)
-    config = S.load_config(path)
+    config = load_config(path)
     assert json.dumps(config.fingerprint()) == RICH_FINGERPRINT
     url = f"sqlite:///{tmp_path / 'optuna.db'}"
     old = optuna.create_study(storage=url, study_name="rich", direction="maximize")
-    old.set_user_attr(D.CONFIG_ATTR, json.loads(RICH_FINGERPRINT))  # as the code before stored it
-    lock = D.StudyLock(url, "rich")
-    stored = D.open_study(config, D.open_storage(url), url, lock).user_attrs[D.CONFIG_ATTR]
+    old.set_user_attr(CONFIG_ATTR, json.loads(RICH_FINGERPRINT))  # as the code before stored it
+    lock = StudyLock(url, "rich")
+    stored = open_study(config, open_storage(url), url, lock).user_attrs[CONFIG_ATTR]
     assert stored == json.loads(RICH_FINGERPRINT)
-    changed = S.load_config(path, ["search_space.n_q.step=45"])
-    with pytest.raises(S.StudyConfigError, match="was created with a different space"):
-        D.open_study(changed, D.open_storage(url), url, lock)
+    changed = load_config(path, ["search_space.n_q.step=45"])
+    with pytest.raises(StudyConfigError, match="was created with a different space"):
+        open_study(changed, open_storage(url), url, lock)
 
 
 # -- the one check of an agent config value ------------------------------------------------------

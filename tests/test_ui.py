@@ -28,10 +28,11 @@ import yaml
 
 from harness.config import RunConfig
 from harness.loop import run_name, run_tags
-from harness.ui import VIEW_TAG, UiConfig, check_port, free_port, runs_view_state
+from harness.tools.ui import VIEW_TAG, UiConfig, check_port, free_port, runs_view_state, server_url
 from ppmp.cli import main
 from tests.browser import BrowserError, Chromium
 from tests.conftest import ROOT, TINY
+from tests.sockets import descendants, listening, needs_proc, not_loopback
 
 EXPERIMENT = "tiny-grid"
 AGENT = "ppmp"
@@ -58,9 +59,9 @@ def make_tiny_grid_store(root: Path) -> GridStore:
     does, in this process), then the parent run and its children read back from the store."""
     from mlflow.tracking import MlflowClient
 
-    from harness.executors import make_executor
-    from harness.grid import load_grid
-    from harness.orchestrator import run_grid
+    from harness.grid.executors import make_executor
+    from harness.grid.orchestrator import run_grid
+    from harness.grid.spec import load_grid
 
     uri = f"sqlite:///{root / 'mlflow.db'}"
     path = root / "tiny.yaml"
@@ -177,6 +178,22 @@ def test_ppmp_ui_prints_a_url_per_experiment_and_answers_health(ui: RunningUi, g
         assert resp.status == 200 and resp.read().strip() == b"OK"
 
 
+@needs_proc
+def test_the_ui_listens_on_loopback_only(ui: RunningUi):
+    """ppmp ui's default host: every socket of the server and its workers is on 127.0.0.1 (ppmp ui, the mlflow
+    CLI, uvicorn), none on the machine's network address."""
+    addresses = listening(descendants(ui.proc.pid))
+    assert ("127.0.0.1", ui.config.port) in addresses
+    assert not_loopback(addresses) == []
+
+
+def test_a_servers_url_brackets_ipv6_and_reaches_a_server_on_every_interface_through_loopback():
+    assert server_url("127.0.0.1", 5000) == "http://127.0.0.1:5000"
+    assert server_url("::1", 5000) == "http://[::1]:5000"
+    assert server_url("0.0.0.0", 8080) == server_url("::", 8080) == "http://127.0.0.1:8080"
+    assert UiConfig("sqlite:///x.db", host="::1", port=5001).base_url == "http://[::1]:5001"
+
+
 def test_the_printed_url_opens_the_runs_table_with_returns_and_feedback_shown(ui, grid, browser):
     # before any test leaves column choices in the browser's localStorage: what a first visit shows
     exp = rest(ui.config, "experiments/get", experiment_id=grid.experiment_id)["experiment"]
@@ -212,7 +229,7 @@ def test_rest_api_finds_the_grid_runs_with_names_tags_and_nesting(ui: RunningUi,
         run = by_id[run_id]
         tags = {t["key"]: t["value"] for t in run["data"]["tags"]}
         metrics = {m["key"] for m in run["data"]["metrics"]}
-        resolved = config.resolve(here=False)
+        resolved = config.resolve(check_machine=False)
         assert run["info"]["run_name"] == run_name(resolved) == tags["mlflow.runName"]
         assert tags["mlflow.parentRunId"] == grid.parent_id
         assert {k: tags[k] for k in run_tags(resolved)} == run_tags(resolved)
@@ -275,7 +292,7 @@ def test_browser_shows_the_grid_runs_nested_under_the_parent(ui, grid, browser, 
     _arrange_runs_table(browser, ui, grid)
     browser.goto(ui.config.url(grid.experiment_id))
     browser.wait_for_text(grid.parent_name, EXPERIMENT)
-    child_names = [run_name(c.resolve(here=False)) for c in grid.children.values()]
+    child_names = [run_name(c.resolve(check_machine=False)) for c in grid.children.values()]
     try:
         text = browser.wait_for_text(*child_names, timeout=10)
     except BrowserError:  # the saved view did not expand the parent: click its expander
@@ -318,7 +335,7 @@ def test_browser_charts_group_metrics_by_prefix(ui, grid, browser):
 def test_browser_shows_a_cells_run_page(ui, grid, browser, screenshots):
     run_id, config = next(iter(grid.children.items()))
     browser.goto(ui.config.url(grid.experiment_id, run_id))
-    resolved = config.resolve(here=False)
+    resolved = config.resolve(check_machine=False)
     text = browser.wait_for_text(run_name(resolved), "train/return", "eval/return", "feedback/rate",
                                  "Parent run", grid.parent_name)
     assert re.search(r"error_rate\s*:\s*" + re.escape(run_tags(resolved)["error_rate"]), text)
@@ -333,7 +350,7 @@ def test_browser_shows_the_parents_description_and_children(ui, grid, browser, s
     shown = [para.replace("`", "") for para in grid.description.split("\n\n")]
     assert len(shown) == 4  # what the grid ran, how it started, what was left to do, how it ended
     browser.wait_for_text(grid.parent_name, *shown, "Child runs",
-                          *(run_name(c.resolve(here=False)) for c in grid.children.values()))
+                          *(run_name(c.resolve(check_machine=False)) for c in grid.children.values()))
     browser.click_all(CLOSE_ASSISTANT)
     time.sleep(1.0)
     _looks_like_a_page(browser.screenshot(screenshots / "ui-parent.png"))

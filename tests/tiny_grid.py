@@ -3,7 +3,7 @@
 ``build_grid`` writes the cells as grid files (one per env, beside the store)
 and runs each with the grid orchestrator, as ``ppmp grid FILE`` does: one
 parent run per grid file and one child run per cell, written by
-``harness.orchestrator.run_grid`` through real worker processes.
+``harness.grid.orchestrator.run_grid`` through real worker processes.
 
     python -m tests.tiny_grid --uri sqlite:///bench/store/mlflow.db --experiment demo \\
         --agents ddpg ddpg-authors --seeds 0 1 2 --episodes 30 -j 2
@@ -171,9 +171,9 @@ def build_grid(uri: str, experiment: str, cells: Sequence[Cell], budget: Budget 
     import yaml
     from mlflow.tracking import MlflowClient
 
-    from harness.executors import make_executor
-    from harness.grid import load_grid
-    from harness.orchestrator import run_grid
+    from harness.grid.executors import make_executor
+    from harness.grid.orchestrator import run_grid
+    from harness.grid.spec import load_grid
 
     wanted = [_identity(c.agent, c.env_id, c.seed, c.teacher, c.error_rate) for c in cells]
     if len(set(wanted)) != len(wanted):

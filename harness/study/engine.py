@@ -3,9 +3,9 @@ writes every run.
 
 ``run_study`` claims trials from the shared Optuna storage (harness/study/storage.py: the lock, the
 cap, the grid points, stale trials), at most one per worker, and hands the seeds of each to the
-executor (harness/executors.py) one at a time: the next seed is made only when the one before it is
+executor (harness/grid/executors.py) one at a time: the next seed is made only when the one before it is
 in, so the pruner judges a trial after each seed as before. Workers only train; their events come
-back here, where ``CellWriter`` (harness/orchestrator.py), the grid's single writer, opens each
+back here, where ``CellWriter`` (harness/grid/orchestrator.py), the grid's single writer, opens each
 seed's run under its trial's run, and this module writes the trial's run, its objective and its
 Optuna state. The objective is computed from the episodes the seed's events carry: what its run
 records.
@@ -19,7 +19,6 @@ from __future__ import annotations
 import logging
 import os
 import socket
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
@@ -27,9 +26,9 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 from optuna.trial import TrialState
 
-from harness import names as N
-from harness.executors import Done, Event, Executor, Log, Task
-from harness.orchestrator import CellWriter
+from harness import names
+from harness.grid.executors import Done, Event, Executor, Task, Ticker, TrackerCall
+from harness.grid.orchestrator import CellWriter
 from harness.study.config import StudyConfig, budget_return, suggest
 from harness.study.seeds import SeedCell
 from harness.study.storage import (
@@ -114,14 +113,13 @@ class TrialScheduler:
                  stop_requested: Callable[[], bool] = lambda: False) -> None:
         self.config, self.study, self.storage, self.lock = config, study, storage, lock
         self.tracker, self.parent_run_id, self.slots, self.progress = tracker, parent_run_id, slots, progress
-        self.stop_requested = stop_requested
         self.writer = CellWriter(tracker, parent_run_id, {})
         self.open: dict[int, _OpenTrial] = {}
         self.by_key: dict[str, int] = {}
         """seed cell key -> its trial's number."""
         self.claiming = True
         self.report = StudyReport()
-        self.last_beat = time.monotonic()
+        self.ticker = Ticker(stop_requested, self._beat, HEARTBEAT_SECONDS)
 
     # -- the task source ------------------------------------------------------------------------
 
@@ -130,7 +128,7 @@ class TrialScheduler:
             if t.in_flight is None:
                 return self._seed_task(t)
         if self.claiming and len(self.open) < self.slots:
-            self._beat()  # after a stall (a suspended process), the claim's stale check must not fail our own trials
+            self.ticker.beat_now()  # after a stall (a suspended process), the claim's stale check must not fail ours
             trial = claim_trial(self.study, self.storage, self.config, self.lock, self._on_stale)
             if trial is None:
                 self.claiming = False
@@ -160,8 +158,8 @@ class TrialScheduler:
         params = {name: suggest(trial, name, dist) for name, dist in config.space.items()}
         self.progress.trial_started(trial.number, params)
         run = self.tracker.start_run(f"trial {trial.number} {params_label(params)}", {
-            **self._study_tags(trial), N.KIND: N.KIND_TRIAL, N.AGENT: config.agent, N.ENV: config.env_id,
-            N.SAMPLER: config.sampler}, parent_run_id=self.parent_run_id)
+            **self._study_tags(trial), names.KIND: names.KIND_TRIAL, names.AGENT: config.agent,
+            names.ENV: config.env_id, names.SAMPLER: config.sampler}, parent_run_id=self.parent_run_id)
         trial.set_user_attr("mlflow_run_id", run.run_id)
         trial.set_user_attr("worker", f"{socket.gethostname()}:{os.getpid()}")
         run.log_params({**params, "env": config.env_id, "agent": config.agent,
@@ -178,7 +176,7 @@ class TrialScheduler:
         close_abandoned_runs(self.tracker, self.study.study_name, trial.number)
 
     def _study_tags(self, trial: Any) -> dict[str, str]:
-        return {N.OPTUNA_STUDY: self.study.study_name, N.OPTUNA_TRIAL: str(trial.number)}
+        return {names.OPTUNA_STUDY: self.study.study_name, names.OPTUNA_TRIAL: str(trial.number)}
 
     def _seed_task(self, t: _OpenTrial) -> Task:
         config = self.config
@@ -197,18 +195,18 @@ class TrialScheduler:
         if number is None:
             return  # a Progress of a seed already done
         t = self.open[number]
-        if isinstance(event, Log) and event.method == "log_metrics" and N.TRAIN_RETURN in event.args[0]:
+        if isinstance(event, TrackerCall) and event.method == "log_metrics" and names.TRAIN_RETURN in event.args[0]:
             metrics = event.args[0]
-            t.episodes.append(_Episode(metrics[N.TRAIN_RETURN], int(metrics[N.EPISODE_LENGTH]),
-                                       int(metrics[N.ENV_STEPS])))
-            self.progress.episode(number, len(t.returns), metrics[N.TRAIN_RETURN])
+            t.episodes.append(_Episode(metrics[names.TRAIN_RETURN], int(metrics[names.EPISODE_LENGTH]),
+                                       int(metrics[names.ENV_STEPS])))
+            self.progress.episode(number, len(t.returns), metrics[names.TRAIN_RETURN])
         if not isinstance(event, Done):
             self.writer.handle(event)
             return
         value = None
         if event.error is None:
             value = budget_return(t.episodes, self.config.budget_steps)
-            self.writer.runs[event.key].log_metrics({N.BUDGET_RETURN: value}, step=0)
+            self.writer.runs[event.key].log_metrics({names.BUDGET_RETURN: value}, step=0)
         self.writer.handle(event)
         del self.by_key[event.key]
         self.writer.forget(event.key)
@@ -225,18 +223,18 @@ class TrialScheduler:
         running = float(np.mean(t.returns))
         trial.set_user_attr("seed_returns", t.returns)
         trial.report(running, i)
-        t.run.log_metrics({f"{N.SEED_RETURN}{seeds[i]}": value}, step=0)
-        t.run.log_metrics({N.OBJECTIVE_RUNNING: running}, step=i)
+        t.run.log_metrics({f"{names.SEED_RETURN}{seeds[i]}": value}, step=0)
+        t.run.log_metrics({names.OBJECTIVE_RUNNING: running}, step=i)
         self.progress.seed_finished(trial.number, i, value)
         if i + 1 < len(seeds) and trial.should_prune():
-            t.run.set_tags({N.OPTUNA_STATE: "PRUNED"})
+            t.run.set_tags({names.OPTUNA_STATE: "PRUNED"})
             t.run.end("FINISHED")
             self.study.tell(trial, state=TrialState.PRUNED)
             self._close(t, "PRUNED", None)
         elif i + 1 == len(seeds):
             objective = float(np.mean(t.returns))
-            t.run.log_metrics({N.OBJECTIVE: objective}, step=len(t.returns))
-            t.run.set_tags({N.OPTUNA_STATE: "COMPLETE"})
+            t.run.log_metrics({names.OBJECTIVE: objective}, step=len(t.returns))
+            t.run.set_tags({names.OPTUNA_STATE: "COMPLETE"})
             t.run.end("FINISHED")
             self.study.tell(trial, objective)
             self._close(t, "COMPLETE", objective)
@@ -252,7 +250,7 @@ class TrialScheduler:
     def _end(self, t: _OpenTrial, status: str) -> None:
         """End a trial that did not finish: its run ``status``, its Optuna state FAIL."""
         try:
-            t.run.set_tags({N.OPTUNA_STATE: "FAIL"})
+            t.run.set_tags({names.OPTUNA_STATE: "FAIL"})
             t.run.end(status)
         except Exception as exc:  # the store itself may be what failed
             log.warning("could not end the run of trial %d: %s", t.trial.number, exc)
@@ -267,10 +265,7 @@ class TrialScheduler:
         self.progress.trial_finished(t.trial.number, state, value)
 
     def on_tick(self) -> None:
-        if self.stop_requested():
-            raise KeyboardInterrupt
-        if time.monotonic() - self.last_beat >= HEARTBEAT_SECONDS:
-            self._beat()
+        self.ticker.tick()
 
     def _beat(self) -> None:
         """Mark the open trials alive (their Optuna heartbeats)."""
@@ -279,7 +274,6 @@ class TrialScheduler:
                 self.storage.record_heartbeat(t.trial._trial_id)
             except Exception as exc:  # a busy database must not stop the study
                 log.warning("heartbeat of trial %d failed: %s", t.trial.number, exc)
-        self.last_beat = time.monotonic()
 
     def abort(self, status: str) -> None:
         """End what an interrupt or an error left open: the seeds' runs and the trials (``status``)."""

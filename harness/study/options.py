@@ -1,5 +1,6 @@
 """The study's named choices, apart from its engine (harness/study/config.py): ``ppmp study --help``
-lists them without loading Optuna and torch (startup time: 0.2 s instead of 2.8 s)."""
+lists them without loading Optuna and torch, which take seconds to import (docs/guide/cli.md, "Start-up
+time")."""
 
 from __future__ import annotations
 

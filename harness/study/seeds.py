@@ -8,8 +8,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
-from harness import names as N
-from harness.grid import Cell
+from harness import names
+from harness.grid.spec import Cell
 
 
 @dataclass(frozen=True)
@@ -28,4 +28,4 @@ class SeedCell(Cell):
         return f"{self.run.key}@trial{self.trial}"
 
     def tags(self) -> dict[str, str]:
-        return {**super().tags(), **self.study_tags, N.KIND: N.KIND_SEED}
+        return {**super().tags(), **self.study_tags, names.KIND: names.KIND_SEED}

@@ -33,7 +33,7 @@ from typing import Any
 import optuna
 from optuna.trial import TrialState
 
-from harness import names as N
+from harness import names
 from harness.study.config import StudyConfig, StudyConfigError
 from harness.tracking import MlflowRun, MlflowTracker, with_retry
 
@@ -263,7 +263,8 @@ def study_run_id(study, tracker: MlflowTracker, storage_url: str, lock: StudyLoc
             except Exception:  # deleted from the tracking store: make a new one
                 pass
         mrun = tracker.start_run(f"study {study.study_name}", {
-            N.OPTUNA_STUDY: study.study_name, N.KIND: N.KIND_STUDY, N.OPTUNA_STORAGE: redact(storage_url)},
+            names.OPTUNA_STUDY: study.study_name, names.KIND: names.KIND_STUDY,
+            names.OPTUNA_STORAGE: redact(storage_url)},
             description=f"Optuna study {study.study_name}; open it with: {dashboard_command(storage_url)}")
         study.set_user_attr(key, mrun.run_id)
         return mrun.run_id
@@ -280,12 +281,12 @@ def close_abandoned_runs(tracker: MlflowTracker, study_name: str, trial_number: 
     process killed between making the trial's run and noting its id leaves the run all the same.
     """
     quote = "'" if "'" not in study_name else '"'
-    where = (f"tags.`{N.OPTUNA_STUDY}` = {quote}{study_name}{quote} and tags.`{N.OPTUNA_TRIAL}` = '{trial_number}' "
-             "and attributes.status = 'RUNNING'")
+    where = (f"tags.`{names.OPTUNA_STUDY}` = {quote}{study_name}{quote} "
+             f"and tags.`{names.OPTUNA_TRIAL}` = '{trial_number}' and attributes.status = 'RUNNING'")
     try:
         runs = with_retry(lambda: tracker.client.search_runs([tracker.experiment_id], where), "find trial runs")
         for run in runs:
-            with_retry(partial(tracker.client.set_tag, run.info.run_id, N.OPTUNA_STATE, "FAIL"), "tag run")
+            with_retry(partial(tracker.client.set_tag, run.info.run_id, names.OPTUNA_STATE, "FAIL"), "tag run")
             with_retry(partial(tracker.client.set_terminated, run.info.run_id, "FAILED"), "end run")
     except Exception as exc:  # the study must go on even if the tracking store disagrees
         log.warning("could not close the MLflow runs of an abandoned trial: %s", exc)
@@ -302,10 +303,10 @@ def _finish_study_run(study, tracker: MlflowTracker, run_id: str) -> None:
     trials = study.get_trials(deepcopy=False)
     counts = {s.name.lower(): sum(t.state == s for t in trials) for s in TrialState}
     run = MlflowRun(tracker.client, run_id)
-    metrics = {f"{N.STUDY_TRIALS}{k}": float(v) for k, v in counts.items() if k != "waiting"}
+    metrics = {f"{names.STUDY_TRIALS}{k}": float(v) for k, v in counts.items() if k != "waiting"}
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
     if complete:
-        metrics[N.BEST_OBJECTIVE] = max(t.value for t in complete)
+        metrics[names.BEST_OBJECTIVE] = max(t.value for t in complete)
     run.log_metrics(metrics, step=len(trials))
     run.flush()
     if not counts["running"] and not counts["waiting"]:

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from agents.plugins import EntryPoints, import_named
+from agents.plugins import EntryPoints, import_named, lookup
 from harness.teachers.kinds import HUMAN_KIND, TEACHER_KINDS
 
 if TYPE_CHECKING:
@@ -104,16 +104,9 @@ def teacher_names() -> list[str]:
 
 def get_teacher(name: str) -> TeacherEntry:
     """The registered (or plugin, or ``module:factory``) teacher ``name``; UnknownTeacherError (one line) if none."""
-    if name in TEACHERS:
-        return TEACHERS[name]
-    if isinstance(name, str) and ":" in name:
-        return _from_module(name)
-    load_plugins()
-    if name in TEACHERS:
-        return TEACHERS[name]
-    raise UnknownTeacherError(PLUGINS.failures.get(name) or f"unknown teacher {name!r}; expected one of: "
-                              f"{', '.join([*TEACHER_KINDS, *TEACHERS, HUMAN_KIND])} (or module:factory, or a "
-                              "plugin's entry point)")
+    return lookup(name, TEACHERS, _from_module, PLUGINS, lambda: (
+        f"unknown teacher {name!r}; expected one of: {', '.join([*TEACHER_KINDS, *TEACHERS, HUMAN_KIND])} "
+        "(or module:factory, or a plugin's entry point)"), UnknownTeacherError)
 
 
 def teacher_source(kind: str) -> str | None:

@@ -77,10 +77,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.status
     except (ValueError, RuntimeError, FileNotFoundError, PermissionError) as exc:
         lines = str(exc).splitlines() or [type(exc).__name__]
+        if args.verbose:  # every problem the message holds (a grid file's), one a line; bad input, not a bug
+            from harness.schema import LISTED_WITH_V  # startup time: only on an error, and only with -v
+
+            lines[0] = lines[0].replace(LISTED_WITH_V, "")
         print(f"ppmp {args.command}: error: {lines[0]}", file=sys.stderr)
-        if args.verbose:  # every problem the message holds (a grid file's), then the traceback
+        if args.verbose and lines[1:]:
             print("\n".join(lines[1:]), file=sys.stderr)
-            raise
         return 2
     except KeyboardInterrupt:
         print(f"ppmp {args.command}: interrupted", file=sys.stderr)

@@ -35,8 +35,8 @@ def handle(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from agents.registry import get_entry  # startup time: torch, gymnasium, SB3 (ppmp/cli/commands.py)
-    from harness.bench import as_dict, bench_agent, bench_sb3_ddpg
     from harness.envs import check_env_id
+    from harness.tools.bench import as_dict, bench_agent, bench_sb3_ddpg
     from ppmp.cli.common import progress_bar
 
     for name in args.agents:

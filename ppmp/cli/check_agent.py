@@ -1,4 +1,4 @@
-"""``ppmp check-agent NAME``: does an agent do what a fair comparison needs (harness/conformance.py)?"""
+"""``ppmp check-agent NAME``: does an agent do what a fair comparison needs (harness/tools/conformance.py)?"""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from ppmp.cli.common import CliError, one_torch_thread
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("check-agent", help=COMMANDS["check-agent"].help,
-                       description="Run the conformance checks (harness/conformance.py) on an agent: a "
+                       description="Run the conformance checks (harness/tools/conformance.py) on an agent: a "
                                    "registered name, a plugin's, or module:Class. One line per check; exit 0 "
                                    "when all pass, 1 when one fails, 2 on bad input.")
     p.add_argument("agent", metavar="NAME", help="the agent: a registered name or module:Class")
@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     from agents.registry import UnknownAgentError  # startup time: torch (ppmp/cli/commands.py)
-    from harness.conformance import CHECKS, run_checks
+    from harness.tools.conformance import CHECKS, run_checks
 
     names = [c.name for c in CHECKS]
     unknown = [o for o in args.only if o not in names]

@@ -7,10 +7,11 @@ import os
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
-from harness import names as N
+from harness import names
 from ppmp.cli.commands import COMMANDS
 from ppmp.cli.common import CliError, StopFlag, add_store_options, check_compute, positive_int
 from ppmp.cli.flags import add_compute_options
@@ -61,8 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def handle(args: argparse.Namespace) -> int:
-    from harness.grid import load_grid, with_compute  # startup time: `ppmp grid --help` loads none of these
-    from harness.orchestrator import GridInterrupted, plan, read_state, run_grid
+    # startup time: `ppmp grid --help` loads none of these
+    from harness.grid.orchestrator import GridInterrupted, plan, read_only_state, run_grid
+    from harness.grid.spec import load_grid, with_compute
     from harness.provenance import current_commit
     from harness.tracking import check_tracking_uri, resolve_tracking_uri
 
@@ -75,23 +77,22 @@ def handle(args: argparse.Namespace) -> int:
     check_tracking_uri(uri)
     recorded = recorded_cells(args.record) if args.record else set()
     if args.dry_run:
-        state = read_state(uri, experiment)
+        state = read_only_state(uri, experiment)
         rows = [(c, "done" if c.key in recorded else status) for c, status in plan(grid, state)]
         _print_plan(rows, experiment, uri, args.jobs or os.cpu_count() or 1)
         _print_other_code(len(state.other_code(current_commit()) & {c.key for c in grid.cells}),
                           args.rerun_other_code, sys.stdout)
         return 0
 
-    from harness.executors import make_executor  # startup time, as handle's other imports; not for --dry-run
+    from harness.grid.executors import make_executor  # startup time, as handle's other imports; not for --dry-run
 
     executor = make_executor(args.executor, args.jobs, args.ray_address)
     stop = StopFlag()
     to_record = None if args.record is None else RecordWriter(args.record, uri, experiment)
     try:
-        with GridProgress() as progress:
-            outcome = run_grid(grid, executor, uri, experiment, progress, stop_requested=stop,
-                               seeds_per_task=args.vectorize_seeds, rerun_other_code=args.rerun_other_code,
-                               recorded=recorded, on_finished=to_record)
+        with GridProgress(stop, to_record) as progress:
+            outcome = run_grid(grid, executor, uri, experiment, progress, seeds_per_task=args.vectorize_seeds,
+                               rerun_other_code=args.rerun_other_code, recorded=recorded)
     except GridInterrupted as stopped:
         raise CliError(stopped.summary(), status=130) from None
     finally:
@@ -141,7 +142,7 @@ class RecordWriter:
         from reports.record import append_record, grids_of
 
         loaded = load_runs(self.uri, self.experiment, run_ids)
-        self.parents |= {r.tags.get(N.PARENT_RUN_ID, "") for r in loaded.selection.runs}
+        self.parents |= {r.tags.get(names.PARENT_RUN_ID, "") for r in loaded.selection.runs}
         client = get_client(self.uri)
         grids = grids_of(client, loaded.selection.experiment_id, self.parents)
         append_record(self.out, loaded, grids, self.uri)
@@ -162,7 +163,7 @@ def _print_other_code(n: int, rerun: bool, file) -> None:
 
 
 def _print_plan(rows, experiment: str, uri: str, workers: int) -> None:
-    from harness.rates import estimated_seconds
+    from harness.rates import estimated_seconds  # startup time, as handle's imports
     from harness.teachers.models import model_label
 
     variants = any(cell.variant is not None for cell, _ in rows)
@@ -236,9 +237,12 @@ class Throughput:
 
 
 class GridProgress:
-    """The live display: cells done / running / failed, env steps per second, ETA, one bar per running cell."""
+    """``run_grid``'s observer (harness.grid.orchestrator.GridObserver): the live display (cells done / running /
+    failed, env steps per second, ETA, one bar per running cell), the stop flag it is asked for between events,
+    and ``--record``'s writer, told of each finished cell."""
 
-    def __init__(self) -> None:
+    def __init__(self, stop_requested: Callable[[], bool] = lambda: False,
+                 on_finished: Callable[[Any, str], None] | None = None) -> None:
         from rich.console import Console, Group  # startup time: rich is imported when a grid starts
         from rich.live import Live
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -260,6 +264,7 @@ class GridProgress:
         self.queued_budget = 0
         self.steps_done = 0
         self.failed = 0
+        self.stop_flag, self.on_finished = stop_requested, on_finished
 
     def __enter__(self) -> GridProgress:
         if self.live is not None:
@@ -289,6 +294,13 @@ class GridProgress:
             return
         self.running[cell.key] = (env_steps, tid)
         self.cells.update(tid, completed=episode)
+
+    def cell_finished(self, cell, run_id: str) -> None:
+        if self.on_finished is not None:
+            self.on_finished(cell, run_id)
+
+    def stop_requested(self) -> bool:
+        return self.stop_flag()
 
     def cell_done(self, cell, error, seconds) -> None:
         steps, tid = self.running.pop(cell.key, (0, None))

@@ -32,9 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def handle(args: argparse.Namespace) -> int:
     from harness.checkpoint import rebuild_agent  # startup time: `ppmp play --help` loads no torch or gymnasium
     from harness.envs import make_env
-    from harness.play import log_video, play, run_checkpoint
+    from harness.tools.play import log_video, play, run_checkpoint
+    from harness.tools.video import VideoWriter, check_video_path
     from harness.tracking import get_client
-    from harness.video import VideoWriter, check_video_path
 
     if args.video is not None:
         check_video_path(args.video)

@@ -7,7 +7,7 @@ import sys
 from functools import partial
 from pathlib import Path
 
-from harness import names as N
+from harness import names
 from ppmp.cli.commands import COMMANDS
 from ppmp.cli.common import CliError, add_store_options, existing_store, positive_int, progress_bar
 
@@ -65,7 +65,7 @@ def default_experiment(uri: str) -> str:
         if exp.name in SIDE_EXPERIMENTS:
             continue
         found = with_retry(partial(client.search_runs, [exp.experiment_id],
-                                   f"attributes.status = 'FINISHED' and tags.{N.CELL_KEY} LIKE '%'", max_results=1),
+                                   f"attributes.status = 'FINISHED' and tags.{names.CELL_KEY} LIKE '%'", max_results=1),
                            "search runs")
         if found:
             candidates[exp.experiment_id] = exp.name
@@ -73,7 +73,8 @@ def default_experiment(uri: str) -> str:
         return next(iter(candidates.values()))
     if candidates:
         last = with_retry(lambda: client.search_runs(
-            list(candidates), f"tags.{N.GRID_FILE} LIKE '%'", order_by=["attributes.start_time DESC"], max_results=1),
+            list(candidates), f"tags.{names.GRID_FILE} LIKE '%'", order_by=["attributes.start_time DESC"],
+            max_results=1),
             "search runs")
         if last:
             name = candidates[last[0].info.experiment_id]
@@ -139,8 +140,8 @@ def handle(args: argparse.Namespace) -> int:
     source = "cache" if loaded.from_cache else f"store in {loaded.fetch_seconds:.1f}s"
     if not experiments:
         source = "records"
-    names = ", ".join([str(r) for r in cfg.records] + [repr(e) for e in cfg.experiments])
-    print(f"report on {len(loaded.selection.runs)} runs of {names} (read from {source}): "
+    sources = ", ".join([str(r) for r in cfg.records] + [repr(e) for e in cfg.experiments])
+    print(f"report on {len(loaded.selection.runs)} runs of {sources} (read from {source}): "
           f"{len(result.files)} files in {args.out}", file=err)
     for stem, why in result.skipped.items():
         print(f"  skipped {stem}: {why}", file=err)

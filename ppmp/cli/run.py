@@ -91,7 +91,7 @@ def policy_checkpoint(value: str, tracking_uri: str | None) -> str:
     from mlflow import MlflowClient  # startup time: only for a run id
 
     from harness.checkpoint import CHECKPOINT, CheckpointError  # startup time: torch, only for a run id
-    from harness.play import run_checkpoint
+    from harness.tools.play import run_checkpoint
     from ppmp.cli.common import existing_store
 
     uri = existing_store(tracking_uri, "--teacher-policy takes a checkpoint file or a run id of this store")

@@ -70,35 +70,35 @@ def config_file(args: argparse.Namespace) -> Path:
 
 def worker_count(jobs: int | None, trial_cap: int) -> int:
     """-j, or as ``ppmp grid`` does the CPU count; never more workers than trials."""
-    from harness.executors import default_workers  # startup time: numpy, pydantic (via harness.grid)
+    from harness.grid.executors import default_workers  # startup time: numpy, pydantic (via harness.grid.spec)
 
     return max(1, min(jobs or default_workers(), trial_cap))
 
 
 def handle(args: argparse.Namespace) -> int:
-    from harness.study import config as S  # startup time: not for --help (Optuna, torch)
-    from harness.study import storage as D
+    from harness.study.config import load_config  # startup time: not for --help (Optuna, torch)
+    from harness.study.storage import check_storage_url, default_storage_url, join_study, load_study
 
     if args.ray_address and args.executor != "ray":
         raise CliError("--ray-address needs --executor ray")
     args.file, args.config = config_file(args), None  # the note once, and _finish names the file again
-    config = S.load_config(args.file, args.set, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
+    config = load_config(args.file, args.set, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
                            seeds=args.seeds, budget_steps=args.budget_steps)
-    storage_url = args.storage or D.default_storage_url()
-    D.check_storage_url(storage_url)
+    storage_url = args.storage or default_storage_url()
+    check_storage_url(storage_url)
     from harness.tracking import MlflowTracker  # with the command's other imports (above)
 
     if args.dashboard:
-        return _dashboard(args, D.load_study(config, storage_url), storage_url)
+        return _dashboard(args, load_study(config, storage_url), storage_url)
     if args.report_only:
-        study = D.load_study(config, storage_url)
+        study = load_study(config, storage_url)
         tracker = MlflowTracker(args.tracking_uri, args.experiment)
         return _finish(args, config, study, storage_url, tracker, errors=[])
 
-    from harness.executors import make_executor  # with the command's other imports (above)
+    from harness.grid.executors import make_executor  # with the command's other imports (above)
     from harness.study.engine import run_study
 
-    shared = D.join_study(config, storage_url)  # a different configuration: refused here
+    shared = join_study(config, storage_url)  # a different configuration: refused here
     with shared.lock():  # processes started together must not both create the MLflow store's tables
         tracker = MlflowTracker(args.tracking_uri, args.experiment)
     study = shared.study
@@ -114,9 +114,10 @@ def _dashboard(args: argparse.Namespace, study, storage_url: str) -> int:
     """Serve optuna-dashboard on the study's storage until Ctrl-C or SIGTERM; exit 0, no traceback."""
     import signal  # with the dashboard's own imports, for SIGTERM
 
-    from harness.dashboard import DashboardConfig, make_dashboard, serve  # startup time: only for --dashboard
+    # startup time: only for --dashboard
     from harness.study.storage import redact
-    from harness.ui import UiError
+    from harness.tools.dashboard import DashboardConfig, make_dashboard, serve
+    from harness.tools.ui import UiError
 
     config = DashboardConfig(args.host, args.port)
     try:
@@ -192,7 +193,7 @@ class _Bars:
 
 
 def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int:
-    from harness.study import storage as D  # as handle's imports
+    from harness.study.storage import redact  # as handle's imports
     from harness.study.tables import seed_frame, trials_frame  # pandas: for the outputs only
     from reports.sensitivity import write_outputs  # startup time: matplotlib, pandas, not for --help
 
@@ -211,7 +212,7 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
     counts = trials["state"].value_counts().to_dict() if len(trials) else {}
     summary = ", ".join(f"{counts[s]} {s.lower()}" for s in ("COMPLETE", "PRUNED", "FAIL", "RUNNING", "WAITING")
                         if counts.get(s))
-    print(f"study {config.name!r} in {D.redact(storage_url)}: {len(trials)} trial{'s' * (len(trials) != 1)} "
+    print(f"study {config.name!r} in {redact(storage_url)}: {len(trials)} trial{'s' * (len(trials) != 1)} "
           f"({summary or 'none'})",
           file=err)
     complete = trials[trials["state"] == "COMPLETE"]
@@ -225,7 +226,7 @@ def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int
         print(f"  {out.name}: {out.path}" if out.path else f"  {out.name}: {out.note}", file=err)
     again = f"ppmp study {args.file}" + "".join(f" --set {shlex.quote(s)}" for s in args.set) \
         + (f" --study-name {args.study_name}" if args.study_name else "") \
-        + (f" --storage {D.redact(storage_url)}" if args.storage else "")
+        + (f" --storage {redact(storage_url)}" if args.storage else "")
     print(f"open the study in optuna-dashboard: {again} --dashboard  (or: make dashboard)", file=err)
     print(f"MLflow: experiment {tracker.experiment!r} in {tracker.uri} (ppmp ui --tracking-uri {tracker.uri})",
           file=err)

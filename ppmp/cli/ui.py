@@ -28,8 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def handle(args: argparse.Namespace) -> int:
     from rich.console import Console  # startup time: `ppmp ui --help` loads no rich
 
-    from harness.tracking import resolve_tracking_uri  # with the command's other imports
-    from harness.ui import UiConfig, UiError, UiServer, check_port, check_store, list_experiments, share_runs_view
+    # with the command's other imports
+    from harness.tools.ui import UiConfig, UiError, UiServer, check_port, check_store, list_experiments, share_runs_view
+    from harness.tracking import resolve_tracking_uri
 
     config = UiConfig(tracking_uri=resolve_tracking_uri(args.tracking_uri), host=args.host, port=args.port,
                       workers=args.workers)

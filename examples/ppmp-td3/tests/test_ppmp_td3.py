@@ -12,7 +12,7 @@ from ppmp_td3 import PPMPTD3, TD3
 
 from agents import Transition, make_agent
 from agents.registry import get_entry
-from harness.conformance import run_checks
+from harness.tools.conformance import run_checks
 
 OBS = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 ACT = gym.spaces.Box(np.array([-2.0], np.float32), np.array([2.0], np.float32))

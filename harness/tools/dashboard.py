@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from socketserver import ThreadingMixIn
 from wsgiref.simple_server import WSGIRequestHandler, WSGIServer, make_server
 
-from harness.ui import UiError, _bracket, check_port
+from harness.tools.ui import UiError, check_port, server_url
 
 log = logging.getLogger(__name__)
 
@@ -36,8 +36,7 @@ class DashboardConfig:
 
     @property
     def base_url(self) -> str:
-        host = "127.0.0.1" if self.host in ("0.0.0.0", "::", "") else self.host
-        return f"http://{_bracket(host)}:{self.port}"
+        return server_url(self.host, self.port)
 
     def study_url(self, study_id: int, page: str = "") -> str:
         """A study's page: its history and parameter importances (``""``), ``trials``, ``analytics``, ..."""

@@ -2,9 +2,9 @@
 
 Workers never touch the tracking store. A worker runs a *task* (a tuple of
 cells: one, or with ``--vectorize-seeds`` several seeds of one cell trained
-in lockstep) and reports everything as events (``Started``, ``Log``,
+in lockstep) and reports everything as events (``Started``, ``TrackerCall``,
 ``Progress``, ``Done``) that the executor hands, in order per cell, to the grid process,
-which is the only writer of the store (see harness/orchestrator.py). So
+which is the only writer of the store (see harness/grid/orchestrator.py). So
 SQLite's "database is locked" cannot lose a metric however many workers run.
 
 A cell that raises is reported ``Done(error=traceback)``; a worker that dies
@@ -25,14 +25,15 @@ import sys
 import time
 import traceback
 from collections import deque
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import partial
 from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Any, Protocol
 
-from harness.grid import Cell
+from harness.grid.spec import Cell
 from harness.threads import one_torch_thread
 
 log = logging.getLogger(__name__)
@@ -61,7 +62,7 @@ class Started:
 
 
 @dataclass(frozen=True)
-class Log:
+class TrackerCall:
     """One Tracker call of a running cell, replayed by the grid process onto the cell's MLflow run."""
 
     key: str
@@ -86,7 +87,7 @@ class Done:
     seconds: float
 
 
-Event = Started | Log | Progress | Done
+Event = Started | TrackerCall | Progress | Done
 EventSink = Callable[[Event], None]
 
 
@@ -97,20 +98,20 @@ class EventTracker:
         self.key, self.emit = key, emit
 
     def set_tags(self, tags: dict[str, str]) -> None:
-        self.emit(Log(self.key, "set_tags", (dict(tags),)))
+        self.emit(TrackerCall(self.key, "set_tags", (dict(tags),)))
 
     def log_params(self, params: dict[str, Any]) -> None:
-        self.emit(Log(self.key, "log_params", (dict(params),)))
+        self.emit(TrackerCall(self.key, "log_params", (dict(params),)))
 
     def log_metrics(self, metrics: dict[str, float], step: int) -> None:
-        self.emit(Log(self.key, "log_metrics", ({k: float(v) for k, v in metrics.items()}, int(step))))
+        self.emit(TrackerCall(self.key, "log_metrics", ({k: float(v) for k, v in metrics.items()}, int(step))))
 
     def log_text(self, text: str, artifact_file: str) -> None:
-        self.emit(Log(self.key, "log_text", (text, artifact_file)))
+        self.emit(TrackerCall(self.key, "log_text", (text, artifact_file)))
 
     def log_file(self, path: Path, artifact_path: str | None = None) -> None:
         # The loop deletes its temporary file right after this call: send the bytes.
-        self.emit(Log(self.key, "log_bytes", (Path(path).name, Path(path).read_bytes(), artifact_path)))
+        self.emit(TrackerCall(self.key, "log_bytes", (Path(path).name, Path(path).read_bytes(), artifact_path)))
 
 
 class ParentGone(BaseException):
@@ -211,6 +212,27 @@ class TaskQueue:
 
 def as_source(tasks: Sequence[Task] | TaskSource) -> TaskSource:
     return TaskQueue(tasks) if isinstance(tasks, Sequence) else tasks
+
+
+class Ticker:
+    """The ``on_tick`` of a process that drives an executor (a grid, a study), between two events: a stop request
+    (a signal handler's flag) raises KeyboardInterrupt there, never in the middle of a store write, and every
+    ``every`` seconds ``beat`` says the process is alive (the grid's parent run, the study's trials)."""
+
+    def __init__(self, stop_requested: Callable[[], bool], beat: Callable[[], None], every: float) -> None:
+        self.stop_requested, self.beat, self.every = stop_requested, beat, every
+        self.last_beat = time.monotonic()
+
+    def tick(self) -> None:
+        if self.stop_requested():
+            raise KeyboardInterrupt
+        if time.monotonic() - self.last_beat >= self.every:
+            self.beat_now()
+
+    def beat_now(self) -> None:
+        """Beat now (after a stall, before a check that takes silence for death), and count from here."""
+        self.beat()
+        self.last_beat = time.monotonic()
 
 
 class ExecutorError(RuntimeError):
@@ -469,6 +491,34 @@ def _import_ray():
     return ray
 
 
+#: Where a local Ray (``--executor ray`` without ``--ray-address``) puts its node: this machine only.
+LOOPBACK = "127.0.0.1"
+
+
+@contextmanager
+def _single_machine() -> Iterator[None]:
+    """Ray's single-machine switch on while a local Ray starts.
+
+    Asked for ``_node_ip_address="127.0.0.1"``, Ray on Linux takes the host's network address instead (a
+    loopback node could not be joined from elsewhere), unless its switch for one-machine clusters is on: the
+    variable ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, read once into ``ray._private.ray_constants`` when Ray
+    is imported (as in Ray 2.61). With it the node's servers (GCS, raylet, object manager, workers) listen
+    on loopback. A cluster (``--ray-address``) never passes through here: its addresses are the user's.
+    """
+    # optional: the ray extra (_import_ray above); private, as the switch has no public setter
+    from ray._private import ray_constants
+
+    before = getattr(ray_constants, "ENABLE_RAY_CLUSTER", None)
+    if before is None:  # a Ray without the switch: its own choice of address
+        yield
+        return
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = before
+
+
 def _ray_task(task: Task, events) -> None:
     one_torch_thread()
     # ray.util.queue.Queue.put waits for the queue actor, so a task's events are all there when it returns.
@@ -510,7 +560,8 @@ class RayExecutor(Executor):
                 # Local workers import the harness from wherever this process does.
                 runtime_env = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p),
                                             "OMP_NUM_THREADS": "1"}}
-                ray.init(num_cpus=self.workers, runtime_env=runtime_env, **quiet)
+                with _single_machine():
+                    ray.init(num_cpus=self.workers, runtime_env=runtime_env, _node_ip_address=LOOPBACK, **quiet)
         except Exception as exc:
             first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             where = f"the Ray cluster at {self.address}" if self.address else "a local Ray"
@@ -601,7 +652,7 @@ def cluster_runtime_env() -> dict[str, Any]:
     """
     env: dict[str, Any] = {"env_vars": {"OMP_NUM_THREADS": "1"}}
     if os.environ.get("PPMP_RAY_PY_MODULES", "1") != "0":
-        root = Path(__file__).resolve().parents[1]
+        root = Path(__file__).resolve().parents[2]
         env["py_modules"] = [str(root / name) for name in PACKAGES if (root / name).is_dir()]
     return env
 

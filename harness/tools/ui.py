@@ -75,8 +75,7 @@ class UiConfig:
 
     @property
     def base_url(self) -> str:
-        host = "127.0.0.1" if self.host in ("0.0.0.0", "::", "") else self.host
-        return f"http://{_bracket(host)}:{self.port}"
+        return server_url(self.host, self.port)
 
     def url(self, experiment_id: str | None = None, run_id: str | None = None, view: bool = False) -> str:
         """A page of the UI: home, an experiment's runs (with ``view``: in the columns of ``RUNS_COLUMNS``,
@@ -92,8 +91,11 @@ class UiConfig:
         return f"{self.base_url}/#{route}?{query}"
 
 
-def _bracket(host: str) -> str:
-    return f"[{host}]" if ":" in host else host
+def server_url(host: str, port: int) -> str:
+    """The URL of a server this machine runs on ``host:port``: an IPv6 address in brackets, and for a server
+    bound to every interface (0.0.0.0, ::) the loopback address, which reaches it from here."""
+    host = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
+    return f"http://[{host}]:{port}" if ":" in host else f"http://{host}:{port}"
 
 
 # -- checks before starting ------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """Running a grid: resume from the store, one parent run, and the single writer of the cell runs.
 
 The grid process is the only process that writes to the tracking store.
-Workers (harness/executors.py) send their Tracker calls as events; this
+Workers (harness/grid/executors.py) send their Tracker calls as events; this
 module replays them onto each cell's MLflow run (``MlflowRun`` batches
 metrics and retries a busy SQLite). With one writer, "database is locked"
 cannot cost a metric at any ``-j``, and the same holds for Ray workers on
@@ -26,18 +26,26 @@ import socket
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Collection, Iterable
+from collections.abc import Collection, Iterable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any, Protocol
 
-from harness import names as N
-from harness.executors import Done, Event, Executor, Log, Progress, Started, Task
-from harness.grid import Cell, Grid
+from harness import names
+from harness.grid.executors import Done, Event, Executor, Progress, Started, Task, Ticker, TrackerCall
+from harness.grid.spec import Cell, Grid
 from harness.provenance import GIT_COMMIT, current_commit
 from harness.rates import longest_first, steps_per_s
-from harness.tracking import MlflowRun, MlflowTracker, get_client, resolve_tracking_uri, sqlite_path, with_retry
+from harness.tracking import (
+    MlflowRun,
+    MlflowTracker,
+    get_client,
+    resolve_tracking_uri,
+    search_all_runs,
+    sqlite_path,
+    with_retry,
+)
 
 log = logging.getLogger(__name__)
 
@@ -77,31 +85,21 @@ class StoreState:
     def status(self, key: str) -> str:
         if key in self.finished:
             return "done"
-        if key in self.unfinished or any(r.data.tags.get(N.CELL_KEY) == key for r in self.stale_children):
+        if key in self.unfinished or any(r.data.tags.get(names.CELL_KEY) == key for r in self.stale_children):
             return "failed"
         return "new"
 
 
-def _all_runs(client, experiment_id: str) -> list[Any]:
-    runs, token = [], None
-    while True:
-        page = with_retry(partial(client.search_runs, [experiment_id], max_results=1000, page_token=token),
-                          "search runs")
-        runs.extend(page)
-        token = page.token
-        if not token:
-            return runs
-
-
-def scan(client, experiment_id: str) -> StoreState:
+def store_state(client, experiment_id: str) -> StoreState:
+    """What the experiment's runs say about a grid's cells, and which grids are alive."""
     state = StoreState()
-    runs = _all_runs(client, experiment_id)
-    grids = {r.info.run_id: r for r in runs if N.GRID_FILE in r.data.tags}
+    runs = search_all_runs(client, experiment_id)
+    grids = {r.info.run_id: r for r in runs if names.GRID_FILE in r.data.tags}
     live = {rid for rid, r in grids.items() if r.info.status == "RUNNING" and _grid_alive(r.data.tags)}
     state.live_grids = [grids[rid] for rid in live]
     state.stale_parents = [r for rid, r in grids.items() if r.info.status == "RUNNING" and rid not in live]
     for r in runs:
-        key = r.data.tags.get(N.CELL_KEY)
+        key = r.data.tags.get(names.CELL_KEY)
         if not key:
             continue
         status = r.info.status
@@ -109,7 +107,7 @@ def scan(client, experiment_id: str) -> StoreState:
             state.finished.setdefault(key, r.info.run_id)
             state.finished_commits.setdefault(key, set()).add(r.data.tags.get(GIT_COMMIT, ""))
         elif status == "RUNNING":
-            parent = r.data.tags.get(N.PARENT_RUN_ID)
+            parent = r.data.tags.get(names.PARENT_RUN_ID)
             if parent and parent not in live:
                 state.stale_children.append(r)
         elif status in ("FAILED", "KILLED"):
@@ -118,8 +116,9 @@ def scan(client, experiment_id: str) -> StoreState:
     return state
 
 
-def read_state(tracking_uri: str | None, experiment: str) -> StoreState:
-    """The store's state without creating anything (for --dry-run)."""
+def read_only_state(tracking_uri: str | None, experiment: str) -> StoreState:
+    """``store_state`` of the experiment named ``experiment``, creating nothing: no store, no experiment
+    (for --dry-run)."""
     uri = resolve_tracking_uri(tracking_uri)
     if uri.startswith("sqlite:///") and not sqlite_path(uri).exists():
         return StoreState()
@@ -127,7 +126,7 @@ def read_state(tracking_uri: str | None, experiment: str) -> StoreState:
     exp = with_retry(lambda: client.get_experiment_by_name(experiment), "get experiment")
     if exp is None:
         return StoreState()
-    return scan(client, exp.experiment_id)
+    return store_state(client, exp.experiment_id)
 
 
 # -- is a grid process alive? -------------------------------------------------------------------
@@ -143,9 +142,9 @@ def _process_token(pid: int) -> str:
 
 
 def _grid_alive(tags: dict[str, str]) -> bool:
-    host, token = tags.get(N.GRID_HOST), tags.get(N.GRID_PID, "")
+    host, token = tags.get(names.GRID_HOST), tags.get(names.GRID_PID, "")
     if host != socket.gethostname():
-        beat = float(tags.get(N.GRID_HEARTBEAT, "0") or 0)
+        beat = float(tags.get(names.GRID_HEARTBEAT, "0") or 0)
         return time.time() - beat < 3 * HEARTBEAT_SECONDS
     pid = int(token.split(":")[0] or 0)
     if pid <= 0 or pid == os.getpid():
@@ -164,22 +163,54 @@ def _grid_alive(tags: dict[str, str]) -> bool:
 # -- progress -------------------------------------------------------------------------------------
 
 
-class Observer(Protocol):
-    """What a progress display hears; every call comes from the grid process's main thread."""
+class GridObserver(Protocol):
+    """The one object a grid tells what happens and asks whether to stop (as Stable-Baselines3 passes one
+    callback); every call comes from the grid process's main thread, between events. ``NullObserver`` does
+    nothing: subclass it and override what you need."""
+
+    def grid_started(self, grid: Grid, todo: list[Cell], skipped: int, workers: int) -> None:
+        """The cells to run (longest first) are known; ``skipped`` were done already."""
+        ...
+
+    def cell_started(self, cell: Cell, worker: str) -> None:
+        """A worker (``host:pid``) started the cell; its run exists."""
+        ...
+
+    def cell_progress(self, cell: Cell, episode: int, env_steps: int) -> None:
+        """The cell finished a training episode."""
+        ...
+
+    def cell_finished(self, cell: Cell, run_id: str) -> None:
+        """The cell's run ended FINISHED, every metric written (``ppmp grid --record`` appends it to the
+        record here); before ``cell_done``."""
+        ...
+
+    def cell_done(self, cell: Cell, error: str | None, seconds: float) -> None:
+        """The cell ended: finished (``error`` None) or failed (its traceback)."""
+        ...
+
+    def tick(self) -> None:
+        """About twice a second."""
+        ...
+
+    def stop_requested(self) -> bool:
+        """Polled between events (a signal handler's flag): True ends the grid as Ctrl-C does, so that an
+        interrupt never lands in the middle of a store write."""
+        ...
+
+
+class NullObserver:
+    """A ``GridObserver`` that hears nothing and never asks to stop."""
 
     def grid_started(self, grid: Grid, todo: list[Cell], skipped: int, workers: int) -> None: ...
     def cell_started(self, cell: Cell, worker: str) -> None: ...
     def cell_progress(self, cell: Cell, episode: int, env_steps: int) -> None: ...
+    def cell_finished(self, cell: Cell, run_id: str) -> None: ...
     def cell_done(self, cell: Cell, error: str | None, seconds: float) -> None: ...
     def tick(self) -> None: ...
 
-
-class NullObserver:
-    def grid_started(self, grid, todo, skipped, workers) -> None: ...
-    def cell_started(self, cell, worker) -> None: ...
-    def cell_progress(self, cell, episode, env_steps) -> None: ...
-    def cell_done(self, cell, error, seconds) -> None: ...
-    def tick(self) -> None: ...
+    def stop_requested(self) -> bool:
+        return False
 
 
 # -- the writer -----------------------------------------------------------------------------------
@@ -196,7 +227,7 @@ class CellWriter:
                  imports: tuple[str, ...] = ()) -> None:
         self.tracker, self.parent_run_id, self.cells = tracker, parent_run_id, cells
         # a cell's agent or env may come from the grid's imports: ppmp play needs them to rebuild it
-        self.extra_tags = {N.IMPORTS: ",".join(imports)} if imports else {}
+        self.extra_tags = {names.IMPORTS: ",".join(imports)} if imports else {}
         self.parents: dict[str, str] = {}
         """cell key -> its parent run, where it is not ``parent_run_id``."""
         self.runs: dict[str, MlflowRun] = {}
@@ -216,7 +247,7 @@ class CellWriter:
         del self.parents[key]
 
     def _open(self, cell: Cell, worker: str) -> MlflowRun:
-        run = self.tracker.start_run(cell.name, {**cell.tags(), **self.extra_tags, N.GRID_WORKER: worker},
+        run = self.tracker.start_run(cell.name, {**cell.tags(), **self.extra_tags, names.GRID_WORKER: worker},
                                      self.parents.get(cell.key, self.parent_run_id))
         self.runs[cell.key] = run
         return run
@@ -225,7 +256,7 @@ class CellWriter:
         cell = self.cells[event.key]
         if isinstance(event, Started):
             self._open(cell, event.worker)
-        elif isinstance(event, Log):
+        elif isinstance(event, TrackerCall):
             self._apply(self.runs[event.key], event)
         elif isinstance(event, Done):
             run = self.runs.pop(event.key, None) or self._open(cell, "unknown")
@@ -240,7 +271,7 @@ class CellWriter:
                 self.failed.append(cell)
 
     @staticmethod
-    def _apply(run: MlflowRun, event: Log) -> None:
+    def _apply(run: MlflowRun, event: TrackerCall) -> None:
         if event.method == "log_bytes":
             name, data, artifact_path = event.args
             with tempfile.TemporaryDirectory() as tmp:
@@ -318,11 +349,12 @@ def tasks_for(cells: Iterable[Cell], imports: tuple[str, ...], seeds_per_task: i
 
 
 def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experiment: str,
-             observer: Observer | None = None, command: str | None = None,
-             stop_requested: Callable[[], bool] = lambda: False, seeds_per_task: int = 1,
-             recorded: Collection[str] = (), on_finished: Callable[[Cell, str], None] | None = None,
-             rerun_other_code: bool = False) -> GridOutcome:
+             observer: GridObserver | None = None, command: str | None = None, seeds_per_task: int = 1,
+             recorded: Collection[str] = (), rerun_other_code: bool = False) -> GridOutcome:
     """Run the cells of ``grid`` that the store does not hold FINISHED; returns what happened.
+
+    ``observer`` hears every cell start, progress and end, and is asked between events whether to stop
+    (``GridObserver``; the grid then ends as if by Ctrl-C, never in the middle of a store write).
 
     ``rerun_other_code`` also runs the finished cells whose runs were all made by another
     commit (``--rerun-other-code``); the new run is the newest, so reports use it.
@@ -332,18 +364,14 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
 
     ``recorded``: cell keys a results record already holds; they count as done, as finished runs do
     (``ppmp grid --record``: a part resumes from its committed record on a machine without the store).
-    ``on_finished(cell, run_id)`` is called in this process as each cell's run ends FINISHED.
-
-    ``stop_requested`` is polled between events (a signal handler sets it), so that an
-    interrupt never lands in the middle of a store write; the grid then ends as if by Ctrl-C.
     """
     observer = observer or NullObserver()
     started = time.time()
     tracker = MlflowTracker(tracking_uri, experiment)
     client = tracker.client
-    state = scan(client, tracker.experiment_id)
+    state = store_state(client, tracker.experiment_id)
     _refuse_if_busy(state, experiment)
-    _bury(client, state)
+    _end_abandoned_runs(client, state)
 
     other = state.other_code(current_commit()) & {c.key for c in grid.cells}
     redo = other if rerun_other_code else set()
@@ -358,8 +386,7 @@ def run_grid(grid: Grid, executor: Executor, tracking_uri: str | None, experimen
     parent.log_text(_cells_csv(plan(grid, state)), "cells.csv")
 
     writer = CellWriter(tracker, parent.run_id, {c.key: c for c in grid.cells}, grid.imports)
-    events = _GridEvents(writer, parent, observer, {c.key: c for c in grid.cells}, skipped, on_finished,
-                         stop_requested)
+    events = _GridEvents(writer, parent, observer, {c.key: c for c in grid.cells}, skipped)
     observer.grid_started(grid, todo, skipped, executor.workers)
     try:
         if todo:  # nothing to run: do not start workers (or a Ray) for nothing
@@ -378,8 +405,8 @@ def _refuse_if_busy(state: StoreState, experiment: str) -> None:
     if state.live_grids:
         other = state.live_grids[0].data.tags
         raise GridBusyError(
-            f"experiment {experiment!r} has a grid running ({other.get(N.GRID_FILE)}, pid "
-            f"{other.get(N.GRID_PID, '?').split(':')[0]} on {other.get(N.GRID_HOST)}); wait for it, stop it, "
+            f"experiment {experiment!r} has a grid running ({other.get(names.GRID_FILE)}, pid "
+            f"{other.get(names.GRID_PID, '?').split(':')[0]} on {other.get(names.GRID_HOST)}); wait for it, stop it, "
             "or use another --experiment")
 
 
@@ -387,12 +414,12 @@ def _parent_tags(grid: Grid, executor: Executor, command: str, skipped: int, oth
                  rerun_other_code: bool) -> dict[str, str]:
     """The grid's parent run's tags as it starts: what it runs, where, and the first heartbeat."""
     return {
-        N.GRID_FILE: str(grid.path), N.CELLS_TOTAL: str(len(grid.cells)), N.CELLS_DONE: str(skipped),
-        N.CELLS_FAILED: "0", N.CELLS_SKIPPED: str(skipped), N.CELLS_OTHER_CODE: str(other_code),
-        N.RERUN_OTHER_CODE: str(rerun_other_code).lower(), N.GRID_HOST: socket.gethostname(),
-        N.GRID_PID: _process_token(os.getpid()), N.GRID_HEARTBEAT: f"{time.time():.0f}",
-        N.EXECUTOR: executor.kind, N.WORKERS: str(executor.workers or "cluster CPUs"),
-        N.GRID_COMMAND: command[:5000],
+        names.GRID_FILE: str(grid.path), names.CELLS_TOTAL: str(len(grid.cells)), names.CELLS_DONE: str(skipped),
+        names.CELLS_FAILED: "0", names.CELLS_SKIPPED: str(skipped), names.CELLS_OTHER_CODE: str(other_code),
+        names.RERUN_OTHER_CODE: str(rerun_other_code).lower(), names.GRID_HOST: socket.gethostname(),
+        names.GRID_PID: _process_token(os.getpid()), names.GRID_HEARTBEAT: f"{time.time():.0f}",
+        names.EXECUTOR: executor.kind, names.WORKERS: str(executor.workers or "cluster CPUs"),
+        names.GRID_COMMAND: command[:5000],
     }
 
 
@@ -400,12 +427,10 @@ class _GridEvents:
     """The executor's two callbacks: each event to the single writer and the observer, and between events
     the stop request and the parent run's heartbeat."""
 
-    def __init__(self, writer: CellWriter, parent: MlflowRun, observer: Observer, by_key: dict[str, Cell],
-                 skipped: int, on_finished: Callable[[Cell, str], None] | None,
-                 stop_requested: Callable[[], bool]) -> None:
-        self.writer, self.parent, self.observer, self.by_key = writer, parent, observer, by_key
-        self.skipped, self.on_finished, self.stop_requested = skipped, on_finished, stop_requested
-        self.last_beat = time.monotonic()
+    def __init__(self, writer: CellWriter, parent: MlflowRun, observer: GridObserver, by_key: dict[str, Cell],
+                 skipped: int) -> None:
+        self.writer, self.parent, self.observer, self.by_key, self.skipped = writer, parent, observer, by_key, skipped
+        self.ticker = Ticker(observer.stop_requested, self._beat, HEARTBEAT_SECONDS)
 
     def on_event(self, event: Event) -> None:
         if isinstance(event, Progress):
@@ -416,19 +441,19 @@ class _GridEvents:
             self.observer.cell_started(self.by_key[event.key], event.worker)
         elif isinstance(event, Done):
             cell = self.by_key[event.key]
-            self.parent.set_tags({N.CELLS_DONE: str(self.skipped + len(self.writer.finished)),
-                                  N.CELLS_FAILED: str(len(self.writer.failed))})
-            if self.on_finished is not None and event.error is None:
-                self.on_finished(cell, self.writer.run_ids[event.key])
+            self.parent.set_tags({names.CELLS_DONE: str(self.skipped + len(self.writer.finished)),
+                                  names.CELLS_FAILED: str(len(self.writer.failed))})
+            if event.error is None:
+                self.observer.cell_finished(cell, self.writer.run_ids[event.key])
             self.observer.cell_done(cell, event.error, event.seconds)
 
     def on_tick(self) -> None:
-        if self.stop_requested():
-            raise KeyboardInterrupt
-        if time.monotonic() - self.last_beat >= HEARTBEAT_SECONDS:
-            self.parent.set_tags({N.GRID_HEARTBEAT: f"{time.time():.0f}"})
-            self.last_beat = time.monotonic()
+        self.ticker.tick()
         self.observer.tick()
+
+    def _beat(self) -> None:
+        """The parent run's heartbeat: a grid on another host tells from it that this one is alive."""
+        self.parent.set_tags({names.GRID_HEARTBEAT: f"{time.time():.0f}"})
 
 
 def _aborted(exc: BaseException, parent: MlflowRun, head: str, started: float, skipped: int, writer: CellWriter,
@@ -442,16 +467,16 @@ def _aborted(exc: BaseException, parent: MlflowRun, head: str, started: float, s
     return GridInterrupted(total, skipped, len(writer.finished), killed, command) if interrupted else exc
 
 
-def _bury(client, state: StoreState) -> None:
+def _end_abandoned_runs(client, state: StoreState) -> None:
     """Mark what killed grids left RUNNING as KILLED, so it neither counts as done nor stays RUNNING."""
     now = time.strftime("%Y-%m-%d %H:%M:%S")
     for run in state.stale_children:
         with_retry(partial(client.set_terminated, run.info.run_id, status="KILLED"), "mark killed")
     for run in state.stale_parents:
-        note = run.data.tags.get(N.NOTE, "")
+        note = run.data.tags.get(names.NOTE, "")
         note = note.replace("Ended: still running.", "") + \
             f"\n\nEnded: killed (its process was gone when a later grid started, {now})."
-        with_retry(partial(client.set_tag, run.info.run_id, N.NOTE, note.strip()), "note")
+        with_retry(partial(client.set_tag, run.info.run_id, names.NOTE, note.strip()), "note")
         with_retry(partial(client.set_terminated, run.info.run_id, status="KILLED"), "mark killed")
 
 
@@ -482,10 +507,10 @@ def _end_parent(parent: MlflowRun, head: str, ending: str, started: float, skipp
     if writer.failed:
         tail += "\n\nFailed: " + "; ".join(c.name for c in writer.failed) + " (see each run's traceback.txt)."
     try:
-        parent.set_tags({N.NOTE: f"{head}\n\n{tail}",
-                         N.CELLS_DONE: str(skipped + len(writer.finished)), N.CELLS_FAILED: str(len(writer.failed))})
+        parent.set_tags({names.NOTE: f"{head}\n\n{tail}", names.CELLS_DONE: str(skipped + len(writer.finished)),
+                         names.CELLS_FAILED: str(len(writer.failed))})
         if ran and wall > 0:
-            parent.log_metrics({N.GRID_CELLS_PER_HOUR: ran / wall * 3600, N.GRID_WALL_SECONDS: wall}, step=0)
+            parent.log_metrics({names.GRID_CELLS_PER_HOUR: ran / wall * 3600, names.GRID_WALL_SECONDS: wall}, step=0)
         parent.end(status)
     except Exception as exc:
         log.warning("could not close the grid's parent run: %s", exc)

@@ -13,7 +13,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents import Agent
-from harness import names as N
+from harness import names
 from harness.checkpoint import CHECKPOINT, Checkpoint, CheckpointError, read_checkpoint
 
 #: Where ``--log`` puts videos among a run's artifacts.
@@ -60,14 +60,17 @@ def run_checkpoint(client, run_id: str, uri: str) -> Checkpoint:
         run = client.get_run(run_id)
     except MlflowException:
         raise PlayError(f"no run {run_id!r} in {uri}") from None
-    for module in filter(None, run.data.tags.get(N.IMPORTS, "").split(",")):  # the grid's own agents, envs
+    for module in filter(None, run.data.tags.get(names.IMPORTS, "").split(",")):  # the grid's own agents, envs
         try:
             importlib.import_module(module)
         except Exception as exc:
             raise PlayError(f"run {run_id} needs module {module!r} (its grid's imports), which does not import "
                             f"here ({type(exc).__name__}: {exc}); put it on the Python path") from None
-    names = {f.path for f in client.list_artifacts(run_id)}
-    if CHECKPOINT not in names:
+    artifacts = {f.path for f in client.list_artifacts(run_id)}
+    if CHECKPOINT not in artifacts:
+        what = not_a_training_run(run.data.tags)
+        if what is not None:
+            raise PlayError(f"run {run_id} is {what}")
         raise PlayError(f"run {run_id} ({run.info.status}) has no {CHECKPOINT} among its artifacts: it ran "
                         "with checkpoint: false, or ended before saving one")
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # one file: no progress bar on stderr
@@ -75,10 +78,28 @@ def run_checkpoint(client, run_id: str, uri: str) -> Checkpoint:
         path = client.download_artifacts(run_id, CHECKPOINT, tmp)
         ckpt = read_checkpoint(Path(path), source=f"run {run_id}'s {CHECKPOINT}")
     tags = run.data.tags
-    for what, want, have in (("agent", tags.get(N.AGENT), ckpt.agent), ("env", tags.get(N.ENV), ckpt.env_id)):
+    for what, want, have in (("agent", tags.get(names.AGENT), ckpt.agent), ("env", tags.get(names.ENV), ckpt.env_id)):
         if want is not None and want != have:
             raise PlayError(f"run {run_id} is {what} {want} but its {CHECKPOINT} is for {what} {have}")
     return ckpt
+
+
+def not_a_training_run(tags: dict[str, str]) -> str | None:
+    """What a run that trained nothing is, by its tags, and where its policies are (None: a training run)."""
+    kind, study = names.run_kind(tags), tags.get(names.OPTUNA_STUDY, "?")
+    seeds_save = "they save a checkpoint where the study file sets run.checkpoint: true"
+    if names.GRID_FILE in tags:
+        return (f"the parent run of the grid {tags[names.GRID_FILE]}, which trained nothing itself: play one of its "
+                "cells, its child runs (ppmp ui shows them under it)")
+    if kind == names.KIND_REPORT:
+        return "a ppmp report run (figures and tables), which trained nothing: play one of the runs it reports on"
+    if kind == names.KIND_STUDY:
+        return (f"the run of the Optuna study {study!r}, which trained nothing itself: its trials' seeds are the "
+                f"training runs ({seeds_save})")
+    if kind == names.KIND_TRIAL:
+        return (f"trial {tags.get(names.OPTUNA_TRIAL, '?')} of the Optuna study {study!r}, which trained nothing "
+                f"itself: its seeds are its child runs ({seeds_save})")
+    return None
 
 
 def log_video(client, run_id: str, path: Path) -> str:

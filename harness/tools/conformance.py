@@ -23,11 +23,11 @@ from agents.registry import config_fields, get_entry, resolve_config
 from harness.checkpoint import read_checkpoint, rebuild_agent, save_checkpoint
 from harness.config import ConfigError, RunConfig
 from harness.envs import make_env
-from harness.executors import Done, LocalExecutor
 from harness.fields import field_docs
-from harness.grid import Cell
+from harness.grid.executors import Done, LocalExecutor
+from harness.grid.orchestrator import tasks_for
+from harness.grid.spec import Cell
 from harness.loop import train, train_seeds
-from harness.orchestrator import tasks_for
 
 #: The env the checks run on (its action space is bounded, [-2, 2]).
 ENV = "Pendulum-v1"
@@ -99,7 +99,7 @@ def check_interface(name: str) -> str | None:
     losses = agent.update()
     if not isinstance(losses, dict) or not all(isinstance(v, float) for v in losses.values()):
         return f"update returned {losses!r}; expected a dict of floats (its losses, possibly empty)"
-    teacher = RunConfig(env_id=ENV, agent=name).resolve(here=False).teacher
+    teacher = RunConfig(env_id=ENV, agent=name).resolve(check_machine=False).teacher
     if not agent.takes_feedback and teacher.kind != "none":
         return f"takes_feedback is False but its runs get teacher {teacher.kind!r}"
     return None
@@ -181,7 +181,7 @@ def check_checkpoint(name: str) -> str | None:
 
 
 def check_executor(name: str) -> str | None:
-    run = _run(name, episodes=1).resolve(here=False)
+    run = _run(name, episodes=1).resolve(check_machine=False)
     done: list[Done] = []
     # the worker imports the agent's module, as it imports a grid's imports: what registers the agent there
     imports = (get_entry(name).cls.__module__,)

@@ -44,7 +44,7 @@ from harness.teachers.kinds import default_kind
 from harness.teachers.models import ModelError, parse_models
 
 # The agents' registry (torch), the envs (gymnasium) and the loop (both) are imported in the functions that use
-# them, not here: a local grid worker imports this module (Cell, via harness/executors.py) before
+# them, not here: a local grid worker imports this module (Cell, via harness/grid/executors.py) before
 # one_torch_thread() has set OMP_NUM_THREADS, and a grid file's schema errors are reported before they load.
 
 # -- schema ----------------------------------------------------------------------------------------
