@@ -49,7 +49,7 @@ nav:
       - The CLI: guide/cli.md
       - Grids: guide/grids.md
       - Browsing runs: guide/browsing.md
-      - Teaching from the keyboard: guide/teaching.md
+      - Teaching (window, browser): guide/teaching.md
       - Teachers: guide/teachers.md
       - Reports and results records: guide/reports.md
       - Fidelity to the authors' code: guide/fidelity.md

@@ -29,7 +29,7 @@ docs/teachers/calibration.json): the participants' feedback share per episode
 and when it stopped, against our human-like teacher and our default oracle
 driven through the same sessions' returns (``teacher_on_returns``: the real
 model wrappers, no training), all measured by the same functions
-(harness/teachers/feedback_stats.py and calibration.py). ``simulate`` runs
+(harness/human/feedback_stats.py and calibration.py). ``simulate`` runs
 the learning-agent counterpart (PPMP and D-COACH on Pendulum-v1 with the
 plain oracle and with ``--preset human-like``, a grid with two variants) into
 a store, and ``figure --store`` draws those runs instead.
@@ -51,9 +51,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from harness.human.calibration import fit_fatigue, fit_quit
+from harness.human.feedback_stats import EpisodeLog, quit_episode
 from harness.teachers.base import FeedbackContext
-from harness.teachers.calibration import fit_fatigue, fit_quit
-from harness.teachers.feedback_stats import EpisodeLog, quit_episode
 from harness.teachers.models import apply_models, parse_models
 from harness.teachers.oracle import OracleTeacher
 from harness.teachers.schedule import RateSchedule

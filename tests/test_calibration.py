@@ -8,12 +8,8 @@ import numpy as np
 import pytest
 
 from harness.config import RunConfig
-from harness.loop import train
-from harness.teach import human_config
-from harness.teachers.base import FeedbackContext
-from harness.teachers.calibration import fatigue_curve, fit_fatigue, fit_quit, fit_steps, given_before, quit_bounds
-from harness.teachers.experts import EXPERTS
-from harness.teachers.feedback_stats import (
+from harness.human.calibration import fatigue_curve, fit_fatigue, fit_quit, fit_steps, given_before, quit_bounds
+from harness.human.feedback_stats import (
     EpisodeLog,
     StepTrace,
     TracingTeacher,
@@ -22,6 +18,11 @@ from harness.teachers.feedback_stats import (
     trace_session,
     window_means,
 )
+from harness.human.session import FeedbackEvent, Session, config_to_dict
+from harness.human.teach import human_config
+from harness.loop import train
+from harness.teachers.base import FeedbackContext
+from harness.teachers.experts import EXPERTS
 from harness.teachers.models import (
     DelayConfig,
     DelayTeacher,
@@ -34,7 +35,6 @@ from harness.teachers.models import (
 )
 from harness.teachers.oracle import OracleTeacher
 from harness.teachers.schedule import RateSchedule
-from harness.teachers.session import FeedbackEvent, Session, config_to_dict
 from tests.conftest import TINY
 
 PENDULUM = "Pendulum-v1"

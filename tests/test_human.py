@@ -26,13 +26,13 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from harness.config import RunConfig
+from harness.human.keymap import feedback_from_keys, keymap_for
+from harness.human.session import Session, config_to_dict
+from harness.human.teach import human_config, plan_session, replay_session, replay_teacher, run_session
+from harness.human.teacher import HumanTeacher
+from harness.human.window import MINUS_COLOUR, PLUS_COLOUR, WINDOW_SIZE, Controls, Fonts, View, compose, open_window
 from harness.loop import train
-from harness.teach import human_config, plan_session, replay_session, replay_teacher, run_session
 from harness.teachers import FeedbackContext, make_teacher
-from harness.teachers.human import HumanTeacher
-from harness.teachers.keymap import feedback_from_keys, keymap_for
-from harness.teachers.session import Session, config_to_dict
-from harness.teachers.window import MINUS_COLOUR, PLUS_COLOUR, WINDOW_SIZE, Controls, Fonts, View, compose, open_window
 from harness.tracking import MlflowTracker
 from tests.conftest import ROOT, TINY
 from tests.conftest import run_cli as _run_cli

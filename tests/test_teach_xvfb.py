@@ -126,7 +126,7 @@ def test_teach_in_an_x_window_takes_held_keys_as_feedback_and_replays_exactly(di
     store = new_store(tmp_path / "mlflow.db")
     run_id, shot, (x, y, w, h) = teach_with_keys(display, tmp_path, store)
 
-    from harness.teach import load_session
+    from harness.human.teach import load_session
     from harness.tracking import MlflowTracker
 
     session = load_session(run_id, MlflowTracker(store, "human"))

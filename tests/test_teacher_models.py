@@ -10,13 +10,13 @@ import pytest
 
 from agents.registry import resolve_config
 from harness.config import ConfigError, RunConfig
+from harness.human.playback import ReplayTeacher
+from harness.human.session import FeedbackEvent
 from harness.loop import Run, run_tags, train
 from harness.teachers import FeedbackContext, TeacherConfig, make_teacher
 from harness.teachers.experts import EXPERTS
 from harness.teachers.models import MODEL_ORDER, DelayTeacher, LapsesTeacher, fatigue_factor, model_rng, parse_models
 from harness.teachers.oracle import oracle_feedback
-from harness.teachers.playback import ReplayTeacher
-from harness.teachers.session import FeedbackEvent
 from harness.tracking import MemoryTracker
 from tests.conftest import TINY
 
@@ -95,13 +95,13 @@ def test_config_without_model_keeps_its_cell_key():
 def test_model_is_a_tag_and_params():
     config = RunConfig(env_id=PENDULUM, agent="ppmp", teacher=TeacherConfig(model={"lapses": {"on": 0.9},
                                                                                    "delay": [4, 12]}))
-    tags = run_tags(config.resolve(here=False))
+    tags = run_tags(config.resolve(check_machine=False))
     assert tags["teacher"] == "oracle" and tags["teacher.model"] == "delay+lapses"
     from harness.config import flatten
     params = flatten(config.resolved_settings())
     assert params["teacher.model.delay.k_min"] == 4 and params["teacher.model.delay.k_max"] == 12
     assert params["teacher.model.lapses.off"] == 0.8
-    assert run_tags(RunConfig(env_id=PENDULUM, agent="ppmp").resolve(here=False))["teacher.model"] == "none"
+    assert run_tags(RunConfig(env_id=PENDULUM, agent="ppmp").resolve(check_machine=False))["teacher.model"] == "none"
 
 
 @pytest.mark.parametrize("model, message", [
@@ -323,7 +323,7 @@ episodes: 2
 
 
 def test_grid_teachers_axis_crosses_feedback_agents_only(tmp_path):
-    from harness.grid import load_grid
+    from harness.grid.spec import load_grid
 
     plain = tmp_path / "plain.yaml"
     plain.write_text(GRID)
@@ -351,7 +351,7 @@ def test_grid_teachers_axis_crosses_feedback_agents_only(tmp_path):
     ("3", "teachers: expected a list, got 3"),
 ])
 def test_grid_teachers_axis_errors_are_one_line(tmp_path, axis, message):
-    from harness.grid import GridError, load_grid
+    from harness.grid.spec import GridError, load_grid
 
     path = tmp_path / "g.yaml"
     path.write_text(GRID + f"teachers: {axis}\n")

@@ -30,6 +30,8 @@ COMMANDS: dict[str, Command] = {
     "play": Command("ppmp.cli.play", "watch a run's trained policy: greedy episodes, returns, a video"),
     "bench": Command("ppmp.cli.bench", "env steps/s of the training loop vs the update limit (and SB3 DDPG)"),
     "teach": Command("ppmp.cli.teach", "give corrective feedback from the keyboard (human teacher)"),
+    "serve-teach": Command("ppmp.cli.serve_teach",
+                           "serve a teaching study to participants' browsers (a protocol file, a link each)"),
     "study": Command("ppmp.cli.study", "Optuna sensitivity study (N_Q x N_P by default), tracked in MLflow"),
     "report": Command("ppmp.cli.report", "figures and summary tables from an experiment's runs"),
     "record": Command("ppmp.cli.record", "results records: rerun sampled cells at this commit, bit for bit"),

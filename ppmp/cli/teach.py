@@ -7,7 +7,7 @@ import re
 import sys
 
 from harness.config import RunConfig
-from harness.teachers.keymap import help_text
+from harness.human.keymap import help_text
 from ppmp.cli.commands import COMMANDS
 from ppmp.cli.common import CliError, add_store_options, one_torch_thread, positive_int, progress_bar
 from ppmp.cli.flags import add_flags, flag_error, flags_of, values
@@ -64,8 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def handle(args: argparse.Namespace) -> int:
     if args.replay is not None:
         return _replay(args)
-    from harness.config import ConfigError  # startup time: `ppmp teach --help` loads no torch (harness.teach)
-    from harness.teach import SessionError, env_keymap, human_config, plan_session
+    from harness.config import ConfigError  # startup time: `ppmp teach --help` loads no torch (harness.human.teach)
+    from harness.human.teach import SessionError, env_keymap, human_config, plan_session
     from harness.teachers.experts import EXPERTS
 
     if args.participant is None:
@@ -90,8 +90,8 @@ def handle(args: argparse.Namespace) -> int:
 
 
 def _teach(args, base, keymap, phases) -> int:
-    from harness.teach import run_session  # startup time, as in handle()
-    from harness.teachers.window import Controls, HumanUIError, open_window, require_pygame
+    from harness.human.teach import run_session  # startup time, as in handle()
+    from harness.human.window import Controls, HumanUIError, open_window, require_pygame
     from harness.tracking import MlflowTracker
 
     try:
@@ -136,8 +136,13 @@ def _teach(args, base, keymap, phases) -> int:
 def _replay(args: argparse.Namespace) -> int:
     from pathlib import Path  # with this function's other imports
 
-    from harness.teach import SessionError, load_session, replay_session, replay_teacher  # startup time, as in handle()
-    from harness.tracking import MlflowTracker
+    from harness.human.teach import (  # startup time, as in handle()
+        SessionError,
+        load_session,
+        replay_session,
+        replay_teacher,
+    )
+    from harness.tracking import MlflowTracker  # startup time, as above
 
     try:
         local = Path(args.replay).is_file()
@@ -151,9 +156,9 @@ def _replay(args: argparse.Namespace) -> int:
     one_torch_thread()
     teacher, window, render_mode = None, None, None
     if args.show:
-        from harness.teach import env_keymap  # startup time, as in handle(); only for --show
-        from harness.teachers.human import HumanTeacher
-        from harness.teachers.window import Controls, HumanUIError, open_window
+        from harness.human.teach import env_keymap  # startup time, as in handle(); only for --show
+        from harness.human.teacher import HumanTeacher
+        from harness.human.window import Controls, HumanUIError, open_window
 
         try:
             keymap = env_keymap(config.env_id)

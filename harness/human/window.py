@@ -1,6 +1,6 @@
-"""The teaching window: key state (Controls), what to draw (View), drawing (compose), the display (Window).
+"""The teaching window: pygame's keys (Controls), what to draw (View), drawing (compose), the display (Window).
 
-Controls keeps the set of held keys from KEYDOWN/KEYUP events; it never
+Controls keeps the set of held keys (harness/human/controls.py) from KEYDOWN/KEYUP events; it never
 polls ``pygame.key.get_pressed()``, which does not see events posted to the
 queue, so headless tests (SDL_VIDEODRIVER=dummy) drive it like a keyboard.
 ``compose`` draws onto any surface, so a test can save a screenshot of an
@@ -15,14 +15,15 @@ import sys
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 import numpy as np
 
-from harness.teachers.keymap import CONTROL_LINES, KeyMap, feedback_from_keys, key_label
+from harness.human.controls import KeyControls
+from harness.human.keymap import CONTROL_LINES, KeyMap, key_label
 
 log = logging.getLogger(__name__)
 
@@ -32,8 +33,6 @@ PANEL_W = 460
 WINDOW_SIZE = (FRAME_BOX[0] + PANEL_W, 640)
 #: Room left around a scaled-down window on a small screen (title bar, panels of the desktop).
 SCREEN_MARGIN = (40, 80)
-#: Speeds that + and - step through (env steps per second).
-FPS_LADDER: tuple[float, ...] = (2, 5, 10, 15, 20, 30, 45, 60, 90, 120)
 
 # Okabe-Ito colours (colour-blind safe): blue for -1, orange for +1, on dark backgrounds.
 MINUS_COLOUR = (86, 180, 233)
@@ -60,79 +59,33 @@ def require_pygame() -> ModuleType:
 
 
 @dataclass
-class Controls:
-    """Key state of a session: held feedback keys, pause, speed, and whether to stop.
-
-    A key pressed and released between two env steps (a tap) still counts
-    for the next step; taps made while paused are dropped on resume.
-    """
-
-    keymap: KeyMap
-    fps: float = 20.0
-    """Env steps per second."""
-    paused: bool = True
-    """A session starts paused."""
-    allow_skip: bool = False
-    """Whether Enter ends the current phase (demo and practice runs of --protocol paper)."""
-    stop: str | None = None
-    """Set by Esc ("esc"), closing the window ("closed") or Enter ("skip")."""
-    held: set[str] = field(default_factory=set)
-    tapped: set[str] = field(default_factory=set)
+class Controls(KeyControls):
+    """KeyControls fed by pygame's events (``handle``); needs pygame."""
 
     def __post_init__(self) -> None:
         pg = require_pygame()
         self._pg = pg
-        names = {k for a in self.keymap.axes for k in (a.minus_key, a.plus_key)}
-        self._names = {pg.key.key_code(n): n for n in names}
-        self._faster = {pg.K_PLUS, pg.K_EQUALS, pg.K_KP_PLUS}
-        self._slower = {pg.K_MINUS, pg.K_KP_MINUS, pg.K_UNDERSCORE}
+        self._names = {pg.key.key_code(n): n for n in self.feedback_keys}
+        self._commands = {pg.K_SPACE: "pause", pg.K_ESCAPE: "esc", pg.K_RETURN: "skip", pg.K_KP_ENTER: "skip",
+                          **dict.fromkeys((pg.K_PLUS, pg.K_EQUALS, pg.K_KP_PLUS), "faster"),
+                          **dict.fromkeys((pg.K_MINUS, pg.K_KP_MINUS, pg.K_UNDERSCORE), "slower")}
 
     def handle(self, event: Any) -> None:
         pg = self._pg
         if event.type == pg.KEYDOWN:
-            self._key_down(event.key)
+            name = self._names.get(event.key)
+            if name is not None:
+                self.press(name)
+            elif event.key in self._commands:
+                self.command(self._commands[event.key])
         elif event.type == pg.KEYUP:
             name = self._names.get(event.key)
             if name is not None:
-                self.held.discard(name)
+                self.release(name)
         elif event.type == pg.QUIT:
-            self.stop = "closed"
+            self.command("closed")
         elif event.type == getattr(pg, "WINDOWFOCUSLOST", None):
-            self.held.clear()  # key releases while unfocused never arrive
-
-    def _key_down(self, key: int) -> None:
-        pg = self._pg
-        name = self._names.get(key)
-        if name is not None:
-            self.held.add(name)
-            self.tapped.add(name)
-        elif key == pg.K_SPACE:
-            self.paused = not self.paused
-            if not self.paused:
-                self.tapped.clear()
-        elif key == pg.K_ESCAPE:
-            self.stop = "esc"
-        elif key in (pg.K_RETURN, pg.K_KP_ENTER) and self.allow_skip:
-            self.stop = self.stop or "skip"
-        elif key in self._faster:
-            self.fps = faster(self.fps)
-        elif key in self._slower:
-            self.fps = slower(self.fps)
-
-    def feedback(self) -> np.ndarray:
-        """h from the keys held now or tapped since the last step."""
-        return feedback_from_keys(self.held | self.tapped, self.keymap)
-
-    def step_done(self) -> None:
-        self.tapped.clear()
-
-
-def faster(fps: float) -> float:
-    return next((f for f in FPS_LADDER if f > fps), max(fps, FPS_LADDER[-1]))
-
-
-def slower(fps: float) -> float:
-    return next((f for f in reversed(FPS_LADDER) if f < fps), min(fps, FPS_LADDER[0]))
+            self.release_all()
 
 
 @dataclass
@@ -324,7 +277,9 @@ class Window:
         self.fonts = Fonts()
         self.clock = pg.time.Clock()
 
-    def pump(self, controls: Controls) -> None:
+    def pump(self, controls: KeyControls) -> None:
+        if not isinstance(controls, Controls):
+            raise TypeError("the window reads pygame's key events: pass it a harness.human.window.Controls")
         for event in self._pg.event.get():
             controls.handle(event)
 

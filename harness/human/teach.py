@@ -10,6 +10,9 @@ tracked; the demo and the practice run leave nothing in the store.
 Keys during a session: Esc (or closing the window) ends the whole session,
 keeping every finished episode of the current run; Enter skips the rest of
 the demo or the practice run. Every phase starts paused.
+
+The window (``ppmp teach``) and the browser (``ppmp serve-teach``, harness/human/server.py) run their
+sessions through ``run_session`` alike: only the display the teacher shows frames on differs.
 """
 
 from __future__ import annotations
@@ -18,21 +21,21 @@ import dataclasses
 import logging
 import tempfile
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from harness import names as N
+from harness import names
 from harness.config import RunConfig
 from harness.envs import make_env
+from harness.human.keymap import KeyMap, keymap_for
+from harness.human.playback import ReplayTeacher
+from harness.human.session import Session, config_to_dict
+from harness.human.teacher import HumanTeacher
 from harness.loop import EpisodeRecord, RunResult, train
 from harness.teachers.factory import HUMAN_KIND, TeacherConfig, make_teacher
-from harness.teachers.human import HumanTeacher
-from harness.teachers.keymap import KeyMap, keymap_for
-from harness.teachers.playback import ReplayTeacher
-from harness.teachers.session import Session, config_to_dict
 from harness.tracking import MlflowTracker
 
 log = logging.getLogger(__name__)
@@ -42,6 +45,11 @@ PROTOCOLS = ("none", "paper")
 DEMO_SEED_OFFSET = 10_000
 PRACTICE_SEED_OFFSET = 20_000
 SESSION_ARTIFACT = "session.json"
+#: Ends of a run that end the whole session (the participant left, or the server stops).
+ENDS_SESSION = frozenset({"esc", "closed", "dropout", "server_stopped"})
+#: Ends that abort the run: it is KILLED (tag ``aborted``), its finished episodes and session.json kept, and
+#: reports leave it out (reports/data.py reads FINISHED sessions).
+ABORTS = frozenset({"dropout", "server_stopped"})
 
 
 class SessionError(ValueError):
@@ -135,14 +143,22 @@ class PhaseOutcome:
     """MLflow status of a tracked run: FINISHED, or KILLED when no episode finished."""
 
 
+#: Called with each phase's session so far: after every finished episode, and once more when the phase ends.
+Journal = Callable[[Phase, Session], None]
+
+
 def run_session(base: RunConfig, participant: str, phases: list[Phase], window, controls,
                 tracker: MlflowTracker | None, protocol: str = "none",
-                teacher_cls: type | None = None,
-                on_episode: Callable[[Phase, EpisodeRecord], None] | None = None) -> list[PhaseOutcome]:
-    """Run the phases in one window; Esc ends the session, Enter skips a demo or practice run.
+                teacher_cls: Callable[..., HumanTeacher] | None = None,
+                on_episode: Callable[[Phase, EpisodeRecord], None] | None = None,
+                tags: Mapping[str, str] | None = None, journal: Journal | None = None) -> list[PhaseOutcome]:
+    """Run the phases on one display; Esc ends the session, Enter skips a demo or practice run.
 
-    ``teacher_cls`` builds each phase's teacher (HumanTeacher; tests pass a
-    subclass that posts key events on cue).
+    ``window`` is what the teacher shows frames on (harness/human/window.py's Window, or a browser's
+    display); ``teacher_cls`` builds each phase's teacher (HumanTeacher; the browser's BrowserTeacher;
+    tests pass a subclass that posts key events on cue). ``tags`` go on every tracked run beside the
+    session's own; ``journal`` gets each phase's session as it grows (a browser study keeps it on disk,
+    so a server that dies loses nothing recorded).
     """
     teacher_cls = teacher_cls or HumanTeacher
     outcomes: list[PhaseOutcome] = []
@@ -155,50 +171,68 @@ def run_session(base: RunConfig, participant: str, phases: list[Phase], window, 
                               episodes=phase.episodes, message=phase.message, source=source,
                               source_label="the oracle (demo)" if source else "you (keyboard)")
         outcome = _run_phase(config, participant, phase, teacher, tracker if phase.tracked else None,
-                             protocol, on_episode)
+                             protocol, on_episode, dict(tags or {}), journal)
         outcomes.append(outcome)
-        if outcome.result.ended_by in ("esc", "closed"):
+        if outcome.result.ended_by in ENDS_SESSION:
             break
     return outcomes
 
 
-def _run_phase(config: RunConfig, participant: str, phase: Phase, teacher, tracker: MlflowTracker | None,
-               protocol: str, on_episode) -> PhaseOutcome:
+def _run_phase(config: RunConfig, participant: str, phase: Phase, teacher: HumanTeacher,
+               tracker: MlflowTracker | None, protocol: str, on_episode, extra_tags: dict[str, str],
+               journal: Journal | None) -> PhaseOutcome:
+    returns: list[float] = []
+    run_id: str | None = None
+    keep = journal or (lambda phase, session: None)
+
+    def session(ended_by: str | None) -> Session:
+        return Session(participant=participant, config=config_to_dict(config),
+                       act_dim=teacher.controls.keymap.act_dim, events=list(teacher.events), returns=list(returns),
+                       ended_by=ended_by, started_at=teacher.started_at, fps=teacher.start_fps, phase=phase.kind,
+                       keys=teacher.controls.keymap.lines(), run_id=run_id, source=teacher.source_kind,
+                       inputs=list(teacher.inputs), origin_ns=teacher.origin_ns)
+
     def each(record: EpisodeRecord) -> None:
+        returns.append(record.train_return)
         teacher.on_episode(record)
+        keep(phase, session(None))
         if on_episode is not None:
             on_episode(phase, record)
 
-    def session(result: RunResult | None, run_id: str | None) -> Session:
-        return Session(participant=participant, config=config_to_dict(config),
-                       act_dim=teacher.controls.keymap.act_dim, events=list(teacher.events),
-                       returns=result.train_returns if result else [],
-                       ended_by=result.ended_by if result else "error", started_at=teacher.started_at,
-                       fps=teacher.start_fps, phase=phase.kind, keys=teacher.controls.keymap.lines(),
-                       run_id=run_id)
+    def train_phase(mrun) -> RunResult:
+        keep(phase, session(None))  # from the start: a server that dies before an episode ends names the run
+        result = train(config.resolve(), mrun, on_episode=each, teacher=teacher, render_mode="rgb_array")
+        keep(phase, session(result.ended_by))
+        return result
 
     if tracker is None:
-        result = train(config.resolve(), None, on_episode=each, teacher=teacher, render_mode="rgb_array")
-        return PhaseOutcome(phase, result, session(result, None))
-    tags = {N.PARTICIPANT: participant, N.PHASE: phase.kind, N.PROTOCOL: protocol,
-            N.RUN_INDEX: str(phase.index)}
+        result = train_phase(None)
+        return PhaseOutcome(phase, result, session(result.ended_by))
+    tags = {names.PARTICIPANT: participant, names.PHASE: phase.kind, names.PROTOCOL: protocol,
+            names.RUN_INDEX: str(phase.index), names.SESSION_SOURCE: teacher.source_kind, **extra_tags}
     mrun = tracker.start_run(f"human {participant} {config.agent} {config.env_id} seed={config.seed}", tags)
+    run_id = mrun.run_id
     try:
-        result = train(config.resolve(), mrun, on_episode=each, teacher=teacher, render_mode="rgb_array")
+        result = train_phase(mrun)
     except BaseException as exc:
         # Keep what the participant gave so far, then mark the run as it ended.
         try:
             mrun.flush()
-            mrun.log_text(session(None, mrun.run_id).to_json(), SESSION_ARTIFACT)
+            record = session("error")
+            mrun.log_text(record.to_json(), SESSION_ARTIFACT)
+            keep(phase, record)
             if not isinstance(exc, KeyboardInterrupt):
                 mrun.log_text(traceback.format_exc(), "traceback.txt")
         finally:
             mrun.end("KILLED" if isinstance(exc, KeyboardInterrupt) else "FAILED")
         raise
-    record = session(result, mrun.run_id)
+    record = session(result.ended_by)
     mrun.log_text(record.to_json(), SESSION_ARTIFACT)
-    mrun.set_tags({N.ENDED_BY: result.ended_by or "done", N.EPISODES_FINISHED: str(len(result.records))})
-    status = "FINISHED" if result.records else "KILLED"
+    ended = {names.ENDED_BY: result.ended_by or "done", names.EPISODES_FINISHED: str(len(result.records))}
+    if result.ended_by in ABORTS:
+        ended[names.ABORTED] = result.ended_by
+    mrun.set_tags(ended)
+    status = "FINISHED" if result.records and result.ended_by not in ABORTS else "KILLED"
     mrun.end(status)
     return PhaseOutcome(phase, result, record, mrun.run_id, status)
 
@@ -240,7 +274,7 @@ def replay_session(session: Session, tracker: MlflowTracker | None,
     teacher = teacher or replay_teacher(session)
     if tracker is None:
         return train(config.resolve(), None, on_episode=on_episode, teacher=teacher, render_mode=render_mode), None
-    tags = {N.PARTICIPANT: session.participant, N.PHASE: session.phase, N.REPLAY_OF: session.run_id or ""}
+    tags = {names.PARTICIPANT: session.participant, names.PHASE: session.phase, names.REPLAY_OF: session.run_id or ""}
     with tracker.run(f"replay {session.participant} {config.agent} {config.env_id} seed={config.seed}",
                      tags) as mrun:
         result = train(config.resolve(), mrun, on_episode=on_episode, teacher=teacher, render_mode=render_mode)

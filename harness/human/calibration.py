@@ -14,6 +14,13 @@
 - Lapses, from a StepTrace: on and off as the within-episode transition
   frequencies of "feedback given"; delay: the lag of the peak of
   feedback_stats.lag_agreement.
+- Delay, measured: where sessions timed their key presses (a browser's,
+  feedback_stats.Latencies), the delay model's k_min and k_max are the 10th
+  and 90th percentiles of the steps from the state on screen to the step a
+  press reached, and ``fit_steps`` reports their median as the delay instead
+  of the agreement's peak. What it measures is the delay of the loop (display,
+  network, the next step); the person's reaction before the press is what
+  the agreement's peak adds on top, and both are reported.
 """
 
 from __future__ import annotations
@@ -24,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.teachers.feedback_stats import (
+from harness.human.feedback_stats import (
     EpisodeLog,
+    Latencies,
     StepTrace,
     lag_agreement,
     quit_episode,
@@ -121,11 +129,49 @@ def fit_quit(logs: Sequence[EpisodeLog], window: int = 1) -> QuitFit:
 
 
 @dataclass(frozen=True)
+class DelayFit:
+    """The delay model (harness/teachers/models.py DelayConfig) fitted to measured latencies."""
+
+    k_min: int
+    """The 10th percentile of the presses' lags, in env steps."""
+    k_max: int
+    """The 90th percentile."""
+    median: float
+    """The median lag, in env steps."""
+    presses: int
+    """Key presses measured."""
+    display_to_key: float
+    """Median seconds from the frame on screen being drawn to the press (NaN: none measured)."""
+    rtt: float
+    """Median round trip, in seconds (NaN: none measured)."""
+
+    def model(self) -> dict[str, dict[str, int]]:
+        """The teacher-model spec (``TeacherConfig.model``, ``--teacher-model``) of this delay."""
+        return {"delay": {"k_min": self.k_min, "k_max": self.k_max}}
+
+
+def fit_delay(measured: Latencies, low: float = 10.0, high: float = 90.0) -> DelayFit:
+    """The delay model's k range from measured lags: the ``low`` and ``high`` percentiles (module docstring)."""
+    if measured.presses == 0:
+        raise ValueError("no key presses with measured latency (browser sessions time them; window sessions do not)")
+    lag = measured.lag.astype(np.float64)
+    k_min, k_max = (int(round(float(np.percentile(lag, q)))) for q in (low, high))
+
+    def median(x: np.ndarray) -> float:
+        x = x[np.isfinite(x)]
+        return float(np.median(x)) if x.size else float("nan")
+
+    return DelayFit(k_min, max(k_max, k_min), float(np.median(lag)), measured.presses,
+                    median(measured.display_to_key), median(measured.rtt))
+
+
+@dataclass(frozen=True)
 class StepFit:
     """Delay and lapses from per-step traces."""
 
     delay: int
-    """The lag with the best agreement between the feedback and the oracle's earlier judgement."""
+    """The delay in env steps: the measured median lag where latencies were given (``measured``), else the lag
+    with the best agreement between the feedback and the oracle's earlier judgement (``agreement``)."""
     agreement: tuple[float, ...]
     """Agreement at lags 0 .. max_lag."""
     on: float
@@ -134,17 +180,27 @@ class StepFit:
     """P(no feedback at the next step | none now)."""
     steps: int
     traces: int
+    measured: DelayFit | None = None
+    """The delay fitted to the sessions' measured latencies, where they had some."""
+
+    @property
+    def delay_source(self) -> str:
+        """Where ``delay`` came from: measured (latencies) or agreement (the oracle's judgements)."""
+        return "agreement" if self.measured is None else "measured"
 
 
-def fit_steps(traces: Sequence[StepTrace], max_lag: int = 20) -> StepFit:
-    """Delay and lapses pooled over traces (the agreement and transitions are per-trace means)."""
+def fit_steps(traces: Sequence[StepTrace], max_lag: int = 20, measured: Latencies | None = None) -> StepFit:
+    """Delay and lapses pooled over traces (the agreement and transitions are per-trace means); with
+    ``measured`` latencies holding presses, the delay is their median lag (``fit_delay``)."""
     if not traces:
         raise ValueError("no traces: per-step statistics need recorded sessions or traced runs")
     agree = np.nanmean(np.vstack([lag_agreement(t, max_lag) for t in traces]), axis=0)
     trans = np.array([transitions(*_given_episode(t)) for t in traces])
     on, off = np.nanmean(trans, axis=0)
-    return StepFit(int(np.nanargmax(agree)), tuple(float(a) for a in agree), float(on), float(off),
-                   sum(len(t.given) for t in traces), len(traces))
+    delay_fit = fit_delay(measured) if measured is not None and measured.presses else None
+    delay = int(np.nanargmax(agree)) if delay_fit is None else int(round(delay_fit.median))
+    return StepFit(delay, tuple(float(a) for a in agree), float(on), float(off),
+                   sum(len(t.given) for t in traces), len(traces), delay_fit)
 
 
 def _given_episode(trace: StepTrace) -> tuple[np.ndarray, np.ndarray]:

@@ -10,20 +10,30 @@ Two levels, as the data allows:
   and what the oracle would have said about that step's state and action):
   what a recorded ``ppmp teach`` session gives when it is replayed
   (``trace_session``), and what any teacher gives inside ``train``
-  (``TracingTeacher``, e.g. around a teacher model).
+  (``TracingTeacher``, e.g. around a teacher model);
+- per key press (``Latencies``): what a browser session measured, how many
+  env steps lay between the state on screen and the step the press reached,
+  display to key press, and the round trip (``latencies``).
 
-The fits of harness/teachers/calibration.py read only these two types, so
-a human session and a simulated teacher are measured alike.
+The fits of harness/human/calibration.py read only these types, so a human
+session (window or browser: one format) and a simulated teacher are measured
+alike.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from harness.human.controls import COMMANDS
 from harness.teachers.base import FeedbackContext, Teacher
 from harness.teachers.oracle import oracle_feedback
+
+if TYPE_CHECKING:  # the statistics load no torch; a Session's module does (its config)
+    from harness.human.session import Session
 
 
 @dataclass(frozen=True)
@@ -185,7 +195,7 @@ def trace_session(session, expert=None) -> tuple[StepTrace, list[float]]:
     # gymnasium and the loop (torch) only for a replay: the statistics, and calibration.py's fits, are numpy
     import gymnasium as gym
 
-    from harness.teach import replay_session, replay_teacher  # torch (above)
+    from harness.human.teach import replay_session, replay_teacher  # torch (above)
     from harness.teachers.experts import EXPERTS
 
     config = session.run_config()
@@ -199,3 +209,33 @@ def trace_session(session, expert=None) -> tuple[StepTrace, list[float]]:
     tracer = TracingTeacher(replay_teacher(session), expert, 0.125 * span, span.shape[0])
     result, _ = replay_session(session, None, teacher=tracer)
     return tracer.trace, result.train_returns
+
+
+@dataclass(frozen=True)
+class Latencies:
+    """What browser sessions measured, one entry per press of a feedback key made while the env ran."""
+
+    lag: np.ndarray
+    """Env steps from the state on screen at the press to the step whose feedback it reached (>= 1; presses
+    while paused, which reach the step on screen, and presses across an episode's end are left out)."""
+    display_to_key: np.ndarray
+    """Seconds from that frame being drawn to the press (the page's clock); NaN where unknown."""
+    rtt: np.ndarray
+    """The round trip last measured at the press, in seconds; NaN before the first."""
+
+    @property
+    def presses(self) -> int:
+        return len(self.lag)
+
+
+def latencies(sessions: Iterable[Session]) -> Latencies:
+    """The presses of every session's feedback keys, pooled (window sessions measure none)."""
+    lag, shown, rtt = [], [], []
+    for session in sessions:
+        for k in session.inputs:
+            if not k.down or k.key is None or k.key in COMMANDS or k.lag is None or k.lag < 1:
+                continue
+            lag.append(k.lag)
+            shown.append(np.nan if k.display_to_key is None else k.display_to_key)
+            rtt.append(np.nan if k.rtt is None else k.rtt)
+    return Latencies(np.asarray(lag, np.int64), np.asarray(shown, np.float64), np.asarray(rtt, np.float64))

@@ -6,8 +6,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from harness.human.session import FeedbackEvent, Session
 from harness.teachers.base import EndSession, FeedbackContext
-from harness.teachers.session import FeedbackEvent, Session
 
 
 class ReplayTeacher:

@@ -1,4 +1,4 @@
-"""Which key gives which feedback, per env: pure data and one pure function (no pygame).
+"""Which key gives which feedback, per env: pure data and pure functions (no pygame).
 
 A held key gives h = -1 or +1 on one action dimension; the opposite key of
 the same pair gives the other sign; both or neither give 0. The directions
@@ -111,6 +111,30 @@ CONTROL_LINES: tuple[str, ...] = (
     "Esc: end the session (finished episodes are kept)",
     "Enter: skip the rest of the demo or practice run (--protocol paper)",
 )
+
+
+#: The browser's names of the map's keys: ``KeyboardEvent.code`` (the key's place, whatever the layout says on it).
+DOM_NAMED = {"left": "ArrowLeft", "right": "ArrowRight", "up": "ArrowUp", "down": "ArrowDown"}
+#: The session keys in the browser, by ``KeyboardEvent.code``: what harness/human/controls.py's commands are.
+DOM_COMMANDS: dict[str, str] = {"Space": "pause", "Escape": "esc", "Enter": "skip", "NumpadEnter": "skip",
+                                "Equal": "faster", "NumpadAdd": "faster", "Minus": "slower",
+                                "NumpadSubtract": "slower"}
+
+
+def dom_code(name: str) -> str:
+    """pygame key name -> ``KeyboardEvent.code`` ("left" -> "ArrowLeft", "a" -> "KeyA", "1" -> "Digit1")."""
+    if name in DOM_NAMED:
+        return DOM_NAMED[name]
+    if len(name) == 1 and name.isalpha():
+        return f"Key{name.upper()}"
+    if len(name) == 1 and name.isdigit():
+        return f"Digit{name}"
+    raise ValueError(f"no browser key code for the key {name!r}; expected an arrow, a letter or a digit")
+
+
+def dom_codes(keymap: KeyMap) -> dict[str, str]:
+    """``KeyboardEvent.code`` -> the map's key name, for every key of ``keymap``."""
+    return {dom_code(k): k for a in keymap.axes for k in (a.minus_key, a.plus_key)}
 
 
 def help_text() -> str:

@@ -1,4 +1,4 @@
-"""HumanTeacher: corrective feedback from the keyboard while the env plays in a window.
+"""HumanTeacher: corrective feedback from the keyboard while the env plays on a display.
 
 Per step the loop asks ``feedback``; the teacher renders the env's frame
 (the loop's own training env, made with render_mode="rgb_array" and handed
@@ -6,23 +6,45 @@ over through ``attach``), reads the key events, blocks while paused (the env
 does not step), paces the session at ``controls.fps`` and records every
 nonzero h with its wall time. Esc (or closing the window) raises EndSession:
 the loop keeps every finished episode and returns.
+
+The display is the pygame window (harness/human/window.py) or a participant's browser page
+(harness/human/channel.py): anything with ``pump``, ``show`` and ``tick`` (``Display``).
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import threading
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 import gymnasium as gym
 import numpy as np
 
+from harness.human.controls import KeyControls
+from harness.human.session import FeedbackEvent, KeyInput
+from harness.human.window import View
 from harness.teachers.base import EndSession, FeedbackContext, Teacher
-from harness.teachers.session import FeedbackEvent
-from harness.teachers.window import Controls, View, Window
 
 #: How often the paused window redraws and reads the keyboard.
 PAUSED_FPS = 30
+#: gymnasium's renderers draw with pygame, which is not thread-safe (the first frame calls pygame.init()), and a
+#: browser study renders one session a thread: one frame at a time, process-wide.
+RENDER_LOCK = threading.Lock()
+
+
+class Display(Protocol):
+    """Where a session's frames go and its key events come from."""
+
+    def pump(self, controls: KeyControls) -> None:
+        """Feed the key events that arrived since the last call into ``controls``."""
+
+    def show(self, frame: np.ndarray | None, view: View) -> None:
+        """Show ``frame`` (the env's, or None) and what ``view`` says."""
+
+    def tick(self, fps: float) -> None:
+        """Wait out the rest of this step's 1/fps seconds."""
 
 
 class HumanTeacher:
@@ -35,8 +57,10 @@ class HumanTeacher:
 
     last_was_error = False  # a person's mistakes are not known to be mistakes
     last_flips = 0
+    source_kind = "window"
+    """Session.source: where the participant sat."""
 
-    def __init__(self, window: Window, controls: Controls, *, title: str = "", subtitle: str = "",
+    def __init__(self, window: Display, controls: KeyControls, *, title: str = "", subtitle: str = "",
                  episodes: int | None = None, message: str = "Space: start", source: Teacher | None = None,
                  source_label: str = "you (keyboard)", name: str = "human",
                  clock: Callable[[], float] = time.monotonic) -> None:
@@ -46,6 +70,10 @@ class HumanTeacher:
                          source=source_label, skippable=controls.allow_skip)
         self.env: gym.Env | None = None
         self.events: list[FeedbackEvent] = []
+        self.inputs: list[KeyInput] = []
+        """Key events with their timings (a browser's; the window records none)."""
+        self.origin_ns: int | None = None
+        """The zero of the inputs' server times (a browser's)."""
         self.started_at = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
         self.start_fps = controls.fps
         self._clock = clock
@@ -77,7 +105,8 @@ class HumanTeacher:
             self._episode, view.given = ctx.episode, 0
         view.episode, view.step, view.episode_return = ctx.episode, ctx.step, ctx.episode_return
         self.window.pump(controls)
-        frame = self.env.render()
+        with RENDER_LOCK:
+            frame = self.env.render()
         while controls.paused and controls.stop is None:
             view.paused, view.fps, view.h = True, controls.fps, None
             self.window.show(frame, view)
@@ -92,8 +121,11 @@ class HumanTeacher:
         view.h, view.fps = (h if given else None), controls.fps
         if h is not None and given:
             view.given += 1
-            self.events.append(FeedbackEvent(ctx.episode, ctx.step, tuple(float(x) for x in h),
-                                             self._clock() - self._t0))
+            self.events.append(self.feedback_event(ctx, h))
         self.window.show(frame, view)
         self.window.tick(controls.fps)
         return np.asarray(h, np.float32) if given else None
+
+    def feedback_event(self, ctx: FeedbackContext, h: np.ndarray) -> FeedbackEvent:
+        """The record of a step's nonzero h (a browser's teacher adds the latencies it measured)."""
+        return FeedbackEvent(ctx.episode, ctx.step, tuple(float(x) for x in h), self._clock() - self._t0)
