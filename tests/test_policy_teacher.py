@@ -117,8 +117,12 @@ def test_a_run_id_without_a_checkpoint_is_a_one_line_error(trained, tmp_path):
                                                                   "'0123456789abcdef'"), res.stderr
 
 
-def test_the_policy_oracles_rule_is_two_sided():
-    from studies.policy_teacher_verdict import outcome
+def test_the_policy_oracles_rule_is_the_two_sided_equivalence_rule():
+    from reports.verdicts import Equivalence
+    from studies.policy_teacher_verdict import SAID
+
+    def outcome(low: float, high: float, margin: float) -> str:
+        return SAID[Equivalence("Pendulum-v1", "change", "5/5", (low + high) / 2, low, high, margin).outcome]
 
     assert outcome(-5.0, 5.0, 10.0) == "does not move it"
     assert outcome(12.0, 30.0, 10.0) == "moves it" and outcome(-30.0, -12.0, 10.0) == "moves it"
