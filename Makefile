@@ -85,7 +85,7 @@ bench: $(STAMP)
 
 # PPMP, PMP, DDPG (both settings) and D-COACH on Pendulum-v1 with the oracle (error 0): 3 seeds x 60 episodes.
 bench-learning: $(STAMP)
-	$(PY) -m studies.bench_learning --agents ppmp pmp ddpg ddpg-authors dcoach --seeds 0 1 2 --episodes 60 \
+	$(PY) -m studies.bench.learning --agents ppmp pmp ddpg ddpg-authors dcoach --seeds 0 1 2 --episodes 60 \
 		--at 10 20 30 60
 
 # The main job: run (or resume: finished cells are skipped) studies/$(PROFILE).yaml into ./mlflow.db, then

@@ -3,7 +3,7 @@
 Autograd over ``agents.losses`` and one ``torch.optim.Adam`` per network (agents/autograd.py),
 step for step what ``ActorCriticAgent.update`` and ``PPMP.update`` do with agents/fused.py. It is
 the oracle of the equivalence test (tests/test_fused.py) and the baseline of
-studies/profile_update.py. It keeps its own optimiser state, so it must drive a copy of an agent
+studies/bench/profile_update.py. It keeps its own optimiser state, so it must drive a copy of an agent
 that has not been updated yet (or whose optimisers have never stepped).
 """
 

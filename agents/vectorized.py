@@ -123,7 +123,7 @@ class BatchedActorCritic:
     """One batched ``update`` for S agents of the same actor-critic kind (DDPG, PMP, PPMP)."""
 
     compile_objectives: ClassVar[bool] = False
-    """torch.compile the vmapped objectives of every batch built while set (studies/bench_gpu.py --compile)."""
+    """torch.compile the vmapped objectives of every batch built while set (studies/bench/gpu.py --compile)."""
 
     def __init__(self, agents: Sequence[ActorCriticAgent]) -> None:
         if len({type(a) for a in agents}) != 1 or len({(a.config, a.compute) for a in agents}) != 1:

@@ -80,7 +80,7 @@ def _authors() -> Preset:
 def _human_like() -> Preset:
     from agents.dcoach import DCOACHConfig  # startup time: torch (harness/config.py)
 
-    # Fitted by studies/human_calibration.py to the authors' 24 human Pendulum sessions
+    # Fitted by studies/derive/human_calibration.py to the authors' 24 human Pendulum sessions
     # (janscholten/ppmp human_analysis/csv; reports/authors/human_calibration.json, "preset", which
     # tests/test_human_calibration.py checks these equal): the median initial share of steps with
     # feedback on a flat schedule, the median fatigue half-life (events), and for PPMP the quit

@@ -1,4 +1,4 @@
-"""The loop rates measured per agent (measured_rates.json, written by studies/measure_rates.py), and what a cell
+"""The loop rates measured per agent (measured_rates.json, written by studies/bench/measure_rates.py), and what a cell
 is expected to take at them: the dry run's estimate and the grid's longest-first order."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import TypeVar
 
-#: Where ``studies/measure_rates.py`` writes each agent's loop rate (env steps/s of one grid worker, one torch
+#: Where ``studies/bench/measure_rates.py`` writes each agent's loop rate (env steps/s of one grid worker, one torch
 #: thread, two workers at a time on the 2-core reference machine), with the commit and machine it measured on.
 MEASURED_RATES_FILE = Path(__file__).with_name("measured_rates.json")
 #: What `ppmp grid --dry-run` estimates a grid's time with (docs/guide/throughput.md, "The dry run's estimate").

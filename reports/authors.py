@@ -1,6 +1,6 @@
 """The authors' logged oracle runs (reports/authors/oracle_logs.csv.gz) beside ours.
 
-The table is derived once by ``studies.authors_logs`` from janscholten/ppmp's
+The table is derived once by ``studies.derive.authors_logs`` from janscholten/ppmp's
 analysis_batch/csv/oracledata.csv (reports/authors/PROVENANCE.json says how).
 Their returns are *training* returns (exploration noise and corrections in
 them) on the older gym envs (Pendulum-v0, LunarLanderContinuous-v2), already
@@ -42,12 +42,12 @@ def load_table(path: Path = TABLE) -> pd.DataFrame:
     try:
         table = pd.read_csv(path)
     except (OSError, EOFError, ValueError) as exc:  # missing file, bad gzip, bad CSV
-        raise ReportDataError(f"cannot read the authors' table {path} ({exc}); rebuild it with "
-                              "python -m studies.authors_logs PATH/oracledata.csv, or pass --no-authors") from None
+        raise ReportDataError(f"cannot read the authors' table {path} ({exc}); rebuild it with python -m "
+                              "studies.derive.authors_logs PATH/oracledata.csv, or pass --no-authors") from None
     missing = {"env", "agent", "error_rate", "episode", "return_iqm", "n_seeds"} - set(table.columns)
     if missing:
         raise ReportDataError(f"the authors' table {path} lacks columns {', '.join(sorted(missing))}; rebuild it "
-                              "with python -m studies.authors_logs PATH/oracledata.csv, or pass --no-authors")
+                              "with python -m studies.derive.authors_logs PATH/oracledata.csv, or pass --no-authors")
     return table
 
 

@@ -34,7 +34,7 @@ from scipy.stats import trim_mean
 
 #: Per-env return that counts as solving the task, for "episodes / feedback to reach the threshold".
 #: MountainCar and LunarLander: gymnasium's reward_threshold; Pendulum has none, -300 is the
-#: project's learning benchmark's (studies/bench_learning.py): swung up and balanced for most of the episode.
+#: project's learning benchmark's (studies/bench/learning.py): swung up and balanced for most of the episode.
 DEFAULT_THRESHOLDS: dict[str, float] = {
     "Pendulum-v1": -300.0,
     "MountainCarContinuous-v0": 90.0,

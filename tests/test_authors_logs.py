@@ -25,7 +25,7 @@ TINY8 = {"hidden": [8, 8], "batch_size": 8, "learning_starts": 8}
 
 def test_shipped_table_rederives_from_a_slice_of_the_authors_file():
     """tests/data holds the authors' rows of Pendulum-v0 PMP at 20% and DDPG, cut from oracledata.csv."""
-    from studies.authors_logs import derive, read_source
+    from studies.derive.authors_logs import derive, read_source
 
     raw = read_source(SLICE)
     # The transform's premise: their Reward is a 5-episode mean of integer returns.
@@ -72,7 +72,7 @@ def test_a_damaged_authors_table_is_a_one_line_error(tmp_path):
 
 
 def test_script_rejects_a_file_that_is_not_theirs_in_one_line(tmp_path, capsys):
-    from studies.authors_logs import main
+    from studies.derive.authors_logs import main
 
     bad = tmp_path / "x.csv"
     bad.write_text(",a,b\n0,1,2\n")

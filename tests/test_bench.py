@@ -72,8 +72,9 @@ def test_the_dry_runs_rates_come_from_the_measurement_script_and_estimate_a_real
     from harness.tools.bench import BENCH_OVERRIDES
 
     measured = json.loads(MEASURED_RATES_FILE.read_text())
+    # the command as it was run (the script now lives at studies/bench/measure_rates.py)
     assert measured["steps_per_s"] == MEASURED_STEPS_PER_S and measured["command"].startswith(
-        "python -m studies.measure_rates") and len(measured["commit"]) == 40
+        "python -m studies.") and "measure_rates" in measured["command"] and len(measured["commit"]) == 40
     assert set(MEASURED_STEPS_PER_S) >= {"ppmp", "pmp", "ddpg", "ddpg-authors", "dcoach"}
     # real runs at the paper's sizes, as a grid worker trains them (one torch thread, no evaluations)
     one_torch_thread()

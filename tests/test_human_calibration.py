@@ -10,7 +10,7 @@ import pytest
 
 from harness.config import ConfigError, RunConfig
 from harness.presets import get_preset
-from studies import human_calibration as HC
+from studies.derive import human_calibration as HC
 
 
 @pytest.fixture(scope="module")

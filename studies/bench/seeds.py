@@ -1,6 +1,6 @@
 """Aggregate env steps/s with S seeds per process (``train_seeds``), P processes side by side.
 
-    python -m studies.bench_seeds --agent ppmp --seeds-per-process 1 2 5 10 --processes 2
+    python -m studies.bench.seeds --agent ppmp --seeds-per-process 1 2 5 10 --processes 2
 
 Each process trains S seeds of one cell in lockstep; the timed window is the
 second episode (after the replay buffers have a batch), so start-up and

@@ -1,6 +1,6 @@
 """The authors' logged oracle runs -> the compact reference table that ships in reports/authors/.
 
-    python -m studies.authors_logs /path/to/janscholten/ppmp/analysis_batch/csv/oracledata.csv
+    python -m studies.derive.authors_logs /path/to/janscholten/ppmp/analysis_batch/csv/oracledata.csv
 
 What the source file is (checked against the raw per-session logs of the same
 repository, human_analysis/csv/, whose averaged copy is analysis_batch/csv/humandata.csv):
@@ -39,7 +39,7 @@ import pandas as pd
 from reports import metrics as M
 
 #: Where the derived table and its provenance live (package data of ``reports``).
-OUT_DIR = Path(__file__).resolve().parent.parent / "reports" / "authors"
+OUT_DIR = Path(__file__).resolve().parents[2] / "reports" / "authors"
 TABLE_NAME = "oracle_logs.csv.gz"
 PROVENANCE_NAME = "PROVENANCE.json"
 
@@ -151,7 +151,7 @@ def provenance(raw: pd.DataFrame, source: Path, reps: int, seed: int) -> dict[st
         "commit": COMMIT,
         "file": SOURCE_PATH,
         "file_sha256": hashlib.sha256(source.read_bytes()).hexdigest(),
-        "derived_by": f"python -m studies.authors_logs {SOURCE_PATH}",
+        "derived_by": f"python -m studies.derive.authors_logs {SOURCE_PATH}",
         "transform": [
             "Rows with Algorithm in PPMP, PMP, DCOACH, DDPG; names mapped to ours: "
             + ", ".join(f"{k} -> {v}" for k, v in ALGORITHMS.items())

@@ -1,6 +1,6 @@
 """Measure each agent's training-loop rate as a grid runs it, and write harness/measured_rates.json.
 
-    python -m studies.measure_rates [--agents ppmp pmp ddpg ddpg-authors dcoach] [--steps 1500] [--workers 2]
+    python -m studies.bench.measure_rates [--agents ppmp pmp ddpg ddpg-authors dcoach] [--steps 1500] [--workers 2]
 
 ``ppmp grid --dry-run`` estimates a grid's time from these rates (harness/rates.py ``estimated_seconds``). Each
 agent trains on each of the paper's three envs for about ``--steps`` env steps with its paper defaults (PPMP's
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps({
         "steps_per_s": rates, "per_env": per_env, "workers": args.workers, "steps": args.steps,
         "commit": commit(), "machine": f"{cpu_model()}, {mp.cpu_count()} cores",
-        "command": " ".join(["python -m studies.measure_rates", *(argv if argv is not None else sys.argv[1:])]),
+        "command": " ".join(["python -m studies.bench.measure_rates", *(argv if argv is not None else sys.argv[1:])]),
     }, indent=1) + "\n")
     print(json.dumps(rates), flush=True)
     return 0

@@ -1,7 +1,7 @@
 """``ppmp bench`` of this checkout beside another (a ``git worktree`` of an earlier commit), interleaved.
 
     git worktree add /tmp/base COMMIT
-    python -m studies.bench_versus /tmp/base [--agents ppmp pmp ddpg dcoach] [--envs ...] [--rounds 2]
+    python -m studies.bench.versus /tmp/base [--agents ppmp pmp ddpg dcoach] [--envs ...] [--rounds 2]
            [--steps 1000] [--json bench/versus.json]
 
 Each round runs, for every env and agent, ``ppmp bench`` (one agent, one env, one timing round, no SB3) once in
@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parents[2]
 ENVS = ("Pendulum-v1", "MountainCarContinuous-v0", "LunarLanderContinuous-v3")
 FIGURES = ("loop_steps_per_s", "update_limit_per_s", "floor_per_s")
 

@@ -1,6 +1,6 @@
 """The op profile of one agent's ``update()`` (one torch thread, buffers filled), as in docs/guide/throughput.md.
 
-    python -m studies.profile_update --agent ppmp [--reference] [--updates 200] [--rows 25]
+    python -m studies.bench.profile_update --agent ppmp [--reference] [--updates 200] [--rows 25]
 
 ``--reference`` profiles the autograd update of agents/reference.py instead of the hand-written one.
 Prints torch.profiler's table by self CPU time, grouped by op and input shape.

@@ -1,9 +1,9 @@
 """The authors' human runs -> feedback statistics, teacher-model fits, and the human-like preset's values.
 
-    python -m studies.human_calibration derive DIR --commit SHA   # DIR: janscholten/ppmp's human_analysis/csv
-    python -m studies.human_calibration figure                 # docs/teachers/calibration.png (seconds)
-    python -m studies.human_calibration simulate --store sqlite:////tmp/calib.db [-j 2]   # learning agents
-    python -m studies.human_calibration figure --store sqlite:////tmp/calib.db           # ... drawn instead
+    python -m studies.derive.human_calibration derive DIR --commit SHA   # DIR: janscholten/ppmp's human_analysis/csv
+    python -m studies.derive.human_calibration figure                 # docs/teachers/calibration.png (seconds)
+    python -m studies.derive.human_calibration simulate --store sqlite:////tmp/calib.db [-j 2]   # learning agents
+    python -m studies.derive.human_calibration figure --store sqlite:////tmp/calib.db           # ... drawn instead
 
 ``derive`` writes reports/authors/human_logs.csv.gz, a compact copy of the 48
 per-session logs (one row per episode: env, agent, participant, run, episode,
@@ -59,7 +59,7 @@ from harness.teachers.oracle import OracleTeacher
 from harness.teachers.schedule import RateSchedule
 from reports.data import load_frame
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 TABLE = ROOT / "reports" / "authors" / "human_logs.csv.gz"
 FITS = ROOT / "reports" / "authors" / "human_calibration.json"
 FIGURE = ROOT / "docs" / "teachers" / "calibration.png"
@@ -200,7 +200,7 @@ def derive(folder: Path, commit: str) -> dict:
     fits = group_fits(episode_logs(table))
     doc = {
         "source": {"repository": SOURCE_REPO, "commit": commit, "folder": SOURCE_DIR, "files": files,
-                   "read_by": "studies/human_calibration.py derive"},
+                   "read_by": "studies/derive/human_calibration.py derive"},
         "table": str(TABLE.relative_to(ROOT)),
         "recorded_ppmp_teach_sessions": 0,
         "per_step_note": ("The authors' logs hold no per-step events, so delay and lapses are not fitted to them; "
@@ -314,7 +314,7 @@ def draw(human: dict, simulated: dict[str, dict], out: Path) -> Path:
 
 
 SIM_YAML = """\
-# Our teachers on learning agents (studies/human_calibration.py simulate), beside the participants.
+# Our teachers on learning agents (studies/derive/human_calibration.py simulate), beside the participants.
 agents: [ppmp, dcoach]
 envs: [Pendulum-v1]
 error_rates: [0.0]
@@ -350,7 +350,7 @@ def simulated_logs(store: str) -> dict[str, dict[tuple[str, str, str], EpisodeLo
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m studies.human_calibration", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m studies.derive.human_calibration", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("derive")
     d.add_argument("folder", type=Path)

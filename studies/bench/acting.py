@@ -2,7 +2,7 @@
 state (all K heads), one torch thread, warm caches, interleaved rounds (medians of
 the thread's CPU time per call).
 
-    python -m studies.bench_acting [--env Pendulum-v1] [--calls 5000] [--rounds 3] [--json F]
+    python -m studies.bench.acting [--env Pendulum-v1] [--calls 5000] [--rounds 3] [--json F]
 
 Rows: the learner's ``policy`` as the loop calls it (eager, under inference mode); the same ops as a TorchScript
 function; ``torch.compile(policy)`` (inductor, CPU; its compile time is reported); the layer-2 product (1 x 400

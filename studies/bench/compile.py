@@ -1,7 +1,7 @@
 """Does torch.compile (inductor, CPU) speed up the hand-written update? The fused actor-critic step eager against
 compiled, one torch thread, interleaved rounds, on a PPMP learner whose buffer holds random transitions.
 
-    python -m studies.bench_compile [--env Pendulum-v1] [--steps 300] [--rounds 3]
+    python -m studies.bench.compile [--env Pendulum-v1] [--steps 300] [--rounds 3]
 
 Prints one JSON line: the compile time and microseconds per step of each, or the error that stopped the
 compile (docs/guide/throughput.md, "Where a step's time goes").

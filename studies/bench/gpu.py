@@ -1,7 +1,7 @@
 """Aggregate env steps/s of S lockstep cells in one process, on a GPU (or, for a smoke test, the CPU).
 
-    python -m studies.bench_gpu --device cuda --seeds 1 10 40 --steps 1500 --json bench_gpu.json
-    python -m studies.bench_gpu --device cpu --seeds 1 2 --steps 200          # smoke test, no GPU needed
+    python -m studies.bench.gpu --device cuda --seeds 1 10 40 --steps 1500 --json bench_gpu.json
+    python -m studies.bench.gpu --device cpu --seeds 1 2 --steps 200          # smoke test, no GPU needed
 
 For each S it trains S seeds of one cell (agent x env) in lockstep with ``harness.loop.train_seeds``
 (``--vectorize-seeds S`` of a grid: each seed its own env, teacher, buffers; their updates batched

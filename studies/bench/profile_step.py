@@ -1,6 +1,6 @@
 """Where one training step's microseconds go: acting, the teacher, the env, storing, and the update's parts.
 
-    python -m studies.profile_step [--agent ppmp] [--env Pendulum-v1] [--warmup 1000] [--steps 1500] [--json F]
+    python -m studies.bench.profile_step [--agent ppmp] [--env Pendulum-v1] [--warmup 1000] [--steps 1500] [--json F]
 
 Runs the loop's step (harness/loop.py ``act`` then ``update``: propose -> teacher -> correct -> env step ->
 observe -> update) by hand with one torch thread and times each phase with ``perf_counter_ns``; the update is

@@ -1,6 +1,6 @@
 """Learning benchmark: greedy-eval curves of agents on one env, seeds in parallel processes.
 
-    python -m studies.bench_learning --agents ddpg --episodes 100 --seeds 0
+    python -m studies.bench.learning --agents ddpg --episodes 100 --seeds 0
     make bench-learning            # the default table (see Makefile)
 
 Prints, per agent: greedy-eval return at chosen episodes (IQM over seeds),

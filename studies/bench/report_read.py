@@ -1,6 +1,6 @@
 """How fast ``reports.data`` reads an experiment's metric histories: sequential vs a thread pool.
 
-    python -m studies.bench_report_read --tracking-uri sqlite:///bench/fetch50/mlflow.db --experiment fetch50
+    python -m studies.bench.report_read --tracking-uri sqlite:///bench/fetch50/mlflow.db --experiment fetch50
 
 Prints the wall time of reading every run's per-episode histories for each
 worker count (no cache), and the time of a cached second read.
