@@ -59,7 +59,14 @@ nav:
   - Results:
       - Results and the claims: guide/results.md
       - The paper's claims: results/claims.md
-      - Greedy verdicts: results/claims-greedy.md
+      - "Claim 1: sample efficiency": results/claims/claim-1.md
+      - "Claim 2: the predictor": results/claims/claim-2.md
+      - "Claim 3: DDPG": results/claims/claim-3.md
+      - "Claim 4: erroneous feedback": results/claims/claim-4.md
+      - "Claim 5: D-COACH and errors": results/claims/claim-5.md
+      - "Claim 6: N_Q and N_P": results/claims/claim-6.md
+      - "Claim 7: the partial oracle": results/claims/claim-7.md
+      - "Claim 8: feedback": results/claims/claim-8.md
       - "The actor's health (actor_bc)": actor-bc/summary.md
   - API reference: reference/api.md
   - Architecture: architecture.md
