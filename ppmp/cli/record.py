@@ -59,7 +59,9 @@ def handle(args: argparse.Namespace) -> int:
         recorded = rec.frame[rec.frame["run_id"] == run_id].sort_values("episode")
         first = recorded.iloc[0]
         # the teacher too: a part can hold one agent's cells under two teachers at the same error rate and seed
-        label = (f"{first['agent']} {first['env']} teacher={first['teacher']} err={first['error_rate']:g} "
+        expert = (configs[run_id].get("teacher") or {}).get("expert")
+        label = (f"{first['agent']} {first['env']} teacher={first['teacher']}"
+                 f"{f' expert={expert}' if expert not in (None, 'analytic') else ''} err={first['error_rate']:g} "
                  f"seed={first['seed']}")
         try:
             run = RunConfig.from_resolved(configs[run_id]).resolve()
