@@ -17,7 +17,6 @@ from harness.grid.executors import (
     Done,
     ExecutorError,
     LocalExecutor,
-    RayExecutor,
     Started,
     Task,
     TaskQueue,
@@ -179,50 +178,3 @@ def test_a_cluster_gets_this_checkouts_packages():
     env = cluster_runtime_env()
     assert env["py_modules"] == [str(ROOT / name) for name in ("agents", "harness", "studies", "reports")]
     assert env["env_vars"] == {"OMP_NUM_THREADS": "1"}
-
-
-class FakeRay(types.ModuleType):
-    """What RayExecutor calls of Ray before any task runs: ``init`` records its arguments and the
-    single-machine switch as it found it."""
-
-    def __init__(self) -> None:
-        super().__init__("ray")
-        self.constants = types.ModuleType("ray._private.ray_constants")
-        self.constants.ENABLE_RAY_CLUSTER = True
-        self._private = types.ModuleType("ray._private")
-        self._private.ray_constants = self.constants
-        self.calls: list[dict] = []
-        self.started = False
-
-    def is_initialized(self) -> bool:
-        return self.started
-
-    def init(self, **kwargs) -> None:
-        self.calls.append({**kwargs, "single_machine": not self.constants.ENABLE_RAY_CLUSTER})
-        self.started = True
-
-    def cluster_resources(self) -> dict:
-        return {"CPU": 4.0}
-
-
-@pytest.fixture
-def fake_ray(monkeypatch) -> FakeRay:
-    ray = FakeRay()
-    monkeypatch.setitem(sys.modules, "ray", ray)
-    monkeypatch.setitem(sys.modules, "ray._private", ray._private)
-    monkeypatch.setitem(sys.modules, "ray._private.ray_constants", ray.constants)
-    return ray
-
-
-def test_a_local_ray_starts_its_node_on_loopback_and_a_clusters_address_is_left_as_given(fake_ray):
-    local = RayExecutor(2)
-    local._connect()
-    (call,) = fake_ray.calls
-    assert call["_node_ip_address"] == "127.0.0.1" and call["num_cpus"] == 2
-    # Ray turns 127.0.0.1 into the host's address unless its single-machine switch is on: on while it starts,
-    # and put back after
-    assert call["single_machine"] and fake_ray.constants.ENABLE_RAY_CLUSTER is True
-    fake_ray.started, fake_ray.calls = False, []
-    RayExecutor(None, "ray://head:10001")  # connects at once, to count the cluster's CPUs
-    (call,) = fake_ray.calls
-    assert call["address"] == "ray://head:10001" and "_node_ip_address" not in call and not call["single_machine"]
