@@ -1,21 +1,20 @@
-"""A grid on a real two-node Ray cluster (``ray start --head``, then a second node joining it).
+"""A grid on a real two-node Ray cluster: a head node and a second node, one CPU each, on this machine.
 
-Both nodes run on this machine with one CPU each, as a user's first cluster would, on loopback only: the
-head's node address is 127.0.0.1 (Ray's single-machine switch on, as harness/grid/executors.py's local Ray
-has it), and the second node, joining 127.0.0.1, takes that address too. The grid connects with
-``--ray-address`` and ships this checkout as ``py_modules``. A SIGKILLed worker node costs only the cell
-running on it; the next invocation reruns exactly that cell.
+On loopback only. Ray 2.61 on Linux puts a node on the host's network address whatever ``--node-ip-address``
+says unless its single-machine switch is on (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``), and with the switch on
+``ray start --address`` refuses a second node; so the nodes are started with Ray's own multi-node helper,
+``ray.cluster_utils.Cluster``, with the switch on: both nodes' servers listen on 127.0.0.1. The grid, a
+``ppmp grid --ray-address`` process with the switch in its environment, connects there and ships this checkout
+as ``py_modules``. A killed worker node costs only the cell running on it; the next invocation reruns exactly
+that cell.
 """
 
 from __future__ import annotations
 
 import os
-import shutil
-import signal
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -36,62 +35,51 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _node(*args: str, temp_dir: str, env: dict[str, str] | None = None) -> subprocess.Popen:
-    """``ray start ... --block`` in its own process group, so that one node can be killed alone."""
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", **(env or {})}
-    return subprocess.Popen([RAY, "start", *args, "--num-cpus", "1", "--block", "--disable-usage-stats"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=temp_dir,
-                            start_new_session=True)
-
-
 def _cluster_cpus(address: str) -> float:
-    proc = subprocess.run([RAY, "status", "--address", address], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([RAY, "status", "--address", address], capture_output=True, text=True, timeout=60,
+                          env={**os.environ, **LOOPBACK_ENV})
     for line in proc.stdout.splitlines():
         if line.strip().endswith(" CPU") and "/" in line:
             return float(line.split("/")[1].split()[0])
     return 0.0
 
 
-def _kill(node: subprocess.Popen, sig: int = signal.SIGKILL) -> None:
-    try:
-        os.killpg(node.pid, sig)
-    except ProcessLookupError:
-        pass
+#: The single-machine switch, for the nodes and for every Ray client of them (`ray status`, the grid).
+LOOPBACK_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_USAGE_STATS_ENABLED": "0"}
 
 
 @pytest.fixture(scope="module")
 def cluster():
-    # Ray's unix sockets live under --temp-dir, and their paths must stay short: not under pytest's tmp_path.
-    temp_dir = tempfile.mkdtemp(prefix="ray", dir="/tmp")
-    port = _free_port()
-    address = f"127.0.0.1:{port}"
-    # Asked for 127.0.0.1, `ray start` takes the host's network address unless the single-machine switch is on;
-    # the joining node finds 127.0.0.1 itself, from the head's address (the switch would refuse it a join).
-    head = _node("--head", "--port", str(port), "--node-ip-address", "127.0.0.1", "--include-dashboard=false",
-                 "--temp-dir", temp_dir, temp_dir=temp_dir, env={"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"})
-    worker = None
+    from ray._private import ray_constants
+    from ray.cluster_utils import Cluster
+
+    saved = {k: os.environ.get(k) for k in LOOPBACK_ENV}
+    switch = ray_constants.ENABLE_RAY_CLUSTER  # read once when ray was imported: set it here as well
+    os.environ.update(LOOPBACK_ENV)
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    nodes = None
     try:
-        deadline = time.monotonic() + 180
-        while _cluster_cpus(address) < 1:
-            assert head.poll() is None and time.monotonic() < deadline, "the head node did not start"
+        nodes = Cluster(initialize_head=True, head_node_args={"num_cpus": 1, "include_dashboard": False})
+        worker = nodes.add_node(num_cpus=1)
+        deadline = time.monotonic() + 120
+        while _cluster_cpus(nodes.address) < 2:
+            assert time.monotonic() < deadline, "the second node did not join"
             time.sleep(1)
-        worker = _node("--address", address, temp_dir=temp_dir)
-        while _cluster_cpus(address) < 2:
-            assert worker.poll() is None and time.monotonic() < deadline, "the second node did not join"
-            time.sleep(1)
-        yield address, head, worker
+        yield nodes, worker
     finally:
-        for node in (worker, head):
-            if node is not None:
-                _kill(node, signal.SIGTERM)
-        for node in (worker, head):
-            if node is not None:
-                try:
-                    node.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    _kill(node)  # the whole node: its raylet, GCS and workers are in the group
-                    node.wait(timeout=30)
-        shutil.rmtree(temp_dir, ignore_errors=True)
+        if nodes is not None:
+            nodes.shutdown()
+        ray_constants.ENABLE_RAY_CLUSTER = switch
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _pids(node) -> set[int]:
+    """The processes of one node (its raylet, object store, GCS on the head, log monitors)."""
+    return {p.process.pid for procs in node.all_processes.values() for p in procs}
 
 
 def _running(client: MlflowClient, experiment: str) -> int:
@@ -104,28 +92,32 @@ def _running(client: MlflowClient, experiment: str) -> int:
 
 @needs_proc
 def test_both_nodes_listen_on_loopback_only(cluster):
-    _, head, worker = cluster
-    addresses = listening(descendants(head.pid) | descendants(worker.pid))
+    nodes, worker = cluster
+    assert nodes.head_node.node_ip_address == worker.node_ip_address == "127.0.0.1"
+    pids = set().union(*(descendants(pid) for pid in _pids(nodes.head_node) | _pids(worker)))
+    addresses = listening(pids)
     assert addresses, "found no listening socket of the nodes: the check would pass for nothing"
     assert not_loopback(addresses) == []
 
 
 def test_two_node_cluster_runs_a_grid_and_a_killed_node_costs_only_its_cell(tmp_path, cluster, new_store):
-    address, _, worker = cluster
+    nodes, worker = cluster
+    address = nodes.address
     store = new_store(tmp_path / "mlflow.db")
     path = write_grid(tmp_path / "cluster.yaml", agents=["ddpg"], envs=["Pendulum-v1"], error_rates=[0.0],
                       seeds=[0, 1, 2, 3], episodes=8, eval_every=0, checkpoint=False,
                       overrides={"ddpg": {"hidden": [16, 16], "batch_size": 16}})
     command = [sys.executable, "-m", "ppmp.cli", "grid", str(path), "--executor", "ray", "--ray-address",
                address, "--experiment", "cluster", "--tracking-uri", store]
-    grid = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    grid = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, **LOOPBACK_ENV})
     client = MlflowClient(store)
     deadline = time.monotonic() + 240
     while _running(client, "cluster") < 2:  # one cell on each node
         assert grid.poll() is None, grid.communicate()
         assert time.monotonic() < deadline, "two cells never ran at once"
         time.sleep(0.3)
-    _kill(worker)
+    nodes.remove_node(worker, allow_graceful=False)  # SIGKILL: the node's processes die as a host's would
     out, err = grid.communicate(timeout=300)
     assert "4 to run on 2 workers" in out + err, out + err
     assert grid.returncode == 1, err  # some cells failed: 1, not the 2 of bad input
@@ -140,7 +132,7 @@ def test_two_node_cluster_runs_a_grid_and_a_killed_node_costs_only_its_cell(tmp_
 
     # The next invocation, on what is left of the cluster, reruns the killed cell and nothing else.
     again = run_cli("grid", str(path), "--executor", "ray", "--ray-address", address, "--experiment", "cluster",
-                    "--tracking-uri", store, cwd=ROOT, timeout=300)
+                    "--tracking-uri", store, cwd=ROOT, timeout=300, env=LOOPBACK_ENV)
     assert again.returncode == 0, again.stderr
     assert "1 to run" in again.stdout + again.stderr
     finished_runs = [r for r in children(runs_of(store, "cluster")) if r.info.status == "FINISHED"]
