@@ -436,14 +436,15 @@ class StudyConfig:
 
 
 #: TeacherConfig fields added after studies were first stored: in the fingerprint only away from their value
-#: before they existed (their ``implicit``), so that the studies stored before them resume.
-LATER_TEACHER_FIELDS = ("policy",)
+#: before they existed (their ``implicit``, or None: left to the default), so that the studies stored before
+#: them resume.
+LATER_TEACHER_FIELDS = ("policy", "expert")
 
 
 def _teacher_fingerprint(teacher: TeacherConfig) -> dict[str, Any]:
     implicit = implicit_values(TeacherConfig)
     return {k: v for k, v in dataclasses.asdict(teacher).items()
-            if k not in LATER_TEACHER_FIELDS or v != implicit[k]}
+            if k not in LATER_TEACHER_FIELDS or v not in (None, implicit[k])}
 
 
 #: ``ppmp study`` options and the file keys they set.
