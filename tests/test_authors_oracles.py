@@ -141,3 +141,15 @@ def test_ppmp_run_teaches_dcoach_with_the_authors_network_in_their_lander(store,
     run = MlflowClient(store).get_run(out["run_id"])
     assert run.data.tags["expert"] == "authors" and run.data.tags["env"] == AUTHORS_LANDER
     assert run.data.params["teacher.expert"] == "authors"
+
+
+def test_the_authors_lunarlander_part_teaches_every_cell_with_their_network_in_their_env():
+    """studies/results-lunarlander-authors.yaml, the record's part under the paper's conditions: 25 cells, every
+    teacher the authors' network, every env theirs, no partial cells (the oracle cells are claim 7's)."""
+    from harness.grid.spec import load_grid
+
+    cells = load_grid(Path(__file__).parents[1] / "studies" / "results-lunarlander-authors.yaml").cells
+    assert len(cells) == 25 and {c.config.env_id for c in cells} == {AUTHORS_LANDER}
+    taught = [c for c in cells if c.run.teacher.kind != "none"]
+    assert {c.run.teacher.kind for c in taught} == {"oracle"} and {c.run.teacher.expert for c in taught} == {"authors"}
+    assert sorted({c.config.agent for c in cells}) == ["dcoach", "dcoach-authors", "ddpg-authors", "pmp", "ppmp"]
