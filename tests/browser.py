@@ -1,26 +1,21 @@
-"""A real headless Chromium driven over the DevTools protocol (CDP), for checks of the MLflow UI.
+"""A real headless Chromium for the web-page checks (the MLflow UI, the Optuna dashboard, the teaching page).
 
-The protocol runs over ``--remote-debugging-pipe`` (Chromium reads commands on
-fd 3 and writes replies on fd 4, each message a JSON object ending in NUL), so
-there is no debugging port to find and no websocket package to install.
+Playwright's Python API drives Debian's chromium (``executable_path``); Playwright's own browser download is never
+used, as nothing outside the package registries can be fetched. ``launch`` is the one way the tests start it;
+``Chromium`` is one page with the few reads the UI checks make.
 """
 
 from __future__ import annotations
 
-import base64
 import json
-import os
 import shutil
-import subprocess
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-#: The flags the issue asks for, plus the DevTools pipe and a fixed window.
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--no-first-run", "--disable-dev-shm-usage",
-         "--remote-debugging-pipe"]
+#: Chromium's flags under a root CI user in a container: no sandbox, no GPU, /tmp instead of a small /dev/shm.
+FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-background-networking",
+         "--disable-component-update", "--no-first-run"]
 
 
 def chromium_path() -> str | None:
@@ -31,108 +26,66 @@ def chromium_path() -> str | None:
     return None
 
 
+def missing() -> str | None:
+    """What the browser checks lack on this machine (one line), or None when they can run."""
+    if chromium_path() is None:
+        return "chromium is not installed (apt-get install chromium; .ci/run installs it)"
+    try:
+        import playwright.sync_api  # noqa: F401  (a dev extra: checked here so that a missing one is one line)
+    except ImportError:
+        return "playwright is not installed (the dev extra; make venv installs it)"
+    return None
+
+
+def launch(playwright: Any) -> Any:
+    """Headless Debian chromium under ``playwright`` (a started ``sync_playwright()``): a Playwright Browser."""
+    exe = chromium_path()
+    if exe is None:
+        raise BrowserError("chromium is not installed (apt-get install chromium)")
+    return playwright.chromium.launch(executable_path=exe, headless=True, args=FLAGS)
+
+
 class BrowserError(RuntimeError):
     pass
 
 
 class Chromium:
-    """One headless browser with one page; use as a context manager."""
+    """One headless browser with one page of a fixed size; use as a context manager."""
 
     def __init__(self, width: int = 1400, height: int = 900, timeout: float = 60.0) -> None:
         self.width, self.height, self.timeout = width, height, timeout
-        self._id = 0
-        self._buf = b""
 
     def __enter__(self) -> Chromium:
-        exe = chromium_path()
-        if exe is None:
-            raise BrowserError("chromium is not installed (apt-get install chromium)")
-        self._profile = tempfile.mkdtemp(prefix="ppmp-chromium-")
-        # our ends: we write commands to w_cmd, read replies from r_out; Chromium's ends become fds 3 and 4
-        r_cmd, self._w_cmd = os.pipe()
-        self._r_out, w_out = os.pipe()
-        # Move Chromium's ends above 4 first so that dup2 onto 3/4 cannot clobber one of them.
-        hi_r, hi_w = os.dup(r_cmd), os.dup(w_out)
-        while min(hi_r, hi_w) <= 4:
-            hi_r, hi_w = os.dup(hi_r), os.dup(hi_w)
+        from playwright.sync_api import sync_playwright  # a dev extra; missing() names it when it is absent
 
-        def child_fds() -> None:  # runs in the child before exec
-            os.dup2(hi_r, 3)
-            os.dup2(hi_w, 4)
-
-        self.proc = subprocess.Popen(
-            [exe, *FLAGS, f"--user-data-dir={self._profile}", f"--window-size={self.width},{self.height}",
-             "about:blank"],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            pass_fds=(3, 4, hi_r, hi_w), preexec_fn=child_fds, start_new_session=True)
-        for fd in (r_cmd, w_out, hi_r, hi_w):
-            os.close(fd)
-        targets = self.send("Target.getTargets")["targetInfos"]
-        page = next(t for t in targets if t["type"] == "page")
-        self.session = self.send("Target.attachToTarget", targetId=page["targetId"], flatten=True)["sessionId"]
-        self.page("Page.enable")
-        self.page("Emulation.setDeviceMetricsOverride", width=self.width, height=self.height,
-                  deviceScaleFactor=1, mobile=False)
+        self._playwright = sync_playwright().start()
+        try:
+            self._browser = launch(self._playwright)
+            self._page = self._browser.new_page(viewport={"width": self.width, "height": self.height})
+            self._page.set_default_timeout(self.timeout * 1000)
+        except BaseException:
+            self._playwright.stop()
+            raise
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         try:
-            self.send("Browser.close")
-        except Exception:
-            pass
-        try:
-            self.proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, 9)
-            self.proc.wait()
-        for fd in (self._w_cmd, self._r_out):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-        shutil.rmtree(self._profile, ignore_errors=True)
-
-    # -- the protocol -------------------------------------------------------------------------------
-
-    def send(self, method: str, session: str | None = None, **params: Any) -> dict:
-        self._id += 1
-        msg = {"id": self._id, "method": method, "params": params}
-        if session:
-            msg["sessionId"] = session
-        os.write(self._w_cmd, json.dumps(msg).encode() + b"\0")
-        deadline = time.monotonic() + self.timeout
-        while time.monotonic() < deadline:
-            reply = self._read()
-            if reply.get("id") == self._id:
-                if "error" in reply:
-                    raise BrowserError(f"{method}: {reply['error'].get('message')}")
-                return reply.get("result", {})
-        raise BrowserError(f"{method}: no reply within {self.timeout}s")
-
-    def _read(self) -> dict:
-        while b"\0" not in self._buf:
-            chunk = os.read(self._r_out, 1 << 16)
-            if not chunk:
-                raise BrowserError("chromium closed the DevTools pipe")
-            self._buf += chunk
-        raw, self._buf = self._buf.split(b"\0", 1)
-        return json.loads(raw)
-
-    def page(self, method: str, **params: Any) -> dict:
-        return self.send(method, session=self.session, **params)
-
-    # -- what the checks use -------------------------------------------------------------------------
+            self._browser.close()
+        finally:
+            self._playwright.stop()
 
     def goto(self, url: str) -> None:
-        self.page("Page.navigate", url=url)
+        """Open ``url``; returns once the document is parsed (single-page apps render after: wait_for_text)."""
+        self._page.goto(url, wait_until="domcontentloaded")
 
     def evaluate(self, expression: str) -> Any:
-        result = self.page("Runtime.evaluate", expression=expression, returnByValue=True, awaitPromise=True)
-        if "exceptionDetails" in result:
-            details = result["exceptionDetails"]
-            reason = details.get("exception", {}).get("description") or details.get("text")
-            raise BrowserError(f"{expression[:60]}...: {reason}")
-        return result["result"].get("value")
+        """The value of a JavaScript expression in the page (a promise is awaited); BrowserError if it throws."""
+        from playwright.sync_api import Error
+
+        try:
+            return self._page.evaluate(expression)
+        except Error as exc:
+            raise BrowserError(f"{expression[:60]}...: {exc.message.splitlines()[0]}") from None
 
     def text(self) -> str:
         """What the page shows, as a person would read it."""
@@ -143,11 +96,11 @@ class Chromium:
         deadline = time.monotonic() + timeout
         while True:
             text = self.text()
-            missing = [n for n in needles if n not in text]
-            if not missing:
+            absent = [n for n in needles if n not in text]
+            if not absent:
                 return text
             if time.monotonic() >= deadline:
-                raise BrowserError(f"not on the page after {timeout:.0f}s: {missing}; it shows: "
+                raise BrowserError(f"not on the page after {timeout:.0f}s: {absent}; it shows: "
                                    f"{' '.join(text.split())[:400]!r}")
             time.sleep(0.5)
 
@@ -158,8 +111,7 @@ class Chromium:
             " els.forEach(e => e.click()); return els.length; })()"))
 
     def screenshot(self, path: Path) -> Path:
-        data = self.page("Page.captureScreenshot", format="png")["data"]
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(base64.b64decode(data))
+        self._page.screenshot(path=str(path))
         return path

@@ -101,12 +101,13 @@ def _reset_mlflow_uri():
 @pytest.fixture(scope="module")
 def browser():
     """Headless Chromium for the web-page tests (tests.browser); required under CI, else skipped without it."""
-    from tests.browser import Chromium, chromium_path
+    from tests.browser import Chromium, missing
 
-    if chromium_path() is None:
+    lacking = missing()
+    if lacking:
         if os.environ.get("CI"):
-            pytest.fail("chromium is not installed; .ci/run installs it (apt-get install chromium)")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
+            pytest.fail(lacking)
+        pytest.skip(lacking)
     with Chromium(width=1400, height=900) as b:
         yield b
 

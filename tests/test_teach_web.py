@@ -635,21 +635,17 @@ def test_measured_lags_fit_the_delay_model_and_fit_steps_reports_it():
 @pytest.fixture(scope="module")
 def chromium():
     """Headless Chromium through Playwright (Debian's chromium, never Playwright's download); required under CI."""
-    from tests.browser import chromium_path
+    from tests.browser import launch, missing
 
-    exe = chromium_path()
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        sync_playwright = None
-    if exe is None or sync_playwright is None:
-        missing = "chromium (apt-get install chromium)" if exe is None else "playwright (the dev extra)"
+    lacking = missing()
+    if lacking:
         if os.environ.get("CI"):
-            pytest.fail(f"{missing} is not installed; .ci/run and make venv install it")
-        pytest.skip(f"{missing} is not installed")
+            pytest.fail(lacking)
+        pytest.skip(lacking)
+    from playwright.sync_api import sync_playwright  # the dev extra, checked by missing() above
+
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=exe, headless=True,
-                                    args=["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"])
+        browser = launch(p)
         yield browser
         browser.close()
 
