@@ -8,10 +8,13 @@ used, as nothing outside the package registries can be fetched. ``launch`` is th
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 from pathlib import Path
 from typing import Any
+
+import pytest
 
 #: Chromium's flags under a root CI user in a container: no sandbox, no GPU, /tmp instead of a small /dev/shm.
 FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-background-networking",
@@ -35,6 +38,15 @@ def missing() -> str | None:
     except ImportError:
         return "playwright is not installed (the dev extra; make venv installs it)"
     return None
+
+
+def require() -> None:
+    """Skip the calling test where the browser checks cannot run; fail it under CI, which must run them."""
+    lacking = missing()
+    if lacking:
+        if os.environ.get("CI"):
+            pytest.fail(lacking)
+        pytest.skip(lacking)
 
 
 def launch(playwright: Any) -> Any:

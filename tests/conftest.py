@@ -101,13 +101,9 @@ def _reset_mlflow_uri():
 @pytest.fixture(scope="module")
 def browser():
     """Headless Chromium for the web-page tests (tests.browser); required under CI, else skipped without it."""
-    from tests.browser import Chromium, missing
+    from tests.browser import Chromium, require
 
-    lacking = missing()
-    if lacking:
-        if os.environ.get("CI"):
-            pytest.fail(lacking)
-        pytest.skip(lacking)
+    require()
     with Chromium(width=1400, height=900) as b:
         yield b
 

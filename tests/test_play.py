@@ -294,13 +294,9 @@ def test_a_store_that_does_not_exist_is_one_line(tmp_path, capsys):
 
 def test_the_logged_video_shows_in_the_ui_artifact_view(store, capsys, tmp_path):
     from harness.tools.ui import WORKFLOW, UiConfig, UiServer, free_port
-    from tests.browser import Chromium, missing
+    from tests.browser import Chromium, require
 
-    lacking = missing()
-    if lacking:
-        if os.environ.get("CI"):
-            pytest.fail(lacking)
-        pytest.skip(lacking)
+    require()
     video = tmp_path / "ui-check.mp4"
     status, _, err = play_cli(capsys, store["run_id"], "--tracking-uri", store["uri"], "--video", str(video),
                               "--episodes", "1", "--log")

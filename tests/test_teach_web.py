@@ -635,14 +635,10 @@ def test_measured_lags_fit_the_delay_model_and_fit_steps_reports_it():
 @pytest.fixture(scope="module")
 def chromium():
     """Headless Chromium through Playwright (Debian's chromium, never Playwright's download); required under CI."""
-    from tests.browser import launch, missing
+    from tests.browser import launch, require
 
-    lacking = missing()
-    if lacking:
-        if os.environ.get("CI"):
-            pytest.fail(lacking)
-        pytest.skip(lacking)
-    from playwright.sync_api import sync_playwright  # the dev extra, checked by missing() above
+    require()
+    from playwright.sync_api import sync_playwright  # the dev extra, checked by require() above
 
     with sync_playwright() as p:
         browser = launch(p)
