@@ -29,9 +29,16 @@ LINESTYLE = ":"
 LINEWIDTH = 1.1
 NOTE = ("dotted: authors' logged runs (their gym -v0/-v2 envs; noisy training returns, "
         f"{M.SMOOTHING_WINDOW}-episode trailing mean)")
-#: The teacher of their taught runs per env: on LunarLander the paper's oracle flies but cannot land
-#: (our ``partial``); elsewhere the full oracle. Their DDPG had none and matches any of ours.
-TEACHERS: dict[str, str] = {"LunarLanderContinuous-v3": "partial"}
+#: The authors' LunarLander (harness.envs.AUTHORS_LANDER, spelled here so that the reports load no env library).
+AUTHORS_LANDER = "LunarLanderContinuousAuthors-v2"
+#: Our env id -> the env id their logged runs carry in the table: their LunarLander runs ran in their own
+#: LunarLander, which the table (made before it was an env here) labels with today's id.
+THEIR_ENV: dict[str, str] = {AUTHORS_LANDER: "LunarLanderContinuous-v3"}
+#: The teacher of their taught runs, per env of ours. Their one LunarLander teacher was their network, which in
+#: their env flies but seldom lands (docs/guide/fidelity.md, "The authors' teachers"): in v3 our ``partial`` stands
+#: in for it; in their env our ``oracle`` (the parts there are taught by their network, ``expert: authors``; the
+#: frame does not carry the expert). Elsewhere the full oracle. Their DDPG had none and matches any of ours.
+TEACHERS: dict[str, str] = {"LunarLanderContinuous-v3": "partial", AUTHORS_LANDER: "oracle"}
 #: Episodes of the "ours vs the authors'" table (those both sets have).
 COMPARE_EPISODES = (10, 20, 30, 50, 100, 200)
 
@@ -94,7 +101,7 @@ def reference(table: pd.DataFrame | None, env: str, agent: str, error_rate: floa
     theirs, substitute = agent, False
     if agent == "ddpg" and "ddpg-authors" not in set(agents_in_env):
         theirs, substitute = "ddpg-authors", True
-    rows = table[(table["env"] == env) & (table["agent"] == theirs)]
+    rows = table[(table["env"] == THEIR_ENV.get(env, env)) & (table["agent"] == theirs)]
     if theirs != "ddpg-authors":
         if teacher != TEACHERS.get(env, "oracle"):
             return None
@@ -152,4 +159,4 @@ def comparison(frame: pd.DataFrame, table: pd.DataFrame, reps: int = 2000, seed:
 def capped_envs(frame: pd.DataFrame) -> list[str]:
     """Envs whose runs were cut below the env's limit: no authors' overlay there."""
     return sorted(env for env, runs in frame.groupby("env") if not full_length(runs)
-                  and env in set(load_table()["env"]))
+                  and THEIR_ENV.get(env, env) in set(load_table()["env"]))

@@ -198,6 +198,30 @@ def test_comparison_at_fixed_episodes_with_both_cis():
     assert "| Pendulum-v1 | PMP | oracle | 10% | 10 | −919 [" in text and "(n=3)" in text and "(n=10)" in text
 
 
+def test_ours_in_the_authors_lunarlander_meet_their_runs_taught_by_their_network():
+    """Their LunarLander runs ran in their env with their network: our oracle runs there are compared with them,
+    and in v3 only our partial oracle (standing in for that network) is, never our full analytic oracle."""
+    from harness.envs import AUTHORS_LANDER
+    from reports import authors
+
+    assert authors.AUTHORS_LANDER == AUTHORS_LANDER  # spelled twice: the reports load no env library
+    episodes = np.arange(1, 21)
+
+    def frame(env: str, teacher: str) -> pd.DataFrame:
+        return pd.DataFrame([{"run_id": f"r{s}", "env": env, "agent": "ppmp", "teacher": teacher, "error_rate": 0.0,
+                              "episode": e, "train_return": -300.0 + 5 * e + s, "max_episode_steps": -1}
+                             for s in range(3) for e in episodes])
+
+    theirs = load_table().set_index(["env", "agent", "error_rate", "episode"]).loc[
+        ("LunarLanderContinuous-v3", "ppmp", 0.0)]
+    vs = comparison(frame("LunarLanderContinuousAuthors-v2", "oracle"), load_table(), reps=200)
+    assert vs["episode"].tolist() == [10, 20] and set(vs["env"]) == {"LunarLanderContinuousAuthors-v2"}
+    np.testing.assert_allclose(vs["iqm_authors"], theirs.loc[[10, 20], "return_iqm"])
+    assert comparison(frame("LunarLanderContinuous-v3", "oracle"), load_table(), reps=200).empty
+    assert len(comparison(frame("LunarLanderContinuous-v3", "partial"), load_table(), reps=200)) == 2
+    assert comparison(frame("LunarLanderContinuousAuthors-v2", "partial"), load_table(), reps=200).empty
+
+
 # -- the ablation's variants ------------------------------------------------------------------------------
 
 VARIANTS = {"lr=authors": {"lr_critic": 1e-3}}
