@@ -75,7 +75,7 @@ def test_the_dry_runs_rates_come_from_the_measurement_script_and_estimate_a_real
     # the command as it was run (the script now lives at studies/bench/measure_rates.py)
     assert measured["steps_per_s"] == MEASURED_STEPS_PER_S and measured["command"].startswith(
         "python -m studies.") and "measure_rates" in measured["command"] and len(measured["commit"]) == 40
-    assert set(MEASURED_STEPS_PER_S) >= {"ppmp", "pmp", "ddpg", "ddpg-authors", "dcoach"}
+    assert set(MEASURED_STEPS_PER_S) >= {"ppmp", "pmp", "ddpg", "ddpg-authors", "dcoach", "dcoach-authors"}
     # real runs at the paper's sizes, as a grid worker trains them (one torch thread, no evaluations)
     one_torch_thread()
     steps: dict[str, int] = {}
@@ -87,3 +87,22 @@ def test_the_dry_runs_rates_come_from_the_measurement_script_and_estimate_a_real
         seconds += result.records[-1].wall_seconds
     estimate = estimated_seconds(steps, workers=1)
     assert 0.5 < estimate / seconds < 2.0, (estimate, seconds, steps)
+
+
+def test_an_added_agents_rate_keeps_the_others_and_says_where_it_was_measured(tmp_path):
+    from harness.rates import MEASURED_RATES_FILE
+    from studies.bench.measure_rates import main
+
+    out = tmp_path / "rates.json"
+    before = json.loads(MEASURED_RATES_FILE.read_text())
+    out.write_text(json.dumps({**before, "steps_per_s": {**before["steps_per_s"], "dcoach": -1.0}}))
+    assert main(["--agents", "dcoach", "--envs", "Pendulum-v1", "--steps", "200", "--workers", "1", "--add",
+                 "--out", str(out)]) == 0
+    after = json.loads(out.read_text())
+    assert after["steps_per_s"]["dcoach"] > 0  # measured again: the stale -1 is replaced
+    assert {a: r for a, r in after["steps_per_s"].items() if a != "dcoach"} == \
+        {a: r for a, r in before["steps_per_s"].items() if a != "dcoach"}
+    assert (after["commit"], after["command"]) == (before["commit"], before["command"])  # the others' provenance
+    assert set(after["added"]) == set(before.get("added", {})) | {"dcoach"}
+    assert "--add" in after["added"]["dcoach"]["command"]
+    assert after["per_env"]["dcoach"].keys() == {"Pendulum-v1"}
