@@ -14,6 +14,7 @@ rule. Firmness (G4): each v2 verdict recomputed on every leave-one-seed-out reco
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gzip
 import json
 import os
@@ -40,6 +41,9 @@ START, END = "<!-- claims:start -->", "<!-- claims:end -->"
 PAGES = "claims"
 #: How many rollouts of the authors' LunarLander network stand for its own return (claim 7, authors' conditions).
 AUTHORS_TEACHER_EPISODES = 30
+#: Rules v2, "Which records": a round-3 part at the paper's 200 episodes -> the part it takes the place of once
+#: every cell of its grid is in. Until then the verdicts read the earlier part, and the new one is named as pending.
+SUPERSEDES = {"results-pendulum-200": "results-pendulum-s10", "results-mountaincar-200": "results-mountaincar-s10"}
 
 
 @dataclass(frozen=True)
@@ -65,6 +69,30 @@ def experts_of(rec: Record) -> set[str]:
         return {ANALYTIC}
     configs = json.loads(gzip.decompress(path.read_bytes()))
     return {(c.get("teacher") or {}).get("expert") or ANALYTIC for c in configs.values()}
+
+
+def cells_in(rec: Record) -> tuple[int, int | None]:
+    """(runs in the record, cells of its grid file studies/<part>.yaml, None without one)."""
+    total = v1.grid_cells(rec.name)
+    return rec.frame["run_id"].nunique(), int(total) if total.isdigit() else None
+
+
+def in_force(parts: Sequence[Record]) -> tuple[list[Record], list[str]]:
+    """(the parts the verdicts read, the superseding parts still being recorded as "NAME (N of M cells)").
+
+    A part of SUPERSEDES replaces its predecessor once complete; incomplete, it is left out, so that no
+    comparison pools 60- and 200-episode runs of one cell.
+    """
+    complete, pending = set(), []
+    for rec in parts:
+        if rec.name in SUPERSEDES:
+            done, total = cells_in(rec)
+            if total is not None and done >= total:
+                complete.add(rec.name)
+            else:
+                pending.append(f"{rec.name} ({done} of {total if total is not None else '-'} cells)")
+    replaced = {SUPERSEDES[name] for name in complete}
+    return [r for r in parts if r.name not in replaced and (r.name not in SUPERSEDES or r.name in complete)], pending
 
 
 def split(parts: Sequence[Record]) -> tuple[list[Record], list[Record], list[Record]]:
@@ -291,7 +319,9 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
            compare: Path | None = None, into: Sequence[Path] = ()) -> str:
     """Judge the records, write claims.md, its pages and csv files, and the table into each of ``into``
     (between its markers, links relative to it); returns claims.md's text."""
-    loaded = v1.load(records, parts)
+    read = v1.load(records, parts)
+    kept, pending = in_force(read.parts)
+    loaded = dataclasses.replace(read, parts=kept)
     conds = conditions(records, loaded.parts, teacher_episodes)
     if not conds:
         raise SystemExit(f"claims: no records of the paper's runs in {records}")
@@ -322,7 +352,7 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
     text = ["# The paper's claims against the record",
             block(rows, lambda i: f"{PAGES}/claim-{i}.md", seeds, progress),
             what_the_columns_judge(authors is not None, len(set(first.summaries["seed"]))),
-            firmness_section(rows, reps), v1.records_section(loaded),
+            firmness_section(rows, reps), v1.records_section(loaded), pending_section(pending),
             authors_teachers_section(records, first.parts, others, reps)]
     verdicts = pd.DataFrame([{"claim": c.claim, "measure": m, "rules": r, "records": cond, "verdict": c.verdict}
                              for (r, cond, m), (claims_, _) in results.items() for c in claims_])
@@ -352,6 +382,14 @@ def seed_note(summaries: pd.DataFrame) -> str:
     """Seeds per env, as the verdicts' n."""
     per = summaries.groupby("env")["seed"].nunique()
     return ", ".join(f"{v1.SHORT.get(e, e)} {n}" for e, n in per.items())
+
+
+def pending_section(pending: Sequence[str]) -> str:
+    """Markdown: the parts at the paper's budgets that are being recorded and are not judged yet."""
+    if not pending:
+        return ""
+    return ("Being recorded, not judged until complete (rules v2, \"Which records\"; until then the earlier part "
+            f"of the same cells is): {', '.join(pending)}.\n")
 
 
 def what_the_columns_judge(authors: bool, seeds: int) -> str:

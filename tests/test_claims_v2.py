@@ -155,3 +155,22 @@ def test_the_generated_claims_table_is_the_same_everywhere_a_reader_meets_it(whe
     assert table((ROOT / where).read_text()) == table(claims)
     rows = [line for line in table(claims).splitlines() if line.startswith("| ") and line[2].isdigit()]
     assert len(rows) == 8  # one row per claim
+
+
+def test_a_part_at_the_papers_budget_replaces_its_predecessor_only_once_complete():
+    from types import SimpleNamespace
+
+    from studies.claims import grid_cells
+    from studies.claims_report import in_force
+
+    def part(name: str, runs: int) -> SimpleNamespace:
+        return SimpleNamespace(name=name, frame=pd.DataFrame({"run_id": [f"r{i}" for i in range(runs)]}))
+
+    total = int(grid_cells("results-pendulum-200"))
+    old, car = part("results-pendulum-s10", 140), part("results-mountaincar-s10", 80)
+    half = part("results-pendulum-200", total // 2)
+    kept, pending = in_force([old, car, half])
+    assert kept == [old, car] and pending == [f"results-pendulum-200 ({total // 2} of {total} cells)"]
+    full = part("results-pendulum-200", total)
+    kept, pending = in_force([old, car, full])
+    assert kept == [car, full] and pending == []
