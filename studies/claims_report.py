@@ -388,8 +388,8 @@ def pending_section(pending: Sequence[str]) -> str:
     """Markdown: the parts at the paper's budgets that are being recorded and are not judged yet."""
     if not pending:
         return ""
-    return ("Being recorded, not judged until complete (rules v2, \"Which records\"; until then the earlier part "
-            f"of the same cells is): {', '.join(pending)}.\n")
+    return ("Being recorded, and judged only once every cell is in (rules v2, \"Which records\"; meanwhile the "
+            f"earlier part of the same cells is judged): {', '.join(pending)}.\n")
 
 
 def what_the_columns_judge(authors: bool, seeds: int) -> str:
