@@ -142,8 +142,8 @@ def conditions(records: Path, parts: Sequence[Record], teacher_episodes: int) ->
                              teacher))
     if lander:
         mine = [p for p in analytic if v1.LUNAR not in set(p.frame["env"])] + lander
-        done = sum(p.frame["run_id"].nunique() for p in lander)
-        total = sum(int(c) for c in (v1.grid_cells(p.name) for p in lander) if c.isdigit())
+        counts = [cells_in(p) for p in lander]
+        done, total = sum(d for d, _ in counts), sum(t for _, t in counts if t is not None)
         out.append(Condition(AUTHORS, "the authors' teacher and LunarLander", tuple(mine), summaries_of(mine),
                              "oracle", {v1.LUNAR: authors_teacher_returns(records)},
                              f"{done} of {total} cells" if done < total else ""))
