@@ -44,6 +44,19 @@ AUTHORS_TEACHER_EPISODES = 30
 #: Rules v2, "Which records": a round-3 part at the paper's 200 episodes -> the part it takes the place of once
 #: every cell of its grid is in. Until then the verdicts read the earlier part, and the new one is named as pending.
 SUPERSEDES = {"results-pendulum-200": "results-pendulum-s10", "results-mountaincar-200": "results-mountaincar-s10"}
+#: Each rule version: its file and the commit that registered it, before the first cell of the records it was
+#: written for (v1 before the paper-scale record, v2 before round 3). A test checks each against git.
+RULES = {"v1": ("studies/claims.py", "516f1cf"), "v2": ("studies/rules-v2.md", "7742de9")}
+#: The sensitivity study at the paper's size -> the smaller one it replaces once every trial is complete. Rules v2
+#: name only the 200-episode parts; the study is read by the same rule, so claim 6 never pools two studies.
+STUDY_SUPERSEDES = {"sensitivity-paper": "sensitivity-paper-s5"}
+ROUND3, PAPER_SCALE = "record round 3's first cell", "the paper-scale record's first cell"
+
+
+def rules_name(version: str, before: str) -> str:
+    """``rules v2 (studies/rules-v2.md, registered at `7742de9` before ...)``."""
+    path, commit = RULES[version]
+    return f"rules {version} ({path}, registered at `{commit}` before {before})"
 
 
 @dataclass(frozen=True)
@@ -93,6 +106,38 @@ def in_force(parts: Sequence[Record]) -> tuple[list[Record], list[str]]:
                 pending.append(f"{rec.name} ({done} of {total if total is not None else '-'} cells)")
     replaced = {SUPERSEDES[name] for name in complete}
     return [r for r in parts if r.name not in replaced and (r.name not in SUPERSEDES or r.name in complete)], pending
+
+
+def study_trials(name: str, studies: Path = Path(__file__).parent) -> int | None:
+    """How many trials the study file studies/<name>.yaml runs, None without one."""
+    from harness.study.config import StudyConfigError, load_config  # the study's agent (torch): for this count only
+
+    path = studies / f"{name}.yaml"
+    try:
+        return load_config(path).trial_cap if path.is_file() else None
+    except StudyConfigError:
+        return None
+
+
+def study_in_force(read: v1.Records, records: Path) -> tuple[v1.Records, list[str]]:
+    """``read`` with claim 6's sensitivity study chosen by STUDY_SUPERSEDES (the paper-size study once all of its
+    trials are complete, else the one it replaces), and the study still being recorded as "NAME (N of M trials)"."""
+    pending = []
+    for new, old in STUDY_SUPERSEDES.items():
+        table = records / new / "trials.csv"
+        if not table.is_file():
+            continue
+        trials = pd.read_csv(table)
+        done, total = int((trials["state"] == "COMPLETE").sum()), study_trials(new)
+        if total is None or done < total:
+            pending.append(f"{new} ({done} of {total if total is not None else '-'} trials)")
+            table = records / old / "trials.csv"
+            if not table.is_file():
+                continue
+            trials = pd.read_csv(table)
+        figures = {**read.figures, "sensitivity.png": str(table.parent / "sensitivity.png")}
+        read = dataclasses.replace(read, trials=trials, trials_file=table, figures=figures)
+    return read, pending
 
 
 def split(parts: Sequence[Record]) -> tuple[list[Record], list[Record], list[Record]]:
@@ -250,11 +295,13 @@ def summary_table(rows: Sequence[dict], link: Callable[[int], str], progress: st
 
 
 def tallies(rows: Sequence[dict]) -> str:
-    text = f"**Rules v2, training return (the paper's measure):** {tally([r['v2'] for r in rows])}."
+    text = (f"**Rules v2** (registered at `{RULES['v2'][1]}`), **training return (the paper's measure):** "
+            f"{tally([r['v2'] for r in rows])}.")
     if any(r["authors"] for r in rows):
         text += (" Under the authors' teacher and LunarLander: "
                  f"{tally([r['authors'] or NOT_MEASURED for r in rows])}.")
-    return text + f" Rules v1 on the same records: {tally([r['v1'] for r in rows])}."
+    return text + (f" Rules v1 (registered at `{RULES['v1'][1]}`) on the same records: "
+                   f"{tally([r['v1'] for r in rows])}.")
 
 
 def block(rows: Sequence[dict], link: Callable[[int], str], seeds: str, progress: str = "") -> str:
@@ -321,6 +368,9 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
     (between its markers, links relative to it); returns claims.md's text."""
     read = v1.load(records, parts)
     kept, pending = in_force(read.parts)
+    if not parts:
+        read, studying = study_in_force(read, records)
+        pending += studying
     loaded = dataclasses.replace(read, parts=kept)
     conds = conditions(records, loaded.parts, teacher_episodes)
     if not conds:
@@ -385,22 +435,23 @@ def seed_note(summaries: pd.DataFrame) -> str:
 
 
 def pending_section(pending: Sequence[str]) -> str:
-    """Markdown: the parts at the paper's budgets that are being recorded and are not judged yet."""
+    """Markdown: the parts and studies at the paper's size that are being recorded and are not judged yet."""
     if not pending:
         return ""
-    return ("Being recorded, and judged only once every cell is in (rules v2, \"Which records\"; meanwhile the "
-            f"earlier part of the same cells is judged): {', '.join(pending)}.\n")
+    return ("Being recorded, and judged only once every cell or trial is in (rules v2, \"Which records\"; meanwhile "
+            f"the earlier part or study of the same cells is judged): {', '.join(pending)}.\n")
 
 
 def what_the_columns_judge(authors: bool, seeds: int) -> str:
     """What each verdict column reads."""
-    text = ("**What the columns judge.** *verdict*: rules v2 (studies/rules-v2.md) on the training return, the "
-            "paper's measure, with the analytic teachers in today's envs. ")
+    text = (f"**What the columns judge.** *verdict*: {rules_name('v2', ROUND3)} "
+            "on the training return, the paper's measure, with the analytic teachers in today's envs. ")
     if authors:
         text += ("*Under the authors' teacher and LunarLander*: the same rules and measure with LunarLander taught "
                  "by the authors' network in the authors' LunarLander (claim 7's partial oracle is that network); "
                  "Pendulum and MountainCar as in the first column. ")
-    return text + ("*rules v1*: the rules as registered before (studies/claims.py), same records. *leave one seed "
+    return text + (f"*rules v1*: {rules_name('v1', PAPER_SCALE)}, the same "
+                   "records. *leave one seed "
                    f"out*: how many of the {seeds} records with one seed removed keep the v2 verdict. Each claim's "
                    "page has every test, the greedy deployed policy's verdicts and both rule versions.")
 

@@ -174,3 +174,57 @@ def test_a_part_at_the_papers_budget_replaces_its_predecessor_only_once_complete
     full = part("results-pendulum-200", total)
     kept, pending = in_force([old, car, full])
     assert kept == [car, full] and pending == []
+
+
+#: The parts each rule version was registered for: it must predate every one of their runs.
+WRITTEN_FOR = {"v1": ("results-pendulum-s10", "results-mountaincar-s10", "results-lunarlander-500",
+                      "results-lunarlander-errors-500"),
+               "v2": ("results-lunarlander-authors", "results-authors-teachers", "results-pendulum-200",
+                      "results-mountaincar-200", "results-ppmp-bc-pendulum-200")}
+
+
+@pytest.mark.parametrize("version", ["v1", "v2"])
+def test_each_rule_version_was_committed_before_the_first_run_it_judges_first(version):
+    """claims.md names each rule version with a commit: that commit changed the rules file, and it is older than
+    every run of the parts the version was registered for (their runs' start times, in their provenance)."""
+    import json
+    import subprocess
+
+    from studies.claims_report import RULES
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+
+    path, commit = RULES[version]
+    assert git("show", "--format=", "--name-only", commit).splitlines().count(path) == 1
+    registered_ms = int(git("show", "-s", "--format=%ct", commit)) * 1000
+    results = ROOT / "docs" / "results"
+    starts = {}
+    for name in WRITTEN_FOR[version]:
+        found = [p for p in (results / name, results / "earlier" / name) if (p / "provenance.json").is_file()]
+        if found:
+            tags = json.loads((found[0] / "provenance.json").read_text())["run_tags"]
+            starts[name] = min(int(t["start_time"]) for t in tags.values())
+    assert starts, f"none of {WRITTEN_FOR[version]} is recorded"
+    assert all(start > registered_ms for start in starts.values()), (registered_ms, starts)
+
+
+def test_the_papers_sensitivity_study_replaces_the_smaller_one_only_once_every_trial_is_in(tmp_path):
+    from studies.claims import Records
+    from studies.claims_report import study_in_force, study_trials
+
+    total = study_trials("sensitivity-paper")
+    assert total == 25  # studies/sensitivity-paper.yaml: the 5 x 5 grid
+    for name, rows in (("sensitivity-paper-s5", 9), ("sensitivity-paper", total - 1)):
+        (tmp_path / name).mkdir()
+        pd.DataFrame({"number": range(rows), "state": "COMPLETE", "value": -150.0}).to_csv(
+            tmp_path / name / "trials.csv", index=False)
+    read = Records(pd.DataFrame(), None, {}, [], None)
+    chosen, pending = study_in_force(read, tmp_path)
+    assert chosen.trials_file == tmp_path / "sensitivity-paper-s5" / "trials.csv" and len(chosen.trials) == 9
+    assert pending == [f"sensitivity-paper ({total - 1} of {total} trials)"]
+    pd.DataFrame({"number": range(total), "state": "COMPLETE", "value": -150.0}).to_csv(
+        tmp_path / "sensitivity-paper" / "trials.csv", index=False)
+    chosen, pending = study_in_force(read, tmp_path)
+    assert chosen.trials_file == tmp_path / "sensitivity-paper" / "trials.csv" and pending == []
+    assert chosen.figures["sensitivity.png"] == str(tmp_path / "sensitivity-paper" / "sensitivity.png")
