@@ -118,7 +118,7 @@ dashboard: $(STAMP)
 # the part's report (figures, summary.md) from that record; then the sensitivity study at the paper's 15,000 steps
 # into docs/results/sensitivity-paper-s5/, one report over the analytic teachers' parts in docs/results/all/, the
 # claims table docs/results/claims.md (rules v1 and v2; the LunarLander of the authors' teacher and env beside
-# v3's) and the verdicts that changed against docs/results/earlier/. About 11 hours on 2 cores, 8 of them
+# v3's), the verdicts that changed against docs/results/earlier/, and ppmp-bc's verdict (docs/results/ppmp-bc.md). About 11 hours on 2 cores, 8 of them
 # LunarLander's 500 episodes (dry runs: ppmp grid FILE --dry-run); RESULTS=results-pendulum-s10 runs one part.
 ANALYTIC_PARTS ?= results-pendulum-s10 results-mountaincar-s10 results-lunarlander-500 results-lunarlander-errors-500
 RESULTS ?= $(ANALYTIC_PARTS) results-lunarlander-authors results-authors-teachers
@@ -139,7 +139,8 @@ results-report: $(STAMP)
 	$(PPMP) report $(foreach p,$(ANALYTIC_PARTS),--from $(RESULTS_DIR)/$(p)) --out $(RESULTS_DIR)/all --formats png --no-cache
 	$(PY) -m studies.claims_report --records $(RESULTS_DIR) --out $(RESULTS_DIR)/claims.md \
 		--into README.md docs/index.md docs/guide/results.md \
-		$(if $(wildcard $(RESULTS_DIR)/earlier/claims-verdicts.csv),--compare $(RESULTS_DIR)/earlier/claims-verdicts.csv)
+		$(if $(wildcard $(RESULTS_DIR)/earlier/claims-verdicts*.csv),--compare $(sort $(wildcard $(RESULTS_DIR)/earlier/claims-verdicts*.csv)))
+	$(PY) -m studies.ppmp_bc_verdict --records $(RESULTS_DIR) --out $(RESULTS_DIR)/ppmp-bc.md
 
 # The docs site into site/ (mkdocs.yml; --strict: a broken link, anchor, include or API reference fails the
 # build); docs-serve serves it at http://127.0.0.1:8000 with live reload.

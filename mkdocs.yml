@@ -67,6 +67,7 @@ nav:
       - "Claim 6: N_Q and N_P": results/claims/claim-6.md
       - "Claim 7: the partial oracle": results/claims/claim-7.md
       - "Claim 8: feedback": results/claims/claim-8.md
+      - "Beyond the paper: ppmp-bc": results/ppmp-bc.md
       - "The actor's health (actor_bc)": actor-bc/summary.md
   - API reference: reference/api.md
   - Architecture: architecture.md

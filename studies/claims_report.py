@@ -363,7 +363,7 @@ def write_between_markers(target: Path, text: str) -> None:
 
 
 def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Sequence[Path] = (),
-           compare: Path | None = None, into: Sequence[Path] = ()) -> str:
+           compare: Sequence[Path] = (), into: Sequence[Path] = ()) -> str:
     """Judge the records, write claims.md, its pages and csv files, and the table into each of ``into``
     (between its markers, links relative to it); returns claims.md's text."""
     read = v1.load(records, parts)
@@ -406,12 +406,7 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
             authors_teachers_section(records, first.parts, others, reps)]
     verdicts = pd.DataFrame([{"claim": c.claim, "measure": m, "rules": r, "records": cond, "verdict": c.verdict}
                              for (r, cond, m), (claims_, _) in results.items() for c in claims_])
-    if compare is not None:  # an earlier record's v1 verdicts (files made before v2 have no rules column)
-        now = verdicts[(verdicts["rules"] == "v1") & (verdicts["records"] == first.title)]
-        before = pd.read_csv(compare)
-        if "rules" in before:
-            before = before[(before["rules"] == "v1") & (before["records"] == first.title)]
-        text.append(v1.changed_section(before, now, str(compare.parent)))
+    text += [changed(pd.read_csv(path), verdicts, first.title, path) for path in compare]
     out.write_text("\n\n".join(t.strip("\n") for t in text if t.strip()) + "\n")
     verdicts.to_csv(out.with_name(v1.VERDICTS), index=False)
     pd.DataFrame([{**asdict(c), "rules": r, "records": cond, "measure": m,
@@ -421,6 +416,19 @@ def report(records: Path, out: Path, reps: int, teacher_episodes: int, parts: Se
     for target in into:
         write_between_markers(target, block(rows, page_links(os.path.relpath(pages, target.parent)), seeds, progress))
     return out.read_text()
+
+
+def changed(before: pd.DataFrame, now: pd.DataFrame, records: str, path: Path) -> str:
+    """Markdown: the verdicts that differ from an earlier record's (its claims-verdicts.csv), per rule version it
+    has (a file made before v2 has no rules column: v1 only), on the records judged first."""
+    versions = sorted(set(before["rules"]), reverse=True) if "rules" in before else ["v1"]
+    sections = []
+    for version in versions:
+        old = before[(before["rules"] == version) & (before["records"] == records)] if "rules" in before else before
+        new = now[(now["rules"] == version) & (now["records"] == records)]
+        section = v1.changed_section(old, new, str(path))
+        sections.append(section.replace("### Which verdicts changed", f"### Which rules {version} verdicts changed"))
+    return "\n".join(sections)
 
 
 def page_links(base: str) -> Callable[[int], str]:
@@ -464,13 +472,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--teacher-episodes", type=int, default=10)
     ap.add_argument("--parts", type=Path, nargs="+", default=(), metavar="DIR",
                     help="judge these part folders (episodes.csv.gz, trials.csv) instead of every one under --records")
-    ap.add_argument("--compare", type=Path, metavar=v1.VERDICTS,
-                    help=f"an earlier record's {v1.VERDICTS}: claims.md gets a section of the verdicts that changed")
+    ap.add_argument("--compare", type=Path, nargs="+", default=(), metavar=v1.VERDICTS,
+                    help=f"earlier records' {v1.VERDICTS}: claims.md gets a section per file (and rule version) of "
+                         "the verdicts that changed")
     ap.add_argument("--into", type=Path, nargs="+", default=(), metavar="FILE",
                     help="also write the one-row-per-claim table between each file's claims markers (README.md)")
     args = ap.parse_args(argv)
-    if args.compare is not None and not args.compare.is_file():
-        ap.error(f"--compare {args.compare}: no such file; expected an earlier record's {v1.VERDICTS}")
+    for path in args.compare:
+        if not path.is_file():
+            ap.error(f"--compare {path}: no such file; expected an earlier record's {v1.VERDICTS}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     text = report(args.records, args.out, args.reps, args.teacher_episodes, args.parts, args.compare, args.into)
     print(text)

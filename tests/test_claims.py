@@ -170,10 +170,16 @@ def test_claims_of_chosen_parts_name_their_records_and_compare_with_an_earlier_t
     earlier = tmp_path / "earlier" / VERDICTS
     earlier.parent.mkdir()
     verdicts.assign(verdict=np.where(sens, HOLDS, verdicts["verdict"])).to_csv(earlier, index=False)
-    assert main([*args, "--compare", str(earlier)]) == 0
-    changed = out.read_text().split("### Which verdicts changed")[1]
-    assert f"| N_Q and N_P need no careful tuning | training return | {HOLDS} | **{NOT_MEASURED}** |" in changed
-    assert changed.count("\n| N_Q") == 2  # both measures, nothing else
+    older = tmp_path / "earlier" / "v1-only.csv"  # a file from before v2: no rules column, read as v1's
+    verdicts[verdicts["rules"] == "v1"].drop(columns=["rules", "records"]).to_csv(older, index=False)
+    assert main([*args, "--compare", str(earlier), str(older)]) == 0
+    text = out.read_text()
+    row = f"| N_Q and N_P need no careful tuning | training return | {HOLDS} | **{NOT_MEASURED}** |"
+    for version in ("v2", "v1"):  # the file with a rules column: a section per rule version
+        section = text.split(f"### Which rules {version} verdicts changed (against {earlier})")[1].split("###")[0]
+        assert row in section and section.count("\n| N_Q") == 2  # both measures, nothing else
+    unchanged = text.split(f"### Which rules v1 verdicts changed (against {older})")[1]
+    assert "None: every claim has the verdict it had." in unchanged
     capsys.readouterr()
     with pytest.raises(SystemExit) as exit_:
         main([*args, "--compare", str(tmp_path / "nowhere.csv")])
