@@ -345,6 +345,37 @@ def test_a_study_refuses_another_configuration_and_keeps_its_trials(tmp_path, st
     assert len(load(tmp_path).get_trials()) == 1
 
 
+def test_a_study_kept_in_a_record_folder_resumes_from_that_folder_alone(tmp_path, new_store, capsys):
+    """--record DIR: after each trial a consistent copy of the storage and trials.csv; a second machine with
+    only the committed files (no live storage, another MLflow store) runs the remaining trial alone."""
+    import shutil
+
+    config = write_config(tmp_path / "s.yaml", space={"n_q": [30, 80]}, study={"seeds": 1})
+    first, second = tmp_path / "here", tmp_path / "there"
+    uri = new_store(tmp_path / "m1.db")
+    assert ppmp(["study", str(config), "-j", "1", "--trials", "1", "--record", str(first), "--tracking-uri", uri]) == 0
+    table = pd.read_csv(first / "trials.csv")
+    assert list(table["state"]) == ["COMPLETE"] and (first / "optuna-live.db").is_file()
+    copied = optuna.load_study(study_name="t", storage=f"sqlite:///{first / 'optuna.db'}").get_trials()
+    assert [(t.state, t.params, t.value) for t in copied] == [(TrialState.COMPLETE, {"n_q": table["n_q"][0]},
+                                                                pytest.approx(table["value"][0]))]
+    second.mkdir()
+    for name in ("optuna.db", "trials.csv"):  # what a clone of the committed record holds
+        shutil.copy(first / name, second / name)
+    uri = new_store(tmp_path / "m2.db")
+    assert ppmp(["study", str(config), "-j", "1", "--trials", "2", "--record", str(second), "--tracking-uri",
+                 uri]) == 0
+    table = pd.read_csv(second / "trials.csv").sort_values("number")
+    assert list(table["state"]) == ["COMPLETE"] * 2 and sorted(table["n_q"]) == [30, 80]
+    assert table["value"].iloc[0] == pytest.approx(copied[0].value)  # kept, not trained again
+    runs = MlflowClient(uri).search_runs([MlflowClient(uri).get_experiment_by_name("sensitivity").experiment_id])
+    assert sum(r.data.tags["ppmp.kind"] == "trial" for r in runs) == 1  # this machine trained one trial
+    capsys.readouterr()
+    status = ppmp(["study", str(config), "--record", str(second), "--storage", f"sqlite:///{tmp_path / 'x.db'}"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(err) == 1 and "--record" in err[0] and "--storage" in err[0]
+
+
 def test_report_only_needs_an_existing_study(tmp_path, capsys):
     config = write_config(tmp_path / "s.yaml")
     status = ppmp(["study", str(config), "--report-only", *store_args(tmp_path)])

@@ -44,8 +44,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(pip install '.[ray]'); this process alone writes the store")
     p.add_argument("--ray-address", default=None,
                    help="Ray cluster to use, e.g. ray://head:10001 or auto (default: start a local Ray)")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+    p.add_argument("--out", type=Path, default=None,
                    help=f"folder for trials.csv and the figures (default: {DEFAULT_OUT})")
+    p.add_argument("--record", type=Path, default=None, metavar="DIR",
+                   help="keep the study in DIR, resumable from DIR alone: the storage (a consistent copy, optuna.db, "
+                        "after every trial; the live one optuna-live.db is not to commit), trials.csv and the "
+                        "figures; instead of --storage and --out")
     p.add_argument("--report-only", action="store_true", help="run no trial; write the outputs of the stored study")
     p.add_argument("--dashboard", action="store_true",
                    help="run no trial; serve optuna-dashboard on the stored study and print its URL (Ctrl-C stops it)")
@@ -84,7 +88,15 @@ def handle(args: argparse.Namespace) -> int:
     args.file, args.config = config_file(args), None  # the note once, and _finish names the file again
     config = load_config(args.file, args.set, trials=args.trials, study_name=args.study_name, sampler=args.sampler,
                            seeds=args.seeds, budget_steps=args.budget_steps)
-    storage_url = args.storage or default_storage_url()
+    if args.record is not None:
+        if args.storage or args.out:
+            raise CliError(f"--record {args.record} keeps the storage and the outputs there; give it without "
+                           "--storage and --out")
+        from harness.study import record  # with the command's other imports (above)
+
+        storage_url, args.out = record.storage_url(args.record), args.record
+    else:
+        storage_url, args.out = args.storage or default_storage_url(), args.out or DEFAULT_OUT
     check_storage_url(storage_url)
     from harness.tracking import MlflowTracker  # with the command's other imports (above)
 
@@ -105,8 +117,11 @@ def handle(args: argparse.Namespace) -> int:
     jobs = worker_count(args.jobs, config.trial_cap) if args.executor == "local" else args.jobs
     executor = make_executor(args.executor, jobs, args.ray_address)
     with progress_bar() as bar:
-        report = run_study(config, storage_url, tracker, executor, _Bars(bar, study, config, executor.workers),
-                           stop_requested=StopFlag(), shared=shared)
+        progress = _Bars(bar, study, config, executor.workers)
+        if args.record is not None:
+            progress = _Recording(progress, study, config, args.record)
+        report = run_study(config, storage_url, tracker, executor, progress, stop_requested=StopFlag(),
+                           shared=shared)
     return _finish(args, config, study, storage_url, tracker, report.errors)
 
 
@@ -190,6 +205,28 @@ class _Bars:
         self.bar.remove_task(row)
         shown = "" if value is None else f" {value:.1f}"
         self.bar.update(self.trials, completed=_done(self.study), status=f"last: #{number} {state}{shown}")
+
+
+class _Recording:
+    """The progress rows, and the record folder's committed files written after every finished trial."""
+
+    def __init__(self, rows: _Bars, study, config, folder: Path) -> None:
+        self.rows, self.study, self.config, self.folder = rows, study, config, folder
+
+    def trial_started(self, number, params) -> None:
+        self.rows.trial_started(number, params)
+
+    def episode(self, number, seed_index, train_return) -> None:
+        self.rows.episode(number, seed_index, train_return)
+
+    def seed_finished(self, number, index, value) -> None:
+        self.rows.seed_finished(number, index, value)
+
+    def trial_finished(self, number, state, value) -> None:
+        from harness.study import record  # loaded already: handle() chose the storage with it
+
+        self.rows.trial_finished(number, state, value)
+        record.save(self.folder, self.study, self.config)
 
 
 def _finish(args, config, study, storage_url, tracker, errors: list[str]) -> int:
