@@ -18,18 +18,20 @@ _CB = sns.color_palette("colorblind", 10).as_hex()
 
 #: Fixed colour per known agent (and the reference lines of the partial-oracle figure).
 #: Orange and vermilion go to the two DDPG variants (one algorithm), so the three methods that learn
-#: from feedback keep the most distinct hues (blue, green, purple).
+#: from feedback keep the most distinct hues (blue, green, purple). PPMP's variant ppmp-bc is sky blue, of
+#: PPMP's family; the cited code's D-COACH is tan, since the palette's pink is too near D-COACH's purple.
 AGENT_COLORS: dict[str, str] = {
-    "ppmp": _CB[0],          # blue
-    "pmp": _CB[2],           # green
-    "dcoach": _CB[4],        # purple
-    "ddpg": _CB[1],          # orange
-    "ddpg-authors": _CB[3],  # vermilion
+    "ppmp": _CB[0],            # blue
+    "ppmp-bc": _CB[9],         # sky blue
+    "pmp": _CB[2],             # green
+    "dcoach": _CB[4],          # purple
+    "dcoach-authors": _CB[5],  # tan
+    "ddpg": _CB[1],            # orange
+    "ddpg-authors": _CB[3],    # vermilion
     "teacher": _CB[7],       # grey: the partial teacher's own return
     "oracle": "#000000",     # black: the full oracle's return (a reference line, not an agent)
 }
-#: Palette entries no known agent uses, for agents added later.
-#: (tan, pink, yellow, sky blue.)
+#: Palette entries no known agent uses, for agents added later (pink, yellow).
 SPARE_COLORS: tuple[str, ...] = tuple(c for c in _CB if c not in AGENT_COLORS.values())
 
 AGENT_LABELS: dict[str, str] = {
@@ -38,12 +40,13 @@ AGENT_LABELS: dict[str, str] = {
     "dcoach": "D-COACH",
     "ddpg": "DDPG",
     "ddpg-authors": "DDPG (authors' settings)",
+    "dcoach-authors": "D-COACH (cited code)",
     "teacher": "partial teacher (flies, cannot land)",
     "oracle": "full oracle",
 }
 
 #: Legend order: the paper's methods first, then the baselines, then anything else by name.
-AGENT_ORDER: tuple[str, ...] = ("ppmp", "pmp", "dcoach", "ddpg", "ddpg-authors")
+AGENT_ORDER: tuple[str, ...] = ("ppmp", "ppmp-bc", "pmp", "dcoach", "dcoach-authors", "ddpg", "ddpg-authors")
 
 ENV_LABELS: dict[str, str] = {
     "Pendulum-v1": "Pendulum-v1",

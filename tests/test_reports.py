@@ -237,8 +237,11 @@ def test_learning_curve_is_the_pointwise_iqm_of_the_runs():
 
 
 def test_every_agent_has_one_colour_and_unknown_agents_a_stable_spare_one():
-    known = ["ppmp", "pmp", "dcoach", "ddpg", "ddpg-authors"]
-    assert len({agent_color(a) for a in known + ["teacher", "oracle"]}) == 7
+    from agents.registry import REGISTRY
+
+    known = sorted(REGISTRY)  # every registered agent has a fixed colour of its own
+    assert set(known) <= set(AGENT_COLORS)
+    assert len({agent_color(a) for a in [*known, "teacher", "oracle"]}) == len(known) + 2
     assert agent_color("my-agent") == agent_color("my-agent") in SPARE_COLORS
     assert not set(SPARE_COLORS) & set(AGENT_COLORS.values())
 
