@@ -39,8 +39,9 @@ THEIR_ENV: dict[str, str] = {AUTHORS_LANDER: "LunarLanderContinuous-v3"}
 #: in for it; in their env our ``oracle`` (the parts there are taught by their network, ``expert: authors``; the
 #: frame does not carry the expert). Elsewhere the full oracle. Their DDPG had none and matches any of ours.
 TEACHERS: dict[str, str] = {"LunarLanderContinuous-v3": "partial", AUTHORS_LANDER: "oracle"}
-#: Episodes of the "ours vs the authors'" table (those both sets have).
-COMPARE_EPISODES = (10, 20, 30, 50, 100, 200)
+#: Episodes of the "ours vs the authors'" table (those both sets have; 499 is the last of their 500-episode
+#: LunarLander runs that their logs keep, studies/derive/authors_logs.py).
+COMPARE_EPISODES = (10, 20, 30, 50, 100, 200, 300, 499)
 
 
 @functools.lru_cache(maxsize=4)

@@ -170,7 +170,7 @@ def test_report_compares_ours_with_the_authors_and_no_authors_switches_it_off(fu
     # Our runs have 3 episodes; the table's episodes start at 10, so no episode is in both sets ...
     assert vs.empty
     # ... but the overlay is drawn (figures checked above) and the section says why the table is empty.
-    assert "has one of episodes 10, 20, 30, 50, 100, 200 in both sets" in summary
+    assert "has one of episodes 10, 20, 30, 50, 100, 200, 300, 499 in both sets" in summary
     off = tmp_path / "off"
     assert main([*args, "--out", str(off), "--no-authors"]) == 0
     assert "Ours vs the authors'" not in (off / "summary.md").read_text()
