@@ -33,12 +33,14 @@ import pandas as pd
 from scipy.stats import trim_mean
 
 #: Per-env return that counts as solving the task, for "episodes / feedback to reach the threshold".
-#: MountainCar and LunarLander: gymnasium's reward_threshold; Pendulum has none, -300 is the
-#: project's learning benchmark's (studies/bench/learning.py): swung up and balanced for most of the episode.
+#: MountainCar and LunarLander: gymnasium's reward_threshold (the authors' LunarLander registers the same 200:
+#: the same task, harness/envs.py); Pendulum has none, -300 is the project's learning benchmark's
+#: (studies/bench/learning.py): swung up and balanced for most of the episode.
 DEFAULT_THRESHOLDS: dict[str, float] = {
     "Pendulum-v1": -300.0,
     "MountainCarContinuous-v0": 90.0,
     "LunarLanderContinuous-v3": 200.0,
+    "LunarLanderContinuousAuthors-v2": 200.0,
 }
 #: A run summary column -> how figures and tables name it.
 SCORE_LABELS: dict[str, str] = {"final_eval_return": "final greedy eval return",

@@ -198,6 +198,18 @@ def test_comparison_at_fixed_episodes_with_both_cis():
     assert "| Pendulum-v1 | PMP | oracle | 10% | 10 | −919 [" in text and "(n=3)" in text and "(n=10)" in text
 
 
+def test_every_env_with_a_registered_reward_threshold_has_it_as_its_report_threshold():
+    """The reports spell the thresholds without loading gymnasium; each must be the env's own reward_threshold
+    (the authors' LunarLander too, whose feedback-efficiency panel had none)."""
+    import gymnasium as gym
+
+    from harness.envs import AUTHORS_LANDER
+    from reports.metrics import DEFAULT_THRESHOLDS
+
+    for env in ("MountainCarContinuous-v0", "LunarLanderContinuous-v3", AUTHORS_LANDER):
+        assert DEFAULT_THRESHOLDS[env] == gym.spec(env).reward_threshold, env
+
+
 def test_ours_in_the_authors_lunarlander_meet_their_runs_taught_by_their_network():
     """Their LunarLander runs ran in their env with their network: our oracle runs there are compared with them,
     and in v3 only our partial oracle (standing in for that network) is, never our full analytic oracle."""
