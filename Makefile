@@ -115,13 +115,17 @@ dashboard: $(STAMP)
 
 # The results record (docs/guide/results.md): each part of studies/results-*.yaml runs (or resumes) into ./mlflow.db,
 # each cell joining docs/results/<part>/ as it finishes (--record: episodes.csv.gz, configs, provenance.json), then
-# the part's report (figures, summary.md) from that record; then the sensitivity study at the paper's 15,000 steps
-# into docs/results/sensitivity-paper-s5/, one report over the analytic teachers' parts in docs/results/all/, the
-# claims table docs/results/claims.md (rules v1 and v2; the LunarLander of the authors' teacher and env beside
-# v3's), the verdicts that changed against docs/results/earlier/, and ppmp-bc's verdict (docs/results/ppmp-bc.md). About 11 hours on 2 cores, 8 of them
-# LunarLander's 500 episodes (dry runs: ppmp grid FILE --dry-run); RESULTS=results-pendulum-s10 runs one part.
+# the part's report (figures, summary.md) from that record; then the sensitivity studies at the paper's 15,000
+# steps (3 x 3 x 5 into docs/results/sensitivity-paper-s5/, the paper's 5 x 5 x 10 kept resumable in
+# docs/results/sensitivity-paper/), one report over the analytic teachers' parts in docs/results/all/, the claims
+# table docs/results/claims.md (rules v1 and v2; the LunarLander of the authors' teacher and env beside v3's), the
+# verdicts that changed against docs/results/earlier/, and ppmp-bc's verdict (docs/results/ppmp-bc.md). At most
+# about 30 hours on 2 cores by the dry runs (ppmp grid FILE --dry-run): 11 for the paper-scale parts, 2.8 and 7.7
+# for the 200-episode parts, 3.2 for the paper's study, 5.5 for ppmp-bc's; RESULTS=results-pendulum-s10 runs one part.
 ANALYTIC_PARTS ?= results-pendulum-s10 results-mountaincar-s10 results-lunarlander-500 results-lunarlander-errors-500
-RESULTS ?= $(ANALYTIC_PARTS) results-lunarlander-authors results-authors-teachers
+RESULTS ?= $(ANALYTIC_PARTS) results-lunarlander-authors results-authors-teachers results-pendulum-200 \
+	results-mountaincar-200 results-ppmp-bc-pendulum-200 results-ppmp-bc-mountaincar-200 \
+	results-ppmp-bc-lunarlander-authors
 RESULTS_DIR ?= docs/results
 results: $(STAMP)
 	status=0; for p in $(RESULTS); do \
@@ -129,6 +133,7 @@ results: $(STAMP)
 		$(PPMP) report --from $(RESULTS_DIR)/$$p --out $(RESULTS_DIR)/$$p --formats png --no-cache || status=$$?; \
 	done; \
 	$(PPMP) study studies/sensitivity-paper-s5.yaml -j 2 --out $(RESULTS_DIR)/sensitivity-paper-s5 || status=$$?; \
+	$(PPMP) study studies/sensitivity-paper.yaml -j 2 --record $(RESULTS_DIR)/sensitivity-paper || status=$$?; \
 	$(MAKE) results-report || status=$$?; exit $$status
 
 # The combined report of the analytic teachers' parts (the authors' teacher parts have their own reports: pooling
