@@ -237,9 +237,10 @@ def test_learning_curve_is_the_pointwise_iqm_of_the_runs():
 
 
 def test_every_agent_has_one_colour_and_unknown_agents_a_stable_spare_one():
-    from agents.registry import REGISTRY
+    from agents.registry import BUILT_IN, REGISTRY
 
-    known = sorted(REGISTRY)  # every registered agent has a fixed colour of its own
+    # every built-in agent has a fixed colour of its own (plugins a test registered take spare ones)
+    known = sorted(name for name, entry in REGISTRY.items() if entry.source == BUILT_IN)
     assert set(known) <= set(AGENT_COLORS)
     assert len({agent_color(a) for a in [*known, "teacher", "oracle"]}) == len(known) + 2
     assert agent_color("my-agent") == agent_color("my-agent") in SPARE_COLORS

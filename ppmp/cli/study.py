@@ -117,9 +117,8 @@ def handle(args: argparse.Namespace) -> int:
     jobs = worker_count(args.jobs, config.trial_cap) if args.executor == "local" else args.jobs
     executor = make_executor(args.executor, jobs, args.ray_address)
     with progress_bar() as bar:
-        progress = _Bars(bar, study, config, executor.workers)
-        if args.record is not None:
-            progress = _Recording(progress, study, config, args.record)
+        rows = _Bars(bar, study, config, executor.workers)
+        progress = rows if args.record is None else _Recording(rows, study, config, args.record)
         report = run_study(config, storage_url, tracker, executor, progress, stop_requested=StopFlag(),
                            shared=shared)
     return _finish(args, config, study, storage_url, tracker, report.errors)
