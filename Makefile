@@ -24,7 +24,7 @@ lint: $(STAMP)
 	$(VENV)/bin/mypy
 
 # Two pytest workers, one test file each at a time (module fixtures stay in one process): 772 tests in about 9 min
-# on 2 cores (539 s at b104278 with the machine's grid paused; 473 s for 759 at 3b8e5bf on an idle machine).
+# on 2 cores (539 s at be55268 with the machine's grid paused; 473 s for 759 at 3b8e5bf on an idle machine).
 TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
