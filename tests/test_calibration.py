@@ -175,3 +175,16 @@ def test_a_recorded_session_gives_the_same_statistics_as_the_teacher_that_record
     assert trace.given == live.trace.given
     assert dataclasses.asdict(fit_steps([trace])) == dataclasses.asdict(fit_steps([live.trace]))
     assert fit_steps([trace]).delay == 4
+
+
+def test_finite_mean_is_nan_only_where_no_trace_has_a_value():
+    import warnings
+
+    from harness.human.calibration import finite_mean
+
+    values = np.array([[1.0, np.nan, np.nan], [3.0, 4.0, np.nan]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # np.nanmean warns on the all-NaN column; this must not
+        out = finite_mean(values)
+    np.testing.assert_array_equal(out[:2], [2.0, 4.0])
+    assert np.isnan(out[2])

@@ -46,7 +46,8 @@ def test_authors_init_truncated_normal_hidden_zero_biases_uniform_outputs():
             # the std of N(0, s^2) truncated at +-2s is 0.880 s
             assert abs(float(w.std()) - 0.880 * AUTHORS_HIDDEN_SIGMA) < 0.05 * AUTHORS_HIDDEN_SIGMA
             assert torch.count_nonzero(lin.bias) == 0
-        assert float(out.weight.abs().max()) <= out_bound and float(out.weight.abs().max()) > 0.9 * out_bound
+        top = float(out.weight.detach().abs().max())
+        assert top <= out_bound and top > 0.9 * out_bound
         assert torch.count_nonzero(out.bias) == 0
 
 

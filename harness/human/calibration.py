@@ -189,14 +189,24 @@ class StepFit:
         return "agreement" if self.measured is None else "measured"
 
 
+def finite_mean(values: np.ndarray) -> np.ndarray:
+    """Column means of ``values`` (shape (traces, k)) over the finite entries, shape (k,); NaN in a column no
+    trace has a value for (a lag longer than every trace, a transition none made), as meant: np.nanmean would
+    warn there."""
+    finite = np.isfinite(values)
+    count = finite.sum(axis=0)
+    total = np.where(finite, values, 0.0).sum(axis=0)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
 def fit_steps(traces: Sequence[StepTrace], max_lag: int = 20, measured: Latencies | None = None) -> StepFit:
     """Delay and lapses pooled over traces (the agreement and transitions are per-trace means); with
     ``measured`` latencies holding presses, the delay is their median lag (``fit_delay``)."""
     if not traces:
         raise ValueError("no traces: per-step statistics need recorded sessions or traced runs")
-    agree = np.nanmean(np.vstack([lag_agreement(t, max_lag) for t in traces]), axis=0)
+    agree = finite_mean(np.vstack([lag_agreement(t, max_lag) for t in traces]))
     trans = np.array([transitions(*_given_episode(t)) for t in traces])
-    on, off = np.nanmean(trans, axis=0)
+    on, off = finite_mean(trans)
     delay_fit = fit_delay(measured) if measured is not None and measured.presses else None
     delay = int(np.nanargmax(agree)) if delay_fit is None else int(round(delay_fit.median))
     return StepFit(delay, tuple(float(a) for a in agree), float(on), float(off),
