@@ -548,7 +548,8 @@ def verdicts_frame(by_measure: Sequence[tuple[Measure, Sequence[Claim]]]) -> pd.
                          for m, claims in by_measure for c in claims], columns=["claim", "measure", "verdict"])
 
 
-def changed_section(before: pd.DataFrame, after: pd.DataFrame, before_name: str) -> str:
+def changed_section(before: pd.DataFrame, after: pd.DataFrame, before_name: str,
+                    title: str = "Which verdicts changed") -> str:
     """Markdown: the claims whose verdict differs between two verdict tables, measure by measure (the greedy
     measures, actor alone or deployed policy, count as one: each record's greedy verdict is judged on what
     its runs logged)."""
@@ -559,7 +560,7 @@ def changed_section(before: pd.DataFrame, after: pd.DataFrame, before_name: str)
             [frame["claim"], np.where(greedy, "greedy", frame["measure"])]))
 
     old, new = key(before), key(after)
-    lines = [f"### Which verdicts changed (against {before_name})", ""]
+    lines = [f"### {title} (against {before_name})", ""]
     rows = [(claim, measure, old.get((claim, measure), NOT_MEASURED), verdict_now)
             for (claim, measure), verdict_now in new.items() if old.get((claim, measure), NOT_MEASURED) != verdict_now]
     if not rows:

@@ -426,8 +426,7 @@ def changed(before: pd.DataFrame, now: pd.DataFrame, records: str, path: Path) -
     for version in versions:
         old = before[(before["rules"] == version) & (before["records"] == records)] if "rules" in before else before
         new = now[(now["rules"] == version) & (now["records"] == records)]
-        section = v1.changed_section(old, new, str(path))
-        sections.append(section.replace("### Which verdicts changed", f"### Which rules {version} verdicts changed"))
+        sections.append(v1.changed_section(old, new, str(path), f"Which rules {version} verdicts changed"))
     return "\n".join(sections)
 
 
